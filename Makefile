@@ -1,0 +1,32 @@
+# nvslib: two commands for a fresh machine.
+#   make book   builds the HTML book (sets up .venv when needed)
+#   make test   runs the test suite, notebooks included (sets up .venv when needed)
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+export NVSLIB_DATA ?= $(abspath ../shared/data)
+
+.PHONY: setup test book notebooks benchmarks clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[torch,book,test]"
+	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
+
+book: $(STAMP)
+	$(PY) -m nvslib.book
+
+benchmarks: $(STAMP)
+	$(PY) benchmarks/synthesis.py
+	$(PY) benchmarks/grid.py
+
+clean:
+	rm -rf _build book/results

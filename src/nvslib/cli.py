@@ -1,0 +1,121 @@
+"""The ``nvslib`` command line.
+
+``nvslib datasets``, ``nvslib descriptors``, ``nvslib evaluate`` and
+``nvslib synthesize``. User errors print one line to stderr and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Callable
+
+import pandas as pd
+
+from .errors import NvslibError
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
+
+
+def command(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    COMMANDS[func.__name__.removeprefix("cmd_")] = func
+    return func
+
+
+@command
+def cmd_datasets(args: argparse.Namespace) -> int:
+    from . import datasets
+
+    rows = [
+        {"name": s.name, "title": s.title, "present": s.is_present(args.root), "path": str(s.path(args.root))}
+        for s in datasets.DATASETS.values()
+    ]
+    print(pd.DataFrame(rows).to_string(index=False))
+    return 0
+
+
+@command
+def cmd_descriptors(args: argparse.Namespace) -> int:
+    from . import descriptors
+
+    rows = []
+    for name in descriptors.available():
+        d = descriptors.get(name)
+        rows.append({
+            "name": name,
+            "weights": "none needed" if not d.weights else ("present" if d.weights_present() else "missing"),
+            "summary": d.summary,
+        })
+    with pd.option_context("display.max_colwidth", 90):
+        print(pd.DataFrame(rows).to_string(index=False))
+    return 0
+
+
+@command
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from . import datasets, descriptors, experiment
+
+    dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download)
+    descriptor = descriptors.get(args.descriptor)
+    result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=not args.json)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        table = pd.DataFrame([result]).drop(columns=["seconds"])
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        print(f"({result['seconds']:.2f} s)")
+    return 0
+
+
+@command
+def cmd_synthesize(args: argparse.Namespace) -> int:
+    from . import synthesis
+    from .datasets import load_image
+
+    options = {"depth": args.depth}
+    if args.fovy is not None:
+        options["fovy_deg"] = args.fovy
+    synth = synthesis.get(args.synthesizer, **options) if args.synthesizer == "warp" else synthesis.get(args.synthesizer)
+    view = synth.synthesize(load_image(args.image), synthesis.Viewpoint(args.azimuth, args.elevation, args.radius))
+    synthesis.save_view(view, args.output)
+    print(f"wrote {args.output} ({view.mask.mean():.1%} of pixels warped from the source)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="nvslib", description="Novel view synthesis for visual place recognition")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("datasets", help="list the datasets and whether each is present")
+    p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
+    sub.add_parser("descriptors", help="list the descriptors and whether their weights are present")
+    p = sub.add_parser("evaluate", help="AUC, recall@K and R@100P of one descriptor on one dataset")
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--descriptor", required=True)
+    p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write the descriptor cache")
+    p.add_argument("--no-download", action="store_true", help="fail instead of downloading a missing dataset")
+    p = sub.add_parser("synthesize", help="render a novel view of one image")
+    p.add_argument("image")
+    p.add_argument("--azimuth", type=float, default=0.0, help="degrees, positive = camera moves right")
+    p.add_argument("--elevation", type=float, default=0.0, help="degrees, positive = camera rises, looks down")
+    p.add_argument("--radius", type=float, default=0.0, help="offset from the pivot distance, depth units")
+    p.add_argument("--depth", default="prior", help="depth source for the warp synthesizer: plane, prior, ...")
+    p.add_argument("--fovy", type=float, default=None, help="vertical field of view in degrees")
+    p.add_argument("--synthesizer", default="warp")
+    p.add_argument("-o", "--output", required=True, help="output PNG")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except NvslibError as exc:
+        print(f"nvslib: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,487 @@
+"""The five VPR datasets of the paper: registry, download, ground truth, lazy images.
+
+Conventions (the VPR_Tutorial ones): ground-truth matrices are boolean and shaped
+``(n_reference, n_query)``; ``gt_hard`` marks the true matches, ``gt_soft`` the
+matches that are tolerated (never counted as false positives).
+
+Examples
+--------
+>>> import nvslib.datasets as ds
+>>> corridor = ds.load("corridor")            # doctest: +SKIP
+>>> corridor.gt_hard.shape                    # doctest: +SKIP
+(111, 111)
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+from scipy.signal import convolve2d
+
+from .errors import ConfigError, DatasetError
+from .paths import data_root
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm")
+SOFT_TOLERANCE_ROWS = 8  # gt_soft = gt_hard convolved with ones(17, 1): +/- 8 rows
+
+
+# --------------------------------------------------------------------------- images
+
+
+def natural_key(path: Path) -> tuple:
+    """Sort key that orders ``9.jpg`` before ``10.jpg`` (and ``Image9`` before ``Image10``)."""
+    parts = re.split(r"(\d+)", path.stem)
+    return tuple((0, int(p)) if p.isdigit() else (1, p) for p in parts if p) + (path.suffix,)
+
+
+def list_images(folder: Path) -> list[Path]:
+    """Image files directly inside ``folder``, in numeric-stem order."""
+    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
+    return sorted(files, key=natural_key)
+
+
+def load_image(path: str | os.PathLike) -> np.ndarray:
+    """Decode an image file to an ``(H, W, 3)`` uint8 RGB array.
+
+    Decoding uses Pillow, as VPR_Tutorial does, so pixel values match upstream.
+
+    Raises
+    ------
+    DatasetError
+        If the file is missing, not an image, or truncated; the message names it.
+    """
+    path = Path(path)
+    try:
+        with Image.open(path) as img:
+            img.load()
+            return np.asarray(img.convert("RGB"))
+    except FileNotFoundError:
+        raise DatasetError(f"image file not found: {path}") from None
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
+        raise DatasetError(
+            f"cannot read image {path}: {exc}. Re-download the dataset or replace this file."
+        ) from None
+
+
+# --------------------------------------------------------------------- ground truth
+
+
+def dilate_rows(gt_hard: np.ndarray, rows: int = SOFT_TOLERANCE_ROWS) -> np.ndarray:
+    """``gt_hard`` convolved with ``ones((2*rows+1, 1))``, as the paper's code builds GTsoft."""
+    kernel = np.ones((2 * rows + 1, 1), dtype=int)
+    return convolve2d(gt_hard.astype(int), kernel, mode="same").astype(bool)
+
+
+def gt_identity(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarray, np.ndarray]:
+    """Frame-for-frame ground truth: ``gt_hard = eye``, ``gt_soft`` = +/-8 rows."""
+    if n_reference != n_query:
+        raise DatasetError(
+            f"{folder}: frame-for-frame ground truth needs as many reference as query images, "
+            f"found {n_reference} reference and {n_query} query images"
+        )
+    hard = np.eye(n_reference, dtype=bool)
+    return hard, dilate_rows(hard)
+
+
+def gt_npz(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarray, np.ndarray]:
+    """VPR_Tutorial ``GT.npz`` with arrays ``GThard`` and ``GTsoft``."""
+    path = folder / "GT.npz"
+    if not path.is_file():
+        raise DatasetError(f"ground-truth file missing: {path}")
+    try:
+        with np.load(path) as data:
+            hard, soft = data["GThard"].astype(bool), data["GTsoft"].astype(bool)
+    except KeyError as exc:
+        raise DatasetError(f"{path} has no array {exc}; expected 'GThard' and 'GTsoft'") from None
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"cannot read ground truth {path}: {exc}") from None
+    return hard, soft
+
+
+def gt_vprbench(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarray, np.ndarray]:
+    """VPR-Bench ``ground_truth_new.npy``: rows ``[query_index, [reference indices]]``."""
+    path = folder / "ground_truth_new.npy"
+    if not path.is_file():
+        raise DatasetError(f"ground-truth file missing: {path}")
+    try:
+        rows = np.load(path, allow_pickle=True)
+    except (OSError, ValueError) as exc:
+        raise DatasetError(f"cannot read ground truth {path}: {exc}") from None
+    hard = np.zeros((n_reference, n_query), dtype=bool)
+    for row in rows:
+        query_index, matches = int(row[0]), np.atleast_1d(np.asarray(row[1], dtype=int))
+        if not 0 <= query_index < n_query or np.any((matches < 0) | (matches >= n_reference)):
+            raise DatasetError(
+                f"{path}: entry for query {query_index} points outside the "
+                f"{n_reference} reference x {n_query} query images; the ground truth does not "
+                "belong to these image folders"
+            )
+        hard[matches, query_index] = True
+    return hard, dilate_rows(hard)
+
+
+# ------------------------------------------------------------------------ downloads
+
+
+@dataclass(frozen=True)
+class ArchiveSource:
+    """One zip archive that unpacks to (a folder holding) the dataset's folders."""
+
+    url: str
+    sha256: str | None = None
+
+    def fetch(self, target: Path, spec: "DatasetSpec") -> None:
+        import pooch
+
+        with tempfile.TemporaryDirectory(dir=target.parent, prefix=".download-") as tmp:
+            archive = pooch.retrieve(
+                self.url,
+                known_hash=f"sha256:{self.sha256}" if self.sha256 else None,
+                path=tmp,
+                progressbar=True,
+                downloader=pooch.HTTPDownloader(timeout=60),
+            )
+            unpacked = Path(tmp) / "unpacked"
+            shutil.unpack_archive(archive, unpacked)
+            found = spec.locate(unpacked)
+            if found is None:
+                raise DatasetError(
+                    f"{self.url} unpacked without the folders {spec.reference_dir}/ and "
+                    f"{spec.query_dir}/; place the dataset by hand in {target}"
+                )
+            os.replace(found, target)
+
+
+@dataclass(frozen=True)
+class FileListSource:
+    """Individual files under one base URL, each with a known SHA-256."""
+
+    base_url: str
+    registry_file: str  # "<relative path> <sha256>" per line; package data unless absolute
+
+    def registry(self) -> dict[str, str]:
+        path = Path(self.registry_file)
+        source = path if path.is_absolute() else resources.files("nvslib").joinpath("data", self.registry_file)
+        text = source.read_text()
+        pairs = (line.split() for line in text.splitlines() if line and not line.startswith("#"))
+        return {name: digest for name, digest in pairs}
+
+    def fetch(self, target: Path, spec: "DatasetSpec") -> None:
+        import pooch
+
+        with tempfile.TemporaryDirectory(dir=target.parent, prefix=".download-") as tmp:
+            fetcher = pooch.create(
+                path=tmp,
+                base_url=self.base_url,
+                registry={k: f"sha256:{v}" for k, v in self.registry().items()},
+            )
+            downloader = pooch.HTTPDownloader(timeout=60, progressbar=False)
+            from tqdm.auto import tqdm
+
+            for name in tqdm(sorted(fetcher.registry), desc=f"download {spec.name}", unit="file"):
+                fetcher.fetch(name, downloader=downloader)
+            os.replace(tmp, target)
+            os.makedirs(tmp)  # let TemporaryDirectory clean up an empty folder
+
+
+# ------------------------------------------------------------------------- registry
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """Everything needed to find, fetch and parse one dataset."""
+
+    name: str
+    title: str
+    folder: str
+    reference_dir: str
+    query_dir: str
+    ground_truth: Callable[[Path, int, int], tuple[np.ndarray, np.ndarray]]
+    source: ArchiveSource | FileListSource
+    layout: str
+    citation: str = ""
+
+    def path(self, root: str | os.PathLike | None = None) -> Path:
+        return data_root(root) / self.folder
+
+    def is_present(self, root: str | os.PathLike | None = None) -> bool:
+        folder = self.path(root)
+        return (folder / self.reference_dir).is_dir() and (folder / self.query_dir).is_dir()
+
+    def locate(self, tree: Path) -> Path | None:
+        """Folder at or up to three levels below ``tree`` that holds both image folders."""
+        for depth in range(4):
+            for candidate in sorted(tree.glob("/".join(["*"] * depth)) if depth else [tree]):
+                if (candidate / self.reference_dir).is_dir() and (candidate / self.query_dir).is_dir():
+                    return candidate
+        return None
+
+    def manual_instructions(self, root: str | os.PathLike | None = None) -> str:
+        url = getattr(self.source, "url", None) or getattr(self.source, "base_url")
+        return (
+            f"put the {self.title} dataset in {self.path(root)} with the layout {self.layout} "
+            f"(official source: {url}), or set NVSLIB_DATA to the folder that holds "
+            f"'{self.folder}/'"
+        )
+
+
+DATASETS: dict[str, DatasetSpec] = {
+    spec.name: spec
+    for spec in [
+        DatasetSpec(
+            name="gardenspoint",
+            title="GardensPoint Walking",
+            folder="GardensPoint",
+            reference_dir="day_right",
+            query_dir="night_right",
+            ground_truth=gt_identity,
+            source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/GardensPoint_Walking.zip"),
+            layout="day_left/, day_right/ (reference), night_right/ (query), Image000.jpg ...",
+            citation="Glover, Gardens Point Walking dataset (QUT), via VPR_Tutorial",
+        ),
+        DatasetSpec(
+            name="sfu",
+            title="SFU Mountain",
+            folder="SFU",
+            reference_dir="dry",
+            query_dir="jan",
+            ground_truth=gt_npz,
+            source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/SFU.zip"),
+            layout="dry/ (reference), jan/ (query), GT.npz",
+            citation="Bruce et al., SFU Mountain dataset, via VPR_Tutorial",
+        ),
+        DatasetSpec(
+            name="stlucia",
+            title="StLucia (small)",
+            folder="StLucia_small",
+            reference_dir="100909_0845",
+            query_dir="180809_1545",
+            ground_truth=gt_npz,
+            source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/StLucia_small.zip"),
+            layout="100909_0845/ (reference), 180809_1545/ (query), GT.npz",
+            citation="Glover et al., St Lucia multiple times of day, via VPR_Tutorial",
+        ),
+        DatasetSpec(
+            name="corridor",
+            title="Corridor",
+            folder="Corridor",
+            reference_dir="ref",
+            query_dir="query",
+            ground_truth=gt_vprbench,
+            source=FileListSource(
+                "https://raw.githubusercontent.com/MubarizZaffar/VPR-Bench/"
+                "77ad30f3684476717188c67d7f3f66be19f832af/datasets/corridor/",
+                "corridor_sha256.txt",
+            ),
+            layout="ref/, query/, ground_truth_new.npy (VPR-Bench)",
+            citation="Milford, Vision-based place recognition: how low can you go?, IJRR 2013",
+        ),
+        DatasetSpec(
+            name="essex3in1",
+            title="ESSEX3IN1",
+            folder="ESSEX3IN1",
+            reference_dir="reference_combined",
+            query_dir="query_combined",
+            ground_truth=gt_identity,
+            source=ArchiveSource(
+                "https://github.com/MubarizZaffar/ESSEX3IN1-Dataset/archive/refs/heads/master.zip"
+            ),
+            layout="reference_combined/0..209.jpg, query_combined/0..209.jpg (frame-for-frame)",
+            citation="Zaffar et al., ESSEX3IN1, 2020",
+        ),
+    ]
+}
+
+
+def spec(name: str) -> DatasetSpec:
+    """The registered :class:`DatasetSpec` for ``name`` (case-insensitive)."""
+    key = name.strip().lower().replace("_", "").replace("-", "")
+    aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1"}
+    key = aliases.get(key, key)
+    if key not in DATASETS:
+        raise ConfigError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}")
+    return DATASETS[key]
+
+
+def available(root: str | os.PathLike | None = None) -> dict[str, bool]:
+    """Map each registered dataset name to whether it is present under the data root."""
+    return {name: s.is_present(root) for name, s in DATASETS.items()}
+
+
+# -------------------------------------------------------------------------- dataset
+
+
+@dataclass
+class Dataset:
+    """Reference and query image paths with their ground truth.
+
+    Images are decoded on access (:meth:`reference_image`, :meth:`query_image`),
+    never all at once. An injected dataset (see :func:`nvslib.experiment.inject`)
+    also records which original images its new images were made from.
+
+    Attributes
+    ----------
+    name
+        Dataset name, for example ``"corridor"``.
+    reference_paths, query_paths
+        Image files, in dataset order.
+    gt_hard, gt_soft
+        Boolean arrays of shape ``(len(reference_paths), len(query_paths))``.
+    injected_target
+        ``"query"`` or ``"reference"`` for an injected dataset, else ``None``.
+    injected_sources
+        For each appended image, the index of its source image in the target set.
+    injected_viewpoints
+        For each appended image, the :class:`~nvslib.synthesis.Viewpoint` used.
+    """
+
+    name: str
+    reference_paths: list[Path]
+    query_paths: list[Path]
+    gt_hard: np.ndarray
+    gt_soft: np.ndarray
+    injected_target: str | None = None
+    injected_sources: tuple[int, ...] = ()
+    injected_viewpoints: tuple = field(default=())
+
+    def __post_init__(self) -> None:
+        self.reference_paths = [Path(p) for p in self.reference_paths]
+        self.query_paths = [Path(p) for p in self.query_paths]
+        self.gt_hard = np.asarray(self.gt_hard).astype(bool)
+        self.gt_soft = np.asarray(self.gt_soft).astype(bool)
+        expected = (len(self.reference_paths), len(self.query_paths))
+        for label, gt in (("gt_hard", self.gt_hard), ("gt_soft", self.gt_soft)):
+            if gt.shape != expected:
+                raise DatasetError(
+                    f"{self.name}: {label} has shape {gt.shape} but there are {expected[0]} "
+                    f"reference and {expected[1]} query images (expected {expected}); "
+                    "the ground-truth file does not match the image folders"
+                )
+        if np.any(self.gt_hard & ~self.gt_soft):
+            self.gt_soft = self.gt_soft | self.gt_hard  # a hard match is always tolerated
+
+    @property
+    def n_reference(self) -> int:
+        return len(self.reference_paths)
+
+    @property
+    def n_query(self) -> int:
+        return len(self.query_paths)
+
+    def paths(self, side: str) -> list[Path]:
+        """``reference_paths`` or ``query_paths`` by name."""
+        if side not in ("reference", "query"):
+            raise ConfigError(f"side must be 'reference' or 'query', got {side!r}")
+        return self.reference_paths if side == "reference" else self.query_paths
+
+    def reference_image(self, index: int) -> np.ndarray:
+        return load_image(self.reference_paths[index])
+
+    def query_image(self, index: int) -> np.ndarray:
+        return load_image(self.query_paths[index])
+
+    def images(self, side: str) -> Iterator[np.ndarray]:
+        """Decode the images of one side lazily, in order."""
+        return (load_image(p) for p in self.paths(side))
+
+    def subset(self, reference: Sequence[int] | None = None, query: Sequence[int] | None = None) -> "Dataset":
+        """A dataset restricted to the given reference and query indices."""
+        ref = np.arange(self.n_reference) if reference is None else np.asarray(reference)
+        qry = np.arange(self.n_query) if query is None else np.asarray(query)
+        return replace(
+            self,
+            reference_paths=[self.reference_paths[i] for i in ref],
+            query_paths=[self.query_paths[i] for i in qry],
+            gt_hard=self.gt_hard[np.ix_(ref, qry)],
+            gt_soft=self.gt_soft[np.ix_(ref, qry)],
+            injected_target=None,
+            injected_sources=(),
+            injected_viewpoints=(),
+        )
+
+    def validate(self) -> None:
+        """Decode every image once; raise :class:`DatasetError` naming the first bad file."""
+        for path in [*self.reference_paths, *self.query_paths]:
+            load_image(path)
+
+    def __repr__(self) -> str:
+        extra = f", injected={len(self.injected_sources)} {self.injected_target}" if self.injected_target else ""
+        return f"Dataset({self.name!r}, reference={self.n_reference}, query={self.n_query}{extra})"
+
+
+def _check_headers(paths: Sequence[Path]) -> None:
+    """Open every image header (cheap) so a non-image file is reported at load time."""
+    for path in paths:
+        try:
+            with Image.open(path):
+                pass
+        except (UnidentifiedImageError, OSError) as exc:
+            raise DatasetError(f"cannot read image {path}: {exc}. Replace or remove this file.") from None
+
+
+def load(name: str, root: str | os.PathLike | None = None, download: bool = True) -> Dataset:
+    """Load a registered dataset, downloading it first when missing.
+
+    Parameters
+    ----------
+    name
+        One of :data:`DATASETS` (case-insensitive): ``gardenspoint``, ``sfu``,
+        ``stlucia``, ``corridor``, ``essex3in1``.
+    root
+        Data root; defaults to ``$NVSLIB_DATA`` (see :mod:`nvslib.paths`).
+    download
+        Fetch the dataset from its official source when it is not present.
+        ``$NVSLIB_OFFLINE=1`` turns downloads off globally.
+
+    Raises
+    ------
+    ConfigError
+        Unknown dataset name.
+    DatasetError
+        Missing dataset that could not be downloaded, ground truth that does not
+        match the images, or an unreadable image; the message says what to do.
+    """
+    s = spec(name)
+    folder = s.path(root)
+    if not s.is_present(root):
+        offline = os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0")
+        if not download or offline:
+            raise DatasetError(f"dataset {s.name!r} is not present: {s.manual_instructions(root)}")
+        _download(s, folder, root)
+    reference = list_images(folder / s.reference_dir)
+    query = list_images(folder / s.query_dir)
+    for side, files in (("reference", reference), ("query", query)):
+        if not files:
+            raise DatasetError(f"no images in {folder / (s.reference_dir if side == 'reference' else s.query_dir)}")
+    _check_headers(reference + query)
+    gt_hard, gt_soft = s.ground_truth(folder, len(reference), len(query))
+    return Dataset(s.name, reference, query, gt_hard, gt_soft)
+
+
+def _download(s: DatasetSpec, folder: Path, root: str | os.PathLike | None) -> None:
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        if folder.exists() and not any(folder.iterdir()):
+            folder.rmdir()
+        if folder.exists():
+            raise DatasetError(
+                f"{folder} exists but lacks {s.reference_dir}/ or {s.query_dir}/; "
+                f"remove it to re-download, or {s.manual_instructions(root)}"
+            )
+        s.source.fetch(folder, s)
+    except DatasetError:
+        raise
+    except Exception as exc:  # network, checksum, permissions, bad archive
+        raise DatasetError(
+            f"could not download dataset {s.name!r} ({type(exc).__name__}: {exc}); "
+            f"{s.manual_instructions(root)}"
+        ) from None

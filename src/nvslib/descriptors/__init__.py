@@ -1,0 +1,16 @@
+"""Image descriptors behind one registry.
+
+>>> from nvslib import descriptors
+>>> descriptors.available()[:3]
+['sad', 'hog', 'hdc-sift']
+>>> sad = descriptors.get("sad")
+
+Weight-free: ``sad``, ``hog``, ``hdc-sift``. Learned (need PyTorch and published
+weights, downloaded on first use): ``alexnet``, ``netvlad``, ``patchnetvlad``,
+``cosplace``, ``eigenplaces``, ``hdc-delf`` (TensorFlow).
+"""
+
+from . import sad, hog, hdc  # noqa: F401,I001  (registration order = listing order)
+from .base import REGISTRY, Descriptor, available, get, l2_normalize, register
+
+__all__ = ["Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]

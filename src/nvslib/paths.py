@@ -1,0 +1,60 @@
+"""Where nvslib reads datasets and weights and writes its cache.
+
+Resolution order (first that applies wins):
+
+* data root: the ``root=`` argument, else ``$NVSLIB_DATA``, else the ``data/``
+  folder of a source checkout, else the platform's user data directory.
+* cache: ``$NVSLIB_CACHE``, else ``data/cache`` of a source checkout, else the
+  platform's user cache directory. The cache never lives under ``$NVSLIB_DATA``,
+  which may be a read-only mirror.
+* weights: ``$NVSLIB_WEIGHTS`` (an offline folder of checkpoint files), else the
+  torch hub checkpoint directory.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import platformdirs
+
+_APP = "nvslib"
+
+
+def _checkout_data_dir() -> Path | None:
+    """Return ``<repo>/data`` when nvslib runs from a source checkout."""
+    repo = Path(__file__).resolve().parents[2]
+    if (repo / "pyproject.toml").is_file() and (repo / "src" / "nvslib").is_dir():
+        return repo / "data"
+    return None
+
+
+def data_root(root: str | os.PathLike | None = None) -> Path:
+    """Folder that holds one sub-folder per dataset."""
+    if root is not None:
+        return Path(root).expanduser()
+    if os.environ.get("NVSLIB_DATA"):
+        return Path(os.environ["NVSLIB_DATA"]).expanduser()
+    checkout = _checkout_data_dir()
+    if checkout is not None:
+        return checkout
+    return Path(platformdirs.user_data_dir(_APP))
+
+
+def cache_dir() -> Path:
+    """Folder for cached descriptors, synthesised views and grid results."""
+    if os.environ.get("NVSLIB_CACHE"):
+        return Path(os.environ["NVSLIB_CACHE"]).expanduser()
+    checkout = _checkout_data_dir()
+    if checkout is not None:
+        return checkout / "cache"
+    return Path(platformdirs.user_cache_dir(_APP))
+
+
+def weights_dir() -> Path:
+    """Folder where checkpoint files are looked for and downloaded to."""
+    if os.environ.get("NVSLIB_WEIGHTS"):
+        return Path(os.environ["NVSLIB_WEIGHTS"]).expanduser()
+    torch_home = os.environ.get("TORCH_HOME")
+    base = Path(torch_home) if torch_home else Path.home() / ".cache" / "torch"
+    return base / "hub" / "checkpoints"

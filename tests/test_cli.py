@@ -1,0 +1,53 @@
+"""The command line: tables, JSON output and one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import SHARED_DATA
+from nvslib import cli
+
+
+def run(*args, env_root=None):
+    return subprocess.run([sys.executable, "-m", "nvslib.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_evaluate_json_last_line(corridor):
+    out = run("evaluate", "--dataset", "corridor", "--descriptor", "sad", "--json", "--root", str(SHARED_DATA))
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["dataset"] == "corridor" and result["descriptor"] == "sad"
+    assert 0.292 <= result["auc"] <= 0.293
+
+
+def test_evaluate_table(corridor, capsys):
+    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--root", str(SHARED_DATA)]) == 0
+    out = capsys.readouterr().out
+    assert "recall@1" in out and "corridor" in out
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["evaluate", "--dataset", "tokyo", "--descriptor", "sad"], "unknown dataset 'tokyo'"),
+        (["evaluate", "--dataset", "corridor", "--descriptor", "vlad"], "unknown descriptor 'vlad'"),
+        (["evaluate", "--dataset", "sfu", "--descriptor", "sad", "--no-download", "--root", "/nonexistent"], "not present"),
+    ],
+)
+def test_user_errors_are_one_line(args, message):
+    out = run(*args)
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and message in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_listings(fixture_root, capsys):
+    assert cli.main(["datasets", "--root", str(fixture_root)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("True") == 5
+    assert cli.main(["descriptors"]) == 0
+    assert "sad" in capsys.readouterr().out

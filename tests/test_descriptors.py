@@ -1,0 +1,134 @@
+"""Weight-free descriptors: registry, SAD against the upstream algorithm, invariants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import place_image
+from nvslib import descriptors
+from nvslib.descriptors import sad as sad_module
+from nvslib.errors import ConfigError
+
+WEIGHT_FREE = ["sad", "hog", "hdc-sift"]
+
+
+def images(n, seed=0, size=(120, 160)):
+    rng = np.random.default_rng(seed)
+    return [place_image(rng, size) for _ in range(n)]
+
+
+def test_registry_lists_weight_free_descriptors():
+    assert set(WEIGHT_FREE) <= set(descriptors.available())
+    assert descriptors.get("SAD").name == "sad"
+    assert descriptors.get("hdc_sift").name == "hdc-sift"
+
+
+def test_unknown_descriptor_and_option():
+    with pytest.raises(ConfigError, match="unknown descriptor 'vlad'.*sad"):
+        descriptors.get("vlad")
+    with pytest.raises(ConfigError, match="no option n_pixel; allowed: .*n_pixels"):
+        descriptors.get("sad", n_pixel=10)
+
+
+def test_config_hash_is_stable_and_option_sensitive():
+    a, b = descriptors.get("sad"), descriptors.get("sad")
+    assert a.config_hash == b.config_hash
+    assert descriptors.get("sad", n_pixels=1024).config_hash != a.config_hash
+    assert descriptors.get("sad", chunk_elements=10).config_hash == a.config_hash  # memory knob only
+
+
+@pytest.mark.parametrize("size,expected", [((120, 160), (40, 48)), ((540, 960), (32, 56)), ((480, 640), (40, 48))])
+def test_sad_thumbnail_shape(size, expected):
+    assert sad_module.thumbnail_shape(*size) == expected
+
+
+def _sad_upstream(imgs_db, imgs_q):
+    """VPR_Tutorial's SAD extractor and its double loop, written as upstream does it."""
+    torchvision = pytest.importorskip("torchvision")
+    transforms = torchvision.transforms
+    h, w = sad_module.thumbnail_shape(*imgs_db[0].shape[:2])
+    pre = transforms.Compose([transforms.ToPILImage(), transforms.Grayscale(), transforms.Resize([h, w])])
+
+    def feats(imgs):
+        out = []
+        for img in imgs:
+            img = np.array(pre(img)).astype("float32")
+            for i in range(h // 8):
+                for j in range(w // 8):
+                    p = img[i * 8 : (i + 1) * 8, j * 8 : (j + 1) * 8]
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        img[i * 8 : (i + 1) * 8, j * 8 : (j + 1) * 8] = (255 * ((p - p.min()) / (p.max() - p.min()))).round()
+            out.append(img.flatten())
+        return np.array(out).astype("float32")
+
+    db, q = feats(imgs_db), feats(imgs_q)
+    S = np.empty([len(db), len(q)], "float32")
+    for i in range(len(db)):
+        for j in range(len(q)):
+            diff = db[i] - q[j]
+            dim = len(db[0]) - np.sum(np.isnan(diff))
+            diff[np.isnan(diff)] = 0
+            S[i, j] = -np.sum(np.abs(diff)) / dim
+    return db, q, S
+
+
+def test_sad_matches_upstream_including_flat_patches():
+    imgs = images(6, seed=3)
+    imgs[2][:48, :80] = 128  # flat region -> NaN patches in the thumbnail
+    sad = descriptors.get("sad", chunk_elements=5000)  # force several chunks
+    db, q = sad.describe(imgs[:4]), sad.describe(imgs[2:])
+    db0, q0, S0 = _sad_upstream(imgs[:4], imgs[2:])
+    np.testing.assert_array_equal(np.isnan(db), np.isnan(db0))
+    np.testing.assert_array_equal(np.nan_to_num(db), np.nan_to_num(db0))
+    assert np.isnan(db[2]).any()
+    np.testing.assert_allclose(sad.similarity(db, q), S0, rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", WEIGHT_FREE)
+def test_shape_determinism_and_batch_invariance(name):
+    d = descriptors.get(name)
+    imgs = images(3, seed=1)
+    together = d.describe(imgs)
+    apart = np.concatenate([d.describe([img]) for img in imgs])
+    assert together.shape[0] == 3 and together.ndim == 2
+    np.testing.assert_array_equal(together, apart)
+    np.testing.assert_array_equal(together, d.describe(imgs))
+
+
+@pytest.mark.parametrize("name", WEIGHT_FREE)
+def test_self_similarity_is_highest(name):
+    d = descriptors.get(name)
+    imgs = images(4, seed=5)
+    f = d.describe(imgs)
+    S = d.similarity(f, f)
+    assert S.shape == (4, 4)
+    assert np.all(np.argmax(S, axis=0) == np.arange(4))
+
+
+@pytest.mark.parametrize("name", ["hog", "hdc-sift"])
+def test_holistic_vectors_are_unit_length(name):
+    f = descriptors.get(name).describe(images(2, seed=7))
+    np.testing.assert_allclose(np.linalg.norm(f, axis=1), 1.0, rtol=1e-5)
+
+
+def test_hdc_of_a_featureless_image_is_zero():
+    flat = np.full((120, 160, 3), 90, np.uint8)
+    f = descriptors.get("hdc-sift").describe([flat])
+    assert not f.any()
+
+
+def test_hdc_pose_encoding_matches_upstream_loop():
+    from nvslib.descriptors import hdc
+
+    X, _ = hdc._pose_vectors(5, 7, 64)
+    p = np.array([0.0, 0.1, 0.37, 0.5, 0.99, 1.0])
+    ours = hdc._attractor_code(p, X, 64)
+    pos = np.linspace(0, 1, 5)
+    for row, value in zip(ours, p):
+        idx = np.argpartition(abs(pos - value), 2)[:2]
+        idx.sort()
+        d1, d2 = abs(pos[idx[0]] - value), abs(pos[idx[1]] - value)
+        split = round(d2 / (d1 + d2) * 64)
+        expected = np.concatenate((X[idx[0], :split], X[idx[1], split:]))
+        np.testing.assert_array_equal(row, expected)

@@ -1,0 +1,86 @@
+"""End-to-end evaluation on the real Corridor mirror, and the feature cache."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nvslib import descriptors, experiment
+from nvslib.features import describe_paths, feature_cache
+
+
+class CountingSAD(descriptors.get("sad").__class__):
+    """SAD that counts how many images it had to describe."""
+
+    calls = 0
+
+    def describe(self, images):
+        CountingSAD.calls += len(images)
+        return super().describe(images)
+
+
+def test_corridor_sad_matches_paper(corridor):
+    result = experiment.evaluate(corridor, descriptors.get("sad"), progress=False)
+    assert 0.292 <= result["auc"] <= 0.293  # paper Table I: 0.293
+    assert set(experiment.METRIC_KEYS) <= set(result)
+    assert 0 < result["recall@1"] <= result["recall@5"] <= result["recall@10"] <= 1
+
+
+def test_warm_cache_describes_nothing_and_is_bit_identical(corridor):
+    CountingSAD.calls = 0
+    d = CountingSAD()
+    cold = experiment.similarity_matrix(corridor, d, progress=False)
+    assert CountingSAD.calls == 222
+    warm = experiment.similarity_matrix(corridor, d, progress=False)
+    assert CountingSAD.calls == 222
+    np.testing.assert_array_equal(cold, warm)
+    uncached = experiment.similarity_matrix(corridor, d, use_cache=False, progress=False)
+    np.testing.assert_array_equal(cold, uncached)
+
+
+def test_cache_is_keyed_by_content_not_path(fixture_root, tmp_path):
+    from nvslib import datasets
+
+    ds = datasets.load("essex3in1", root=fixture_root)
+    CountingSAD.calls = 0
+    d = CountingSAD()
+    describe_paths(d, ds.reference_paths[:3], progress=False)
+    copy = tmp_path / "copy.jpg"
+    copy.write_bytes(ds.reference_paths[0].read_bytes())
+    describe_paths(d, [copy], progress=False)
+    assert CountingSAD.calls == 3
+    ds.reference_paths[1].write_bytes(ds.reference_paths[2].read_bytes())  # content changed
+    describe_paths(d, ds.reference_paths[:2], progress=False)
+    assert CountingSAD.calls == 3  # image 1 now equals image 2, which is cached
+
+
+def test_cache_writes_leave_no_temporary_files(fixture_root):
+    from nvslib import datasets
+
+    ds = datasets.load("corridor", root=fixture_root)
+    d = descriptors.get("hog")
+    describe_paths(d, ds.query_paths, progress=False)
+    files = list(feature_cache(d).folder.rglob("*"))
+    assert not [f for f in files if f.name.startswith(".tmp-")]
+    assert len([f for f in files if f.suffix == ".npy"]) == 12
+
+
+def test_interrupted_write_keeps_earlier_entries(fixture_root, monkeypatch):
+    from nvslib import cache, datasets
+
+    ds = datasets.load("corridor", root=fixture_root)
+    d = descriptors.get("sad")
+    real_save, count = np.save, {"n": 0}
+
+    def failing_save(path, value, allow_pickle=False):
+        count["n"] += 1
+        if count["n"] == 5:
+            raise KeyboardInterrupt("simulated kill")
+        real_save(path, value, allow_pickle=allow_pickle)
+
+    with monkeypatch.context() as patch, pytest.raises(KeyboardInterrupt):
+        patch.setattr(cache.np, "save", failing_save)
+        describe_paths(d, ds.query_paths, batch_size=2, progress=False)
+    stored = list(feature_cache(d).folder.rglob("*.npy"))
+    assert len(stored) == 4 and not list(feature_cache(d).folder.rglob(".tmp-*"))
+    np.testing.assert_array_equal(describe_paths(d, ds.query_paths, progress=False), d.describe(list(ds.images("query"))))

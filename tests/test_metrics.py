@@ -1,0 +1,102 @@
+"""Metrics against hand-computed cases and a literal port of VPR_Tutorial's loop."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nvslib import metrics
+from nvslib.errors import ConfigError
+
+EYE2 = np.eye(2, dtype=bool)
+
+
+def createPR_loop(S, GT, GTsoft=None, n_thresh=100):
+    """VPR_Tutorial's createPR (multi-match), written as its original loop."""
+    S = S.copy()
+    if GTsoft is not None:
+        S[GTsoft & ~GT] = S.min()
+    GTP = np.count_nonzero(GT)
+    R, P = [0], [1]
+    for t in np.linspace(S.max(), S.min(), n_thresh):
+        B = S >= t
+        TP = np.count_nonzero(GT & B)
+        FP = np.count_nonzero((~GT) & B)
+        P.append(TP / (TP + FP))
+        R.append(TP / GTP)
+    return np.array(P), np.array(R)
+
+
+def test_perfect_separation():
+    S = np.array([[0.9, 0.1], [0.2, 0.8]])
+    P, R = metrics.pr_curve(S, EYE2, n_thresh=3)
+    assert P.tolist() == [1, 1, 1, 0.5] and R.tolist() == [0, 0.5, 1, 1]
+    assert metrics.auc(S, EYE2, n_thresh=3) == pytest.approx(1.0)
+    assert metrics.recall_at_100p(S, EYE2, n_thresh=3) == 1.0
+
+
+def test_inverted_ranking():
+    S = np.array([[0.2, 0.9], [0.8, 0.1]])
+    P, R = metrics.pr_curve(S, EYE2, n_thresh=3)
+    assert P.tolist() == [1, 0, 0, 0.5] and R.tolist() == [0, 0, 0, 1]
+    assert metrics.auc(S, EYE2, n_thresh=3) == pytest.approx(0.25)
+    assert metrics.recall_at_100p(S, EYE2, n_thresh=3) == 0.0
+
+
+def test_soft_ground_truth_hides_tolerated_matches():
+    S = np.array([[0.9], [0.5], [0.1]])
+    hard = np.array([[False], [True], [False]])
+    soft = np.array([[True], [True], [False]])
+    assert metrics.auc(S, hard, soft, n_thresh=2) == pytest.approx(1.0)
+    assert metrics.auc(S, hard, None, n_thresh=2) == pytest.approx(1 / 6)
+
+
+def test_recall_at_k():
+    S = np.array([[0.9, 0.1], [0.5, 0.3], [0.2, 0.8]])
+    gt = np.array([[False, False], [True, False], [False, True]])
+    assert metrics.recall_at_k(S, gt, k=1) == 0.5
+    assert metrics.recall_at_k(S, gt, k=2) == 1.0
+    assert metrics.recall_at_k(S, gt, k=50) == 1.0  # clipped to the number of references
+
+
+def test_recall_at_k_ignores_queries_without_match():
+    S = np.array([[0.9, 0.1], [0.1, 0.9]])
+    gt = np.array([[True, False], [False, False]])
+    assert metrics.recall_at_k(S, gt, k=1) == 1.0
+
+
+def test_single_match():
+    S = np.array([[0.9, 0.1], [0.5, 0.3], [0.2, 0.8]])
+    gt = np.array([[False, False], [True, False], [False, True]])
+    P, R = metrics.pr_curve(S, gt, n_thresh=2, matching="single")
+    assert P.tolist() == [1, 0, 0.5] and R.tolist() == [0, 0, 0.5]
+
+
+def test_single_match_refuses_soft_ground_truth():
+    with pytest.raises(ValueError, match="gt_soft"):
+        metrics.pr_curve(np.eye(2), EYE2, EYE2, matching="single")
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_matches_upstream_loop_with_ties(seed):
+    rng = np.random.default_rng(seed)
+    S = np.round(rng.random((30, 25)), 1)  # many ties
+    gt = rng.random((30, 25)) < 0.1
+    gt[0, 0] = True
+    soft = gt | (rng.random((30, 25)) < 0.1)
+    P, R = metrics.pr_curve(S, gt, soft)
+    P0, R0 = createPR_loop(S, gt, soft)
+    assert np.array_equal(P, P0) and np.array_equal(R, R0)
+
+
+def test_bad_inputs():
+    with pytest.raises(ConfigError, match="shape"):
+        metrics.auc(np.zeros((2, 3)), EYE2)
+    with pytest.raises(ConfigError, match="matching"):
+        metrics.auc(np.eye(2), EYE2, matching="best")
+    with pytest.raises(ConfigError, match="NaN"):
+        metrics.auc(np.array([[np.nan, 0], [0, 1]]), EYE2)
+    with pytest.raises(ConfigError, match="n_thresh"):
+        metrics.auc(np.eye(2), EYE2, n_thresh=1)
+    with pytest.raises(ConfigError, match="k must be"):
+        metrics.recall_at_k(np.eye(2), EYE2, k=0)
