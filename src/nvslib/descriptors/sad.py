@@ -50,13 +50,7 @@ class SAD(Descriptor):
     summary = "patch-normalised 2048-pixel greyscale thumbnails, sum of absolute differences"
     reference = "Milford & Wyeth, SeqSLAM, ICRA 2012; VPR_Tutorial implementation (Schubert et al. 2023)"
     defaults = {"n_pixels": 2048, "patch": 8, "chunk_elements": 16_000_000}
-
-    @property
-    def config_hash(self) -> str:  # chunking changes memory use, not results
-        from ..cache import stable_hash
-
-        cfg = {k: v for k, v in self.config.items() if k != "chunk_elements"}
-        return stable_hash({"name": self.name, "version": self.version, "config": cfg})
+    cache_irrelevant = ("chunk_elements",)
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
         n_pixels, patch = self.config["n_pixels"], self.config["patch"]
