@@ -33,8 +33,9 @@ def main():
     print(f"cv2.remap 640x480: {base * 1e3:.2f} ms (the unit)")
     for label, synth in [
         ("warp, prior depth, no inpainting", synthesis.get("warp", inpaint="none")),
-        ("warp, prior depth, Telea inpainting", synthesis.get("warp")),
-        ("warp, plane depth, Telea inpainting", synthesis.get("warp", depth="plane")),
+        ("warp, prior depth, pull-push filling (default)", synthesis.get("warp")),
+        ("warp, prior depth, Telea inpainting", synthesis.get("warp", inpaint="telea")),
+        ("warp, plane depth, pull-push filling", synthesis.get("warp", depth="plane")),
     ]:
         t = best_of(lambda: synth.synthesize(image, vp))
         tracemalloc.start()

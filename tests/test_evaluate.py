@@ -84,3 +84,16 @@ def test_interrupted_write_keeps_earlier_entries(fixture_root, monkeypatch):
     stored = list(feature_cache(d).folder.rglob("*.npy"))
     assert len(stored) == 4 and not list(feature_cache(d).folder.rglob(".tmp-*"))
     np.testing.assert_array_equal(describe_paths(d, ds.query_paths, progress=False), d.describe(list(ds.images("query"))))
+
+
+def test_features_in_a_worker_process_are_bit_identical(fixture_root):
+    """BLAS thread counts differ in joblib workers; describe_paths pins them so bits agree."""
+    from joblib import Parallel, delayed
+
+    from nvslib import datasets
+
+    ds = datasets.load("corridor", root=fixture_root)
+    d = descriptors.get("hdc-sift")
+    here = describe_paths(d, ds.query_paths[:4], use_cache=False, progress=False)
+    there = Parallel(n_jobs=2)(delayed(describe_paths)(d, [p], use_cache=False, progress=False) for p in ds.query_paths[:4])
+    np.testing.assert_array_equal(here, np.concatenate(there))

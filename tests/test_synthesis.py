@@ -112,6 +112,8 @@ def test_mask_marks_warped_pixels_and_inpainting_fills_holes():
     vp = Viewpoint(20, 0, 0.0)
     raw = synthesis.get("warp", inpaint="none").synthesize(src, vp, depth=depth)
     filled = synthesis.get("warp").synthesize(src, vp, depth=depth)
+    telea = synthesis.get("warp", inpaint="telea").synthesize(src, vp, depth=depth)
+    np.testing.assert_array_equal(telea.image[raw.mask], raw.image[raw.mask])
     assert 0.3 < raw.mask.mean() < 0.95  # a 20 degree orbit loses one side of the view
     assert not raw.image[~raw.mask].any()  # holes are black before filling
     np.testing.assert_array_equal(filled.mask, raw.mask)

@@ -2,24 +2,44 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
-from typing import Any
+from contextlib import nullcontext
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
+import pandas as pd
+from joblib import Parallel, delayed, parallel_config
+from tqdm.auto import tqdm
 
 from . import metrics
-from .datasets import Dataset
+from .cache import ArrayCache, file_hash, stable_hash
+from .datasets import Dataset, load_image
 from .descriptors.base import Descriptor
+from .errors import ConfigError
+from .determinism import fixed_threads
 from .features import describe_paths
+from .paths import cache_dir
+from .synthesis import LEVELS, Synthesizer, Viewpoint, save_view, viewpoint_for
 
 METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
 
-def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
-    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor``."""
+def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
+                    progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(S, reference_features, query_features)`` for ``dataset`` under ``descriptor``."""
     ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
-    return np.asarray(descriptor.similarity(ref, qry), dtype=np.float64)
+    with fixed_threads():
+        S = np.asarray(descriptor.similarity(ref, qry), dtype=np.float64)
+    return S, ref, qry
+
+
+def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
+    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor``."""
+    return base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
 
 
 def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
@@ -47,3 +67,203 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
     result.update(scores(S, dataset))
     result["seconds"] = time.perf_counter() - start
     return result
+
+
+# ------------------------------------------------------------------ injection
+
+TARGETS = ("query", "reference")
+
+
+def view_path(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint) -> Path:
+    """Cache location of one synthesised view (PNG, keyed by synthesizer, image content and pose)."""
+    key = stable_hash({"source": file_hash(source), "viewpoint": viewpoint.as_dict()}, length=24)
+    return cache_dir() / "views" / f"{synthesizer.name}-{synthesizer.config_hash}" / key[:2] / f"{key}.png"
+
+
+def synthesize_cached(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint) -> Path:
+    """Path of the synthesised view, rendering and caching it on first use (atomic write)."""
+    path = view_path(synthesizer, source, viewpoint)
+    if not path.is_file():
+        save_view(synthesizer.synthesize(load_image(source), viewpoint), path)
+    return path
+
+
+def injection_plan(n_images: int, k: int, level: str, seed: int, preset: str = "paper") -> tuple[np.ndarray, list[Viewpoint]]:
+    """Source indices and viewpoints of a ``k``-view injection.
+
+    Nested by construction: the sources are the first ``k`` of one seeded
+    permutation and slot ``i`` draws its viewpoint from its own generator, so
+    the plan for ``k=10`` is the first 10 entries of the plan for ``k=50``.
+    """
+    if level not in LEVELS:
+        raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)}")
+    if not 0 <= k <= n_images:
+        raise ConfigError(f"cannot inject k={k} views: the set has {n_images} images (choose 0 <= k <= {n_images})")
+    order = np.random.default_rng(seed).permutation(n_images)[:k]
+    return order, [viewpoint_for(level, seed, i, preset) for i in range(k)]
+
+
+def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthesizer: Synthesizer,
+           preset: str = "paper", progress: bool = True) -> Dataset:
+    """Append ``k`` synthetic views of randomly chosen ``target`` images to that set.
+
+    A new query copies its source query's ground-truth column; a new reference
+    copies its source reference's row. The originals are unchanged.
+
+    Parameters
+    ----------
+    dataset
+        The dataset to extend.
+    target
+        ``"query"`` or ``"reference"``.
+    k
+        Number of views; at most the size of the target set.
+    level
+        ``"small"``, ``"medium"`` or ``"large"`` (:data:`nvslib.synthesis.LEVELS`).
+    seed
+        Seeds both the choice of sources and the viewpoints.
+    synthesizer
+        Any :class:`~nvslib.synthesis.Synthesizer`; views are cached on disk.
+    preset
+        How viewpoints are drawn (:data:`nvslib.synthesis.PRESETS`).
+    """
+    if target not in TARGETS:
+        raise ConfigError(f"target must be 'query' or 'reference', got {target!r}")
+    paths = dataset.paths(target)
+    sources, viewpoints = injection_plan(len(paths), k, level, seed, preset)
+    new_paths = [
+        synthesize_cached(synthesizer, paths[s], vp)
+        for s, vp in tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
+                          unit="view", disable=not progress or k == 0)
+    ]
+    if target == "query":
+        ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
+        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[:, sources]], axis=1)
+        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[:, sources]], axis=1)
+    else:
+        ref, qry = dataset.reference_paths + new_paths, dataset.query_paths
+        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[sources, :]], axis=0)
+        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[sources, :]], axis=0)
+    return Dataset(dataset.name, ref, qry, hard, soft, injected_target=target,
+                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints))
+
+
+# ------------------------------------------------------------------ the grid
+
+
+def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Descriptor, progress: bool) -> np.ndarray:
+    """S of an injected dataset: the base matrix plus only the new rows or columns."""
+    ref_features, qry_features = base_features
+    n = len(injected.injected_sources)
+    if n == 0:
+        return S_base
+    if injected.injected_target == "query":
+        new = describe_paths(descriptor, injected.query_paths[-n:], progress=progress, label="injected")
+        with fixed_threads():
+            return np.concatenate([S_base, descriptor.similarity(ref_features, new)], axis=1)
+    new = describe_paths(descriptor, injected.reference_paths[-n:], progress=progress, label="injected")
+    with fixed_threads():
+        return np.concatenate([S_base, descriptor.similarity(new, qry_features)], axis=0)
+
+
+def dataset_fingerprint(dataset: Dataset) -> str:
+    """Hash of every image's content and of the ground truth."""
+    files = [file_hash(p) for p in [*dataset.reference_paths, *dataset.query_paths]]
+    gt = hashlib.sha256(np.packbits(dataset.gt_hard).tobytes() + np.packbits(dataset.gt_soft).tobytes()).hexdigest()
+    return stable_hash({"name": dataset.name, "files": files, "gt": gt})
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One group of grid configurations that share their synthesised views."""
+
+    dataset: str
+    descriptor: str
+    target: str
+    level: str
+    seed: int
+
+
+def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, ks: Sequence[int],
+              preset: str, fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
+    results = ArrayCache("grid")  # one small array per configuration row
+    rows, todo = [], []
+    for k in ks:
+        key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": synthesizer.config_hash,
+                           "target": cell.target, "k": k, "level": cell.level, "seed": cell.seed, "preset": preset})
+        cached = results.get(key)
+        if cached is None:
+            todo.append((k, key))
+        else:
+            rows.append((k, cached))
+    if todo:
+        S_base, ref, qry = base if base is not None else base_similarity(dataset, descriptor, progress=False)
+        for k, key in todo:  # largest k first renders every view once, smaller k reuse them
+            start = time.perf_counter()
+            injected = inject(dataset, cell.target, k, cell.level, cell.seed, synthesizer, preset, progress=progress)
+            S = _extend_similarity(S_base, (ref, qry), injected, descriptor, progress)
+            values = scores(S, injected)
+            row = np.array([values[m] for m in METRIC_KEYS] + [time.perf_counter() - start])
+            results.put(key, row)
+            rows.append((k, row))
+    out = []
+    for k, row in sorted(rows, key=lambda r: list(ks).index(r[0])):
+        record = {"dataset": cell.dataset, "descriptor": cell.descriptor, "synthesizer": synthesizer.name,
+                  "target": cell.target, "k": k, "level": cell.level, "seed": cell.seed, "preset": preset}
+        record.update({m: float(v) for m, v in zip(METRIC_KEYS, row[:-1])})
+        record["seconds"] = float(row[-1])
+        out.append(record)
+    return out
+
+
+def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], synthesizer: Synthesizer,
+             targets: Sequence[str] = ("query",), ks: Sequence[int] = (10, 50, 100),
+             levels: Sequence[str] = ("medium", "large"), seeds: Sequence[int] = (0,), preset: str = "paper",
+             n_jobs: int = 1, backend: str | None = None, progress: bool = True) -> pd.DataFrame:
+    """Evaluate every (dataset, descriptor, target, k, level, seed) configuration.
+
+    Views and descriptors are cached on disk, so each view is synthesised once
+    and each image described once per descriptor; an injected dataset only adds
+    the new rows or columns to the base similarity matrix. Every finished
+    configuration is cached, so a grid killed half-way resumes where it stopped
+    and gives the same table as an uninterrupted run.
+
+    Parameters
+    ----------
+    n_jobs, backend
+        Passed to :class:`joblib.Parallel` (cells run in parallel). ``backend``
+        may be any joblib backend, e.g. ``"dask"`` or ``"ray"`` once their
+        joblib integration is registered, to spread a large grid over a cluster.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per configuration with the metrics of :data:`METRIC_KEYS`, the
+        base-case values (``base_auc``, ...), ``delta_auc`` and ``seconds``.
+    """
+    for t in targets:
+        if t not in TARGETS:
+            raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
+    for level in levels:
+        if level not in LEVELS:
+            raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)}")
+    ks = sorted(set(int(k) for k in ks), reverse=True)
+    base_rows, bases = [], {}
+    fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
+    for ds in datasets:
+        for d in descriptors:
+            bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
+            base = scores(bases[ds.name, d.name][0], ds)
+            base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": base[m] for m in METRIC_KEYS}})
+    by_name = {ds.name: ds for ds in datasets}
+    by_desc = {d.name: d for d in descriptors}
+    cells = [Cell(ds.name, d.name, t, lv, int(s)) for ds in datasets for d in descriptors for t in targets for lv in levels for s in seeds]
+    jobs = (delayed(_run_cell)(c, by_name[c.dataset], by_desc[c.descriptor], synthesizer, ks, preset,
+                               fingerprints[c.dataset], progress and n_jobs == 1, bases[c.dataset, c.descriptor])
+            for c in cells)
+    with parallel_config(backend=backend) if backend else nullcontext():
+        results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
+    table = pd.DataFrame([row for rows in results for row in rows])
+    table = table.merge(pd.DataFrame(base_rows), on=["dataset", "descriptor"], how="left")
+    table["delta_auc"] = table["auc"] - table["base_auc"]
+    return table.sort_values(["dataset", "descriptor", "target", "level", "seed", "k"], kind="stable").reset_index(drop=True)

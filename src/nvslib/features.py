@@ -18,6 +18,7 @@ from tqdm.auto import tqdm
 from .cache import ArrayCache, file_hash
 from .datasets import load_image
 from .descriptors.base import Descriptor
+from .determinism import fixed_threads
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +63,8 @@ def describe_paths(
         bar = tqdm(total=len(missing), desc=f"{descriptor.name} {label}".strip(), unit="img", disable=not progress)
         for start in range(0, len(missing), batch_size):
             batch = missing[start : start + batch_size]
-            feats = descriptor.describe([load_image(paths[i]) for i in batch])
+            with fixed_threads():
+                feats = descriptor.describe([load_image(paths[i]) for i in batch])
             for i, feat in zip(batch, feats):
                 found[i] = feat
                 if store:

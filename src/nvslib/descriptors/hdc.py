@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 from scipy.linalg import orth
 
+from ..determinism import fixed_threads
 from .base import Descriptor, l2_normalize, register
 
 
@@ -50,7 +51,8 @@ class LocalFeatures:
 def _projection(in_dims: int, n_dims: int) -> np.ndarray:
     rng = np.random.default_rng(123)
     proj = rng.standard_normal((in_dims, n_dims), "float32")
-    return orth(proj.T).T.astype(np.float32)
+    with fixed_threads():
+        return orth(proj.T).T.astype(np.float32)
 
 
 @lru_cache(maxsize=8)
@@ -83,7 +85,8 @@ def hdc_aggregate(features: LocalFeatures, n_dims: int = 4096, n_x: int = 5, n_y
     desc = np.asarray(features.descriptors, dtype=np.float32)
     if desc.shape[0] < 2:
         return np.zeros(n_dims, dtype=np.float32)
-    projected = desc @ _projection(desc.shape[1], n_dims)
+    with fixed_threads():  # same bits in every process, whatever its BLAS thread count
+        projected = desc @ _projection(desc.shape[1], n_dims)
     sigma = projected.std(axis=0)
     standardised = (projected - projected.mean(axis=0)) / np.where(sigma > 0, sigma, 1.0)
     X, Y = _pose_vectors(n_x, n_y, n_dims)

@@ -70,9 +70,9 @@ class Synthesizer(Configurable):
 
 
 def save_view(view: View, path: str | Path) -> Path:
-    """Write ``view.image`` as a PNG (lossless), atomically."""
+    """Write ``view.image`` as a PNG (lossless, fast compression), atomically."""
     path = Path(path)
-    return atomic_write(path, lambda tmp: Image.fromarray(view.image).save(tmp, format="PNG"))
+    return atomic_write(path, lambda tmp: Image.fromarray(view.image).save(tmp, format="PNG", compress_level=1))
 
 
 @SYNTHESIZERS.register

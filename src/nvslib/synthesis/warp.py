@@ -11,10 +11,13 @@ Algorithm (vectorised numpy/OpenCV, no per-pixel Python loop):
    sample the source colour bilinearly (``cv2.remap``); a sample whose source
    depth disagrees with the splatted surface (by more than ``depth_tolerance``,
    relative) is an occlusion and becomes a hole.
-4. Fill the holes (``cv2.inpaint``, Telea) unless ``inpaint="none"``.
+4. Fill the holes: pull-push interpolation (default, linear time), OpenCV's
+   ``cv2.inpaint`` (``telea`` or ``ns``), or not at all (``none``).
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -25,6 +28,41 @@ from .base import SYNTHESIZERS, Synthesizer, View, check_depth, check_image
 from .camera import DEFAULT_FOVY_DEG, Viewpoint, intrinsics, relative_pose
 
 INPAINT = {"telea": cv2.INPAINT_TELEA, "ns": cv2.INPAINT_NS}
+HOLE_FILLING = ("pushpull", *INPAINT, "none")
+
+
+@lru_cache(maxsize=16)
+def _pixel_rays(width: int, height: int, K_bytes: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``K^-1 [u, v, 1]`` for every pixel (row-major), and the pixel grids."""
+    K = np.frombuffer(K_bytes).reshape(3, 3)
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    rays = np.linalg.inv(K) @ np.stack([u.ravel(), v.ravel(), np.ones(height * width)])
+    return rays, u, v
+
+
+def push_pull_fill(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Fill pixels outside ``mask`` by pull-push interpolation (Gortler et al., The Lumigraph, 1996).
+
+    Colours are averaged down an image pyramid with their validity as weight
+    ("pull"), then every hole takes the colour of the next coarser level ("push").
+    Linear in the number of pixels; holes become smooth blends of their borders.
+    """
+    colours = [image.astype(np.float32) * mask[..., None]]
+    weights = [mask.astype(np.float32)]
+    while min(weights[-1].shape) > 1:
+        h, w = weights[-1].shape
+        size = (max(1, (w + 1) // 2), max(1, (h + 1) // 2))
+        colours.append(cv2.resize(colours[-1], size, interpolation=cv2.INTER_AREA))
+        weights.append(cv2.resize(weights[-1], size, interpolation=cv2.INTER_AREA))
+    filled = colours[-1] / np.maximum(weights[-1], 1e-6)[..., None]
+    for colour, weight in zip(reversed(colours[:-1]), reversed(weights[:-1])):
+        h, w = weight.shape
+        coarse = cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR).reshape(h, w, -1)
+        alpha = np.minimum(weight, 1.0)[..., None]
+        own = colour / np.maximum(weight, 1e-6)[..., None]
+        filled = alpha * own + (1 - alpha) * coarse
+    out = np.where(mask[..., None], image, np.clip(np.round(filled), 0, 255).astype(np.uint8))
+    return out
 
 
 def forward_warp(
@@ -33,8 +71,7 @@ def forward_warp(
     """Warp ``image`` with per-pixel ``depth`` by the 4x4 ``pose``; returns ``(image, mask)``."""
     h, w = depth.shape
     R, t = pose[:3, :3], pose[:3, 3]
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    rays = np.linalg.solve(K, np.stack([u.ravel(), v.ravel(), np.ones(h * w)]))
+    rays, u, v = _pixel_rays(w, h, np.ascontiguousarray(K, dtype=np.float64).tobytes())
     points = R @ (rays * depth.ravel()) + t[:, None]
     z = points[2]
     ahead = z > 1e-9
@@ -53,8 +90,7 @@ def forward_warp(
 
     # Back-project target pixels to the source and sample colours there.
     zt = np.where(has_depth, target_depth, 1.0).ravel()
-    target_rays = np.linalg.solve(K, np.stack([u.ravel(), v.ravel(), np.ones(h * w)]))
-    source_points = R.T @ (target_rays * zt - t[:, None])
+    source_points = R.T @ (rays * zt - t[:, None])
     zs = source_points[2]
     front = zs > 1e-9
     us = np.where(front, K[0, 0] * source_points[0] / np.where(front, zs, 1) + K[0, 2], -1.0)
@@ -85,19 +121,19 @@ class Warp(Synthesizer):
         Vertical field of view; default from the paper's script (19 mm lens on a
         24 mm sensor, about 64.6 degrees).
     inpaint
-        ``telea`` (default), ``ns`` or ``none`` (holes stay black).
+        ``pushpull`` (default), ``telea``, ``ns`` or ``none`` (holes stay black).
     depth_tolerance
         Relative depth disagreement treated as occlusion.
     """
 
     name = "warp"
-    summary = "depth-based forward warp, z-buffer, OpenCV inpainting"
-    defaults = {"depth": "prior", "depth_options": {}, "fovy_deg": DEFAULT_FOVY_DEG, "inpaint": "telea", "inpaint_radius": 3, "depth_tolerance": 0.05}
+    summary = "depth-based forward warp with z-buffer, pull-push hole filling"
+    defaults = {"depth": "prior", "depth_options": {}, "fovy_deg": DEFAULT_FOVY_DEG, "inpaint": "pushpull", "inpaint_radius": 3, "depth_tolerance": 0.05}
 
     def __init__(self, **options):
         super().__init__(**options)
-        if self.config["inpaint"] not in (*INPAINT, "none"):
-            raise ConfigError(f"inpaint must be one of {', '.join([*INPAINT, 'none'])}, got {self.config['inpaint']!r}")
+        if self.config["inpaint"] not in HOLE_FILLING:
+            raise ConfigError(f"inpaint must be one of {', '.join(HOLE_FILLING)}, got {self.config['inpaint']!r}")
         if self.config["depth"] not in depth_sources.DEPTH_SOURCES:
             raise ConfigError(f"unknown depth source {self.config['depth']!r}; choose one of {', '.join(depth_sources.DEPTH_SOURCES)}")
         intrinsics(2, 2, self.config["fovy_deg"])  # validates the field of view
@@ -113,10 +149,12 @@ class Warp(Synthesizer):
             return View(image.copy(), np.ones((h, w), bool), depth, viewpoint)
         pose = relative_pose(viewpoint, float(depth.mean()))
         warped, mask = forward_warp(image, depth, K, pose, self.config["depth_tolerance"])
-        if self.config["inpaint"] != "none" and not mask.all():
-            if mask.any():
-                holes = (~mask).astype(np.uint8)
-                warped = cv2.inpaint(warped, holes, self.config["inpaint_radius"], INPAINT[self.config["inpaint"]])
-            else:
+        method = self.config["inpaint"]
+        if method != "none" and not mask.all():
+            if not mask.any():
                 warped[:] = image.reshape(-1, 3).mean(axis=0).astype(np.uint8)
+            elif method == "pushpull":
+                warped = push_pull_fill(warped, mask)
+            else:
+                warped = cv2.inpaint(warped, (~mask).astype(np.uint8), self.config["inpaint_radius"], INPAINT[method])
         return View(warped, mask, depth, viewpoint)

@@ -1,0 +1,58 @@
+# One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters.
+# `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
+defaults: &defaults
+  datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+  descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, hdc-sift]
+chapters:
+  - name: baseline
+    notebook: notebooks/01_baseline.ipynb
+    output: book/results/01_baseline.ipynb
+    parameters:
+      <<: *defaults
+  - name: inclusion
+    notebook: notebooks/02_inclusion.ipynb
+    output: book/results/02_inclusion.ipynb
+    parameters:
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+      ks: [10, 50, 100]
+  - name: query_vs_reference
+    notebook: notebooks/03_query_vs_reference.ipynb
+    output: book/results/03_query_vs_reference.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      k: 10
+      level: small
+      seeds: [0]
+      preset: paper
+  - name: grid
+    notebook: notebooks/04_grid.ipynb
+    output: book/results/04_grid.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      ks: [10, 50, 100]
+      levels: [medium, large]
+      seeds: [0]
+      preset: paper
+  - name: novel_views
+    notebook: notebooks/05_novel_views.ipynb
+    output: book/results/05_novel_views.ipynb
+    parameters:
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      query_index: 40
+      seed: 0
+  - name: pr_curves
+    notebook: notebooks/06_pr_curves.ipynb
+    output: book/results/06_pr_curves.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      k: 100
+      level: large
+      seed: 0

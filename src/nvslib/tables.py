@@ -1,0 +1,134 @@
+"""The paper's tables: pivots, Avg and Change rows, its colour rule, and its own numbers.
+
+Colour rule (the paper's, Section V), on values rounded to three decimals and
+compared with the base case (Table I):
+
+* green: increased by any margin, or decreased by at most 0.009;
+* black: decreased by less than 0.09;
+* red: decreased by 0.09 or more;
+* bold black: unchanged at three decimals.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import pandas as pd
+
+DATASET_LABELS = {"gardenspoint": "GardensPoint", "sfu": "SFU", "stlucia": "StLucia", "corridor": "Corridor", "essex3in1": "ESSEX3IN1"}
+DESCRIPTOR_LABELS = {"netvlad": "Net", "hdc-delf": "HDC", "patchnetvlad": "Patch", "cosplace": "Cos", "eigenplaces": "Eigen",
+                     "alexnet": "Alex", "sad": "SAD", "hog": "HOG", "hdc-sift": "HDC-SIFT"}
+CSS = {
+    "green": "color: #1a7f37",
+    "black": "color: #000000",
+    "red": "color: #cf222e",
+    "unchanged": "color: #000000; font-weight: bold",
+    "missing": "color: #8c959f; font-style: italic",
+}
+
+
+def change_class(value: float, base: float) -> str:
+    """The paper's colour class of ``value`` against ``base``."""
+    if pd.isna(value) or pd.isna(base):
+        return "missing"
+    delta = round(round(float(value), 3) - round(float(base), 3), 3)
+    if delta == 0:
+        return "unchanged"
+    if delta > 0 or delta >= -0.009:
+        return "green"
+    if delta > -0.09:
+        return "black"
+    return "red"
+
+
+def pivot(results: pd.DataFrame, value: str = "auc", datasets=None, descriptors=None) -> pd.DataFrame:
+    """Datasets x descriptors table of ``value`` (rows and columns in the paper's order)."""
+    table = results.pivot_table(index="dataset", columns="descriptor", values=value, aggfunc="mean")
+    rows = [d for d in (datasets or DATASET_LABELS) if d in table.index or datasets is not None]
+    cols = [d for d in (descriptors or DESCRIPTOR_LABELS) if d in table.columns or descriptors is not None]
+    return table.reindex(index=rows, columns=cols)
+
+
+def with_summary(table: pd.DataFrame, base: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Append the paper's ``Avg`` row (over the datasets present) and, given the base table, ``Change``."""
+    out = table.copy()
+    present = table.dropna(how="all")
+    out.loc["Avg"] = present.mean(axis=0, skipna=False)
+    if base is not None:
+        base_avg = base.reindex(index=present.index, columns=table.columns).mean(axis=0, skipna=False)
+        out.loc["Change"] = out.loc["Avg"] - base_avg
+    return out
+
+
+def style(table: pd.DataFrame, base: pd.DataFrame | None = None, caption: str = ""):
+    """HTML Styler: three decimals, the paper's colours against ``base``, short labels.
+
+    Cells of a dataset that was not present are shown as a grey "n/a".
+    """
+    css = pd.DataFrame("", index=table.index, columns=table.columns)
+    for r in table.index:
+        for c in table.columns:
+            if r == "Avg":
+                css.loc[r, c] = "border-top: 1px solid #999"
+            elif r == "Change":
+                css.loc[r, c] = ""
+            elif pd.isna(table.loc[r, c]):
+                css.loc[r, c] = CSS["missing"]
+            elif base is not None and r in base.index and c in base.columns:
+                css.loc[r, c] = CSS[change_class(table.loc[r, c], base.loc[r, c])]
+    rename = {"index": DATASET_LABELS, "columns": DESCRIPTOR_LABELS}
+    shown, css = table.rename(**rename), css.rename(**rename)
+    styler = (
+        shown.style.format("{:.3f}", na_rep="n/a")
+        .apply(lambda _: css, axis=None)
+        .set_table_styles([{"selector": "th, td", "props": "text-align: center; padding: 2px 8px"}])
+    )
+    return styler.set_caption(caption) if caption else styler
+
+
+def paper_auc() -> pd.DataFrame:
+    """The paper's AUC values (Tables I, III, IV) as a tidy frame, with their LaTeX line."""
+    with resources.files("nvslib").joinpath("data", "paper_auc.csv").open() as handle:
+        return pd.read_csv(handle, comment="#")
+
+
+def paper_table(table: str, target: str = "none", k: int = 0, level: str = "none", summary: bool = False) -> pd.DataFrame:
+    """One of the paper's tables as datasets x descriptors (``summary`` keeps its Avg/Change rows)."""
+    rows = paper_auc().query("table == @table and target == @target and k == @k and level == @level")
+    out = rows.pivot_table(index="dataset", columns="descriptor", values="auc")
+    order = [d for d in [*DATASET_LABELS, *(("Avg", "Change") if summary else ())] if d in out.index]
+    return out.reindex(index=order, columns=[d for d in DESCRIPTOR_LABELS if d in out.columns])
+
+
+def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
+    """Columns ``(descriptor, 'this build' | 'paper')`` for the descriptors this build computed.
+
+    Descriptors with no value in ``ours`` (weights missing) are left out; a
+    dataset that was not present keeps its row, with ``NaN`` for this build.
+    """
+    cols = [c for c in ours.columns if ours[c].notna().any()]
+    paper = paper.reindex(index=ours.index, columns=cols)
+    joined = pd.concat({"this build": ours[cols], "paper": paper}, axis=1).swaplevel(axis=1)
+    joined = joined.reindex(columns=pd.MultiIndex.from_product([cols, ["this build", "paper"]]))
+    return joined.rename(index=DATASET_LABELS, columns=DESCRIPTOR_LABELS, level=None)
+
+
+def inclusion_percentages(sizes: dict[str, int], ks=(10, 50, 100)) -> pd.DataFrame:
+    """Table II: the share of a set that ``k`` injected views represent, in percent."""
+    rows = {DATASET_LABELS.get(n, n): {"Q/R": f"{s}/{s}", **{f"+{k} (%)": round(100 * k / s, 2) for k in ks}} for n, s in sizes.items()}
+    return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def count_colours(table: pd.DataFrame, base: pd.DataFrame) -> dict[str, int]:
+    """How many cells of ``table`` fall in each colour class against ``base``."""
+    counts = {k: 0 for k in ("green", "black", "red", "unchanged")}
+    for r in table.index.intersection(base.index):
+        for c in table.columns.intersection(base.columns):
+            cls = change_class(table.loc[r, c], base.loc[r, c])
+            if cls in counts:
+                counts[cls] += 1
+    return counts
+
+
+__all__ = ["CSS", "change_class", "count_colours", "inclusion_percentages", "paper_auc", "paper_table", "pivot",
+           "side_by_side", "style", "with_summary"]

@@ -1,0 +1,152 @@
+"""Injection protocol, the grid (resumable, deterministic) and the paper's tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from nvslib import datasets, descriptors, experiment, synthesis, tables
+from nvslib.errors import ConfigError
+
+
+@pytest.fixture
+def essex(fixture_root):
+    return datasets.load("essex3in1", root=fixture_root)
+
+
+WARP = synthesis.get("warp", depth="plane")
+
+
+def test_query_injection_copies_ground_truth_columns(essex):
+    inj = experiment.inject(essex, "query", 4, "small", 0, WARP, progress=False)
+    assert inj.n_query == 16 and inj.n_reference == 12
+    src = list(inj.injected_sources)
+    np.testing.assert_array_equal(inj.gt_hard[:, 12:], essex.gt_hard[:, src])
+    np.testing.assert_array_equal(inj.gt_soft[:, 12:], essex.gt_soft[:, src])
+    np.testing.assert_array_equal(inj.gt_hard[:, :12], essex.gt_hard)
+    assert len(inj.injected_viewpoints) == 4 and inj.injected_target == "query"
+    assert inj.query_paths[:12] == essex.query_paths
+
+
+def test_reference_injection_copies_rows(essex):
+    inj = experiment.inject(essex, "reference", 3, "medium", 1, WARP, progress=False)
+    assert inj.n_reference == 15
+    np.testing.assert_array_equal(inj.gt_hard[12:], essex.gt_hard[list(inj.injected_sources)])
+    np.testing.assert_array_equal(inj.gt_soft[:12], essex.gt_soft)
+
+
+def test_nested_sampling(essex):
+    small = experiment.inject(essex, "query", 3, "large", 5, WARP, progress=False)
+    big = experiment.inject(essex, "query", 8, "large", 5, WARP, progress=False)
+    assert big.injected_sources[:3] == small.injected_sources
+    assert big.injected_viewpoints[:3] == small.injected_viewpoints
+    assert big.query_paths[12:15] == small.query_paths[12:]  # the same cached view files
+
+
+def test_views_follow_their_viewpoints(essex):
+    inj = experiment.inject(essex, "query", 2, "large", 0, WARP, progress=False)
+    for path, src, vp in zip(inj.query_paths[12:], inj.injected_sources, inj.injected_viewpoints):
+        expected = WARP.synthesize(essex.query_image(src), vp).image
+        np.testing.assert_array_equal(datasets.load_image(path), expected)
+
+
+def test_injection_errors(essex):
+    with pytest.raises(ConfigError, match="k=13.*12 images"):
+        experiment.inject(essex, "query", 13, "small", 0, WARP)
+    with pytest.raises(ConfigError, match="target"):
+        experiment.inject(essex, "database", 1, "small", 0, WARP)
+    with pytest.raises(ConfigError, match="unknown level"):
+        experiment.inject(essex, "query", 1, "tiny", 0, WARP)
+
+
+def test_grid_extends_the_base_matrix_exactly(essex):
+    """The grid's shortcut (only new columns) equals describing everything from scratch."""
+    sad = descriptors.get("sad")
+    grid = experiment.run_grid([essex], [sad], WARP, ks=[5], levels=["medium"], seeds=[2], progress=False)
+    inj = experiment.inject(essex, "query", 5, "medium", 2, WARP, progress=False)
+    full = experiment.evaluate(inj, sad, use_cache=False, progress=False)
+    assert grid.loc[0, "auc"] == pytest.approx(full["auc"], abs=1e-12)
+    assert grid.loc[0, "base_auc"] == pytest.approx(experiment.evaluate(essex, sad, progress=False)["auc"])
+
+
+def _grid(essex, **kw):
+    return experiment.run_grid([essex], [descriptors.get("sad"), descriptors.get("hog")], WARP,
+                               targets=["query", "reference"], ks=[2, 6], levels=["small", "large"], seeds=[0, 1],
+                               progress=False, **kw)
+
+
+def test_grid_is_deterministic_and_resumes(essex, monkeypatch, tmp_path):
+    cold = _grid(essex)
+    assert len(cold) == 2 * 2 * 2 * 2 * 2
+    warm = _grid(essex)
+    metric_cols = [c for c in cold.columns if c != "seconds"]
+    pd.testing.assert_frame_equal(cold[metric_cols], warm[metric_cols])
+
+    # A fresh cache, killed after three cells, then rerun.
+    monkeypatch.setenv("NVSLIB_CACHE", str(tmp_path / "fresh"))
+    real, calls = experiment._run_cell, {"n": 0}
+
+    def dying(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt("killed")
+        return real(*args, **kwargs)
+
+    with monkeypatch.context() as patch, pytest.raises(KeyboardInterrupt):
+        patch.setattr(experiment, "_run_cell", dying)
+        _grid(essex)
+    resumed = _grid(essex)
+    pd.testing.assert_frame_equal(cold[metric_cols], resumed[metric_cols])
+
+
+def test_grid_in_parallel_matches_serial(essex):
+    serial = _grid(essex)
+    parallel = _grid(essex, n_jobs=2)
+    cols = [c for c in serial.columns if c != "seconds"]
+    pd.testing.assert_frame_equal(serial[cols], parallel[cols])
+
+
+def test_colour_rule():
+    assert tables.change_class(0.300, 0.300) == "unchanged"
+    assert tables.change_class(0.3004, 0.2996) == "unchanged"  # equal at three decimals
+    assert tables.change_class(0.301, 0.300) == "green"
+    assert tables.change_class(0.291, 0.300) == "green"  # -0.009
+    assert tables.change_class(0.290, 0.300) == "black"  # -0.010
+    assert tables.change_class(0.211, 0.300) == "black"  # -0.089
+    assert tables.change_class(0.210, 0.300) == "red"  # -0.090
+    assert tables.change_class(float("nan"), 0.3) == "missing"
+
+
+def test_paper_transcription_is_consistent_with_its_own_averages():
+    """The transcribed rows reproduce the paper's Avg rows (to rounding) and its Change rows."""
+    base = tables.paper_table("I")
+    for spec in [("I", "none", 0, "none"), ("III", "query", 10, "small"), ("III", "reference", 10, "small"),
+                 *[("IV", "query", k, lv) for k in (10, 50, 100) for lv in ("medium", "large")]]:
+        full = tables.paper_table(*spec, summary=True)
+        ours = tables.with_summary(tables.paper_table(*spec), base)
+        np.testing.assert_allclose(ours.loc["Avg"], full.loc["Avg"], atol=0.0021, err_msg=str(spec))
+        if "Change" in full.index:
+            np.testing.assert_allclose(ours.loc["Change"], full.loc["Change"], atol=0.0031, err_msg=str(spec))
+
+
+def test_styled_table_renders_colours():
+    base = tables.paper_table("I")
+    html = tables.style(tables.with_summary(tables.paper_table("IV", "query", 100, "large"), base), base).to_html()
+    import re
+
+    def cells_with(colour):  # Styler groups cells sharing a style into one CSS rule
+        rules = re.findall(r"([^{}]*)\{([^}]*)\}", html)
+        return sum(sel.count("_row") for sel, body in rules if colour in body)
+
+    counts = tables.count_colours(tables.paper_table("IV", "query", 100, "large"), base)
+    assert cells_with("#cf222e") == counts["red"] == 20
+    assert cells_with("#1a7f37") == counts["green"] == 2
+    assert cells_with("font-weight: bold") == counts["unchanged"] == 1
+    assert "GardensPoint" in html and "Patch" in html
+
+
+def test_inclusion_percentages_match_paper_table_ii():
+    t = tables.inclusion_percentages({"gardenspoint": 200, "sfu": 385, "corridor": 111, "essex3in1": 210})
+    assert t.loc["SFU", "+50 (%)"] == 12.99 and t.loc["Corridor", "+100 (%)"] == 90.09
+    assert t.loc["ESSEX3IN1", "+10 (%)"] == 4.76
