@@ -11,5 +11,5 @@ parts:
       - file: book/results/06_pr_curves
   - caption: Reference
     chapters:
-      - file: book/descriptors
+      - file: book/results/07_descriptors
       - file: book/reproduce

@@ -56,3 +56,8 @@ chapters:
       k: 100
       level: large
       seed: 0
+  - name: descriptors
+    notebook: notebooks/07_descriptors.ipynb
+    output: book/results/07_descriptors.ipynb
+    parameters:
+      descriptors_used: [sad, hog, hdc-sift, alexnet, netvlad, patchnetvlad, cosplace, eigenplaces, hdc-delf]

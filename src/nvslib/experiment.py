@@ -29,17 +29,18 @@ METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
 def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
                     progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(S, reference_features, query_features)`` for ``dataset`` under ``descriptor``."""
+    """``(S_pairwise, reference_features, query_features)``; :func:`similarity_matrix` finalises S."""
     ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
     with fixed_threads():
-        S = np.asarray(descriptor.similarity(ref, qry), dtype=np.float64)
+        S = np.asarray(descriptor.pairwise_similarity(ref, qry), dtype=np.float64)
     return S, ref, qry
 
 
 def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
     """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor``."""
-    return base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
+    raw = base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
+    return np.asarray(descriptor.finalize_similarity(raw), dtype=np.float64)
 
 
 def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
@@ -152,7 +153,7 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
 
 
 def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Descriptor, progress: bool) -> np.ndarray:
-    """S of an injected dataset: the base matrix plus only the new rows or columns."""
+    """Pairwise S of an injected dataset: the base matrix plus only the new rows or columns."""
     ref_features, qry_features = base_features
     n = len(injected.injected_sources)
     if n == 0:
@@ -160,10 +161,10 @@ def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Des
     if injected.injected_target == "query":
         new = describe_paths(descriptor, injected.query_paths[-n:], progress=progress, label="injected")
         with fixed_threads():
-            return np.concatenate([S_base, descriptor.similarity(ref_features, new)], axis=1)
+            return np.concatenate([S_base, descriptor.pairwise_similarity(ref_features, new)], axis=1)
     new = describe_paths(descriptor, injected.reference_paths[-n:], progress=progress, label="injected")
     with fixed_threads():
-        return np.concatenate([S_base, descriptor.similarity(new, qry_features)], axis=0)
+        return np.concatenate([S_base, descriptor.pairwise_similarity(new, qry_features)], axis=0)
 
 
 def dataset_fingerprint(dataset: Dataset) -> str:
@@ -202,7 +203,7 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
             start = time.perf_counter()
             injected = inject(dataset, cell.target, k, cell.level, cell.seed, synthesizer, preset, progress=progress)
             S = _extend_similarity(S_base, (ref, qry), injected, descriptor, progress)
-            values = scores(S, injected)
+            values = scores(descriptor.finalize_similarity(S), injected)
             row = np.array([values[m] for m in METRIC_KEYS] + [time.perf_counter() - start])
             results.put(key, row)
             rows.append((k, row))
@@ -253,7 +254,7 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     for ds in datasets:
         for d in descriptors:
             bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
-            base = scores(bases[ds.name, d.name][0], ds)
+            base = scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds)
             base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": base[m] for m in METRIC_KEYS}})
     by_name = {ds.name: ds for ds in datasets}
     by_desc = {d.name: d for d in descriptors}

@@ -10,7 +10,7 @@ weights, downloaded on first use): ``alexnet``, ``netvlad``, ``patchnetvlad``,
 ``cosplace``, ``eigenplaces``, ``hdc-delf`` (TensorFlow).
 """
 
-from . import sad, hog, hdc  # noqa: F401,I001  (registration order = listing order)
+from . import sad, hog, hdc, learned  # noqa: F401,I001  (registration order = listing order)
 from .base import REGISTRY, Descriptor, available, get, l2_normalize, register
 
 __all__ = ["Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]

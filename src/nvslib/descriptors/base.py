@@ -45,8 +45,20 @@ class Descriptor(Configurable):
         raise NotImplementedError
 
     def similarity(self, reference_features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
-        """Cosine similarity, shape ``(n_reference, n_query)``."""
+        """Similarity matrix, shape ``(n_reference, n_query)``, higher = more similar."""
+        return self.finalize_similarity(self.pairwise_similarity(reference_features, query_features))
+
+    def pairwise_similarity(self, reference_features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
+        """Scores that depend on one (reference, query) pair each (default: cosine).
+
+        Because each entry depends on one pair only, new rows or columns can be
+        computed alone and appended (what the injection grid does).
+        """
         return l2_normalize(reference_features) @ l2_normalize(query_features).T
+
+    def finalize_similarity(self, S: np.ndarray) -> np.ndarray:
+        """Whole-matrix step after pairwise scoring (default: none; PatchNetVLAD z-scores each query)."""
+        return S
 
     def weights_present(self) -> bool:
         """True when every checkpoint this descriptor needs is on disk (or none is needed)."""

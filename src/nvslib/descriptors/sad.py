@@ -61,7 +61,7 @@ class SAD(Descriptor):
             out.append(patch_normalize(np.asarray(grey), patch).ravel())
         return np.stack(out).astype(np.float32)
 
-    def similarity(self, reference_features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
+    def pairwise_similarity(self, reference_features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
         """``-mean |a - b|`` over dimensions where neither thumbnail is NaN (vectorised)."""
         ref = np.asarray(reference_features, dtype=np.float32)
         qry = np.asarray(query_features, dtype=np.float32)

@@ -1,0 +1,461 @@
+"""The paper's learned descriptors, configured as VPR_Tutorial configures them.
+
+* ``alexnet``: ImageNet AlexNet, conv3 output (``features[:7]``), 224x224 input,
+  flattened and projected to 4096-D by a fixed Gaussian matrix (seed 0, unit-norm rows).
+* ``netvlad``: Patch-NetVLAD's VGG-16 + NetVLAD (64 clusters) + whitening PCA,
+  holistic descriptors (``netvlad_extract.ini``); cosine similarity.
+* ``patchnetvlad``: the same network's patch descriptors (patch size 5, stride 1,
+  ``speed.ini``) compared by rapid spatial scoring, z-normalised per query as
+  VPR_Tutorial does. Matching is batched over references, memory-bounded.
+* ``cosplace``, ``eigenplaces``: ResNet-50 + GeM + FC to 2048-D (gmberton's
+  ``GeoLocalizationNet``), short side resized to 480.
+* ``hdc-delf``: DELF (TensorFlow Hub, at most 200 features) aggregated by HDC
+  (:mod:`nvslib.descriptors.hdc`).
+
+Networks are defined here with the published checkpoints' module names, so a
+state dict loads offline with strict keys, without executing hub code. PyTorch
+is imported only when a learned descriptor is used.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any, ClassVar, Sequence
+
+import numpy as np
+
+from ..errors import ConfigError
+from .base import Descriptor, l2_normalize, register
+from .hdc import LocalFeatures, hdc_aggregate
+from .weights import WEIGHTS, load_state_dict
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def _torch():
+    try:
+        import torch
+        import torchvision  # noqa: F401
+    except ImportError as exc:
+        raise ConfigError(f"learned descriptors need PyTorch and torchvision ({exc}); install with: pip install 'nvslib[torch]'") from None
+    return torch
+
+
+def select_device(name: str = "auto") -> str:
+    """``cuda``, ``mps`` or ``cpu``; ``auto`` picks the first available."""
+    torch = _torch()
+    if name != "auto":
+        return name
+    if torch.cuda.is_available():
+        return "cuda"
+    if getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available():
+        return "mps"
+    return "cpu"
+
+
+def preprocess(images: Sequence[np.ndarray], size: tuple[int, int] | None = None, short_side: int | None = None):
+    """The one image pipeline of the learned descriptors: resize (bilinear, antialiased, as
+    torchvision's ``Resize`` on PIL images), scale to [0, 1], ImageNet normalisation."""
+    torch = _torch()
+    import torch.nn.functional as F
+
+    batch = []
+    for img in images:
+        x = torch.from_numpy(np.array(img, dtype=np.uint8)).permute(2, 0, 1).float().div(255.0)[None]
+        h, w = img.shape[:2]
+        if size is not None:
+            target = size
+        elif short_side is not None:
+            scale = short_side / min(h, w)
+            target = (round(h * scale), round(w * scale)) if h != w else (short_side, short_side)
+        else:
+            target = (h, w)
+        if target != (h, w):
+            x = F.interpolate(x, size=target, mode="bilinear", align_corners=False, antialias=True)
+        batch.append(x[0])
+    x = torch.stack(batch)
+    mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
+    std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
+    return (x - mean) / std
+
+
+class TorchDescriptor(Descriptor):
+    """Shared machinery: lazy model construction, strict checkpoint loading, batched inference."""
+
+    checkpoint: ClassVar[str] = ""
+    defaults: ClassVar[dict[str, Any]] = {"device": "auto", "batch_size": 8, "weights_file": None}
+    cache_irrelevant = ("device", "batch_size", "weights_file")
+    input_size: ClassVar[tuple[int, int] | None] = None
+    input_short_side: ClassVar[int | None] = None
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        self._model = None
+
+    @property
+    def weights(self) -> tuple[str, ...]:  # type: ignore[override]
+        return (self.checkpoint,)
+
+    def weights_present(self) -> bool:
+        from pathlib import Path
+
+        from .weights import is_present
+
+        if self.config.get("weights_file"):
+            return Path(self.config["weights_file"]).exists()
+        return is_present(self.checkpoint)
+
+    def build(self):
+        """The network with the checkpoint's module names (random weights)."""
+        raise NotImplementedError
+
+    def model(self):
+        """The network with the published weights loaded (strict keys), in eval mode."""
+        if self._model is None:
+            torch = _torch()
+            net = self.build()
+            state = load_state_dict(self.checkpoint, self.config.get("weights_file"))
+            missing, unexpected = net.load_state_dict(state, strict=False)
+            if missing or unexpected:
+                raise ConfigError(
+                    f"checkpoint for {self.name} does not match the network: missing keys {missing[:5]}, "
+                    f"unexpected keys {unexpected[:5]} (is it {WEIGHTS[self.checkpoint].filename}?)")
+            self._device = select_device(self.config["device"])
+            self._model = net.to(self._device).eval()
+            del torch
+        return self._model
+
+    def forward(self, x):
+        return self.model()(x)
+
+    def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
+        """Features of ``images``, ``batch_size`` at a time on a GPU.
+
+        On the CPU every image gets its own forward pass: oneDNN picks its
+        convolution kernels by batch size, so a batched feature would depend on
+        its batch-mates in the last bits, and a resumed run would not reproduce
+        an uninterrupted one. One image per pass makes features bit-identical
+        however images are grouped.
+        """
+        torch = _torch()
+        model = self.model()
+        step = 1 if self._device == "cpu" else self.config["batch_size"]
+        out = []
+        with torch.inference_mode():
+            for start in range(0, len(images), step):
+                x = preprocess(images[start:start + step], self.input_size, self.input_short_side)
+                out.append(self.postprocess(self.forward(x.to(self._device)).float().cpu().numpy()))
+        del model
+        return np.concatenate(out)
+
+
+    def postprocess(self, features: np.ndarray) -> np.ndarray:
+        return l2_normalize(features.reshape(len(features), -1))
+
+
+# ----------------------------------------------------------------------- AlexNet
+
+
+@lru_cache(maxsize=2)
+def gaussian_projection(in_dims: int, out_dims: int, seed: int = 0) -> np.ndarray:
+    """VPR_Tutorial's projection: ``standard_normal([in, out])`` (float32), rows scaled to unit norm."""
+    proj = np.random.default_rng(seed).standard_normal([in_dims, out_dims], "float32")
+    return proj / np.linalg.norm(proj, axis=1, keepdims=True)
+
+
+@register
+class AlexNetConv3(TorchDescriptor):
+    name = "alexnet"
+    summary = "ImageNet AlexNet conv3, 4096-D Gaussian random projection, cosine"
+    reference = "Krizhevsky et al., NeurIPS 2012; conv3 place descriptor of Sunderhauf et al., IROS 2015"
+    checkpoint = "alexnet"
+    input_size = (224, 224)
+    defaults = {**TorchDescriptor.defaults, "n_dims": 4096}
+
+    def build(self):
+        import torchvision
+
+        return torchvision.models.alexnet(weights=None)
+
+    def forward(self, x):
+        return self.model().features[:7](x)
+
+    def postprocess(self, features):
+        flat = features.reshape(len(features), -1)
+        from ..determinism import fixed_threads
+
+        with fixed_threads():
+            return flat @ gaussian_projection(flat.shape[1], self.config["n_dims"])
+
+
+# --------------------------------------------------- CosPlace and EigenPlaces
+
+
+def geolocalization_net(fc_output_dim: int = 2048):
+    """gmberton's ``GeoLocalizationNet('ResNet50', dim)``: module names ``backbone.*`` and
+    ``aggregation.{1.p, 3.weight, 3.bias}`` (cosplace_model/cosplace_network.py,
+    eigenplaces_model/eigenplaces_network.py)."""
+    torch = _torch()
+    import torchvision
+    from torch import nn
+
+    class L2Norm(nn.Module):
+        def __init__(self, dim=1):
+            super().__init__()
+            self.dim = dim
+
+        def forward(self, x):
+            return nn.functional.normalize(x, p=2.0, dim=self.dim)
+
+    class GeM(nn.Module):
+        def __init__(self, p=3, eps=1e-6):
+            super().__init__()
+            self.p = nn.Parameter(torch.ones(1) * p)
+            self.eps = eps
+
+        def forward(self, x):
+            return nn.functional.avg_pool2d(x.clamp(min=self.eps).pow(self.p), (x.size(-2), x.size(-1))).pow(1.0 / self.p)
+
+    class Flatten(nn.Module):
+        def forward(self, x):
+            return x[:, :, 0, 0]
+
+    class GeoLocalizationNet(nn.Module):
+        def __init__(self):
+            super().__init__()
+            resnet = torchvision.models.resnet50(weights=None)
+            self.backbone = nn.Sequential(*list(resnet.children())[:-2])
+            self.aggregation = nn.Sequential(L2Norm(), GeM(), Flatten(), nn.Linear(2048, fc_output_dim), L2Norm())
+
+        def forward(self, x):
+            return self.aggregation(self.backbone(x))
+
+    return GeoLocalizationNet()
+
+
+@register
+class CosPlace(TorchDescriptor):
+    name = "cosplace"
+    summary = "CosPlace ResNet-50 + GeM, 2048-D, cosine"
+    reference = "Berton et al., Rethinking visual geo-localization for large-scale applications, CVPR 2022"
+    checkpoint = "cosplace"
+    input_short_side = 480
+
+    def build(self):
+        return geolocalization_net(2048)
+
+
+@register
+class EigenPlaces(CosPlace):
+    name = "eigenplaces"
+    summary = "EigenPlaces ResNet-50 + GeM, 2048-D, cosine"
+    reference = "Berton et al., EigenPlaces: training viewpoint robust models for VPR, ICCV 2023"
+    checkpoint = "eigenplaces"
+
+
+# ------------------------------------------------------- NetVLAD, Patch-NetVLAD
+
+PNV_CHECKPOINTS = {"mapillary-512": ("patchnetvlad-mapillary-512", 512), "mapillary-4096": ("patchnetvlad-mapillary-4096", 4096),
+                   "pittsburgh-4096": ("patchnetvlad-pittsburgh-4096", 4096)}
+
+
+def patchnetvlad_net(num_pcs: int = 512, num_clusters: int = 64, patch_size: int = 5, stride: int = 1):
+    """Patch-NetVLAD's model (models_generic.get_model): ``encoder`` = VGG-16 conv layers up to
+    conv5_3 (ReLU and pool removed), ``pool`` = (Patch)NetVLAD with ``conv.weight`` and
+    ``centroids`` (vladv1, no bias), ``WPCA`` = 1x1 conv to ``num_pcs`` + L2."""
+    torch = _torch()
+    import torchvision
+    from torch import nn
+
+    F = nn.functional
+
+    class VLAD(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.conv = nn.Conv2d(512, num_clusters, kernel_size=(1, 1), bias=False)
+            self.centroids = nn.Parameter(torch.rand(num_clusters, 512))
+
+        def residuals(self, x):
+            """Soft-assigned residuals ``(N, K, C, H, W)`` of L2-normalised local features."""
+            x = F.normalize(x, p=2, dim=1)
+            a = F.softmax(self.conv(x), dim=1)  # (N, K, H, W)
+            return (x[:, None] - self.centroids[None, :, :, None, None]) * a[:, :, None]
+
+        def forward(self, x):
+            """Holistic NetVLAD (N, K*C): intra-normalised, then L2-normalised."""
+            x = F.normalize(x, p=2, dim=1)
+            a = F.softmax(self.conv(x), dim=1).flatten(2)  # (N, K, HW)
+            flat = x.flatten(2)  # (N, C, HW)
+            vlad = torch.einsum("nkl,ncl->nkc", a, flat) - self.centroids[None] * a.sum(-1)[..., None]
+            return F.normalize(F.normalize(vlad, p=2, dim=2).flatten(1), p=2, dim=1)
+
+        def patches(self, x):
+            """Patch descriptors (N, K*C, P) over patch_size x patch_size windows of the feature map."""
+            n = x.shape[0]
+            res = self.residuals(x)
+            _, k, c, h, w = res.shape
+            regions = F.avg_pool2d(res.reshape(n, k * c, h, w), patch_size, stride)  # mean over each window
+            regions = F.normalize(regions.reshape(n, k, c, -1), p=2, dim=2).reshape(n, k * c, -1)
+            return F.normalize(regions, p=2, dim=1)
+
+    class Flatten(nn.Module):
+        def forward(self, x):
+            return x.reshape(x.size(0), -1)
+
+    class L2Norm(nn.Module):
+        def forward(self, x):
+            return F.normalize(x, p=2, dim=-1)
+
+    net = nn.Module()
+    net.add_module("encoder", nn.Sequential(*list(torchvision.models.vgg16(weights=None).features.children())[:-2]))
+    net.add_module("pool", VLAD())
+    net.add_module("WPCA", nn.Sequential(nn.Conv2d(512 * num_clusters, num_pcs, kernel_size=(1, 1)), Flatten(), L2Norm()))
+    return net
+
+
+class _PatchNetVLADBase(TorchDescriptor):
+    reference = "Hausler et al., Patch-NetVLAD, CVPR 2021 (official release); Arandjelovic et al., NetVLAD, CVPR 2016"
+    input_size = (480, 640)
+    defaults = {**TorchDescriptor.defaults, "model": "mapillary-512"}
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        if self.config["model"] not in PNV_CHECKPOINTS:
+            raise ConfigError(f"model must be one of {', '.join(PNV_CHECKPOINTS)}, got {self.config['model']!r}")
+
+    @property
+    def checkpoint(self) -> str:  # type: ignore[override]
+        return PNV_CHECKPOINTS[self.config["model"]][0]
+
+    @property
+    def weights(self) -> tuple[str, ...]:  # type: ignore[override]
+        return (self.checkpoint,)
+
+    def build(self):
+        return patchnetvlad_net(PNV_CHECKPOINTS[self.config["model"]][1])
+
+    def pca(self, vlad):
+        """Patch-NetVLAD's get_pca_encoding: WPCA on (M, K*C) -> (M, num_pcs)."""
+        return self.model().WPCA(vlad[..., None, None])
+
+
+@register
+class NetVLAD(_PatchNetVLADBase):
+    name = "netvlad"
+    summary = "NetVLAD (VGG-16, 64 clusters) + whitening PCA, Patch-NetVLAD release, cosine"
+
+    def forward(self, x):
+        net = self.model()
+        return self.pca(net.pool(net.encoder(x)))
+
+
+@register
+class PatchNetVLAD(_PatchNetVLADBase):
+    name = "patchnetvlad"
+    summary = "Patch-NetVLAD patch descriptors (size 5, stride 1), rapid spatial scoring"
+    defaults = {**_PatchNetVLADBase.defaults, "batch_size": 1, "reference_chunk": 32}
+    cache_irrelevant = (*TorchDescriptor.cache_irrelevant, "reference_chunk")
+
+    def forward(self, x):
+        net = self.model()
+        local = net.pool.patches(net.encoder(x))  # (N, K*C, P)
+        n, kc, p = local.shape
+        return self.pca(local.permute(0, 2, 1).reshape(-1, kc)).reshape(n, p, -1)  # (N, P, num_pcs)
+
+    def postprocess(self, features):
+        return features.astype(np.float32)  # (N, P, D): already L2-normalised by WPCA
+
+    @staticmethod
+    def patch_grid(h_feat: int, w_feat: int, patch: int = 5, stride: int = 1) -> np.ndarray:
+        """(2, P) patch positions (x, y) in feature-map cells, row-major: local_matcher's ``indices``."""
+        ys, xs = np.mgrid[0:h_feat - patch + 1:stride, 0:w_feat - patch + 1:stride]
+        return np.stack([xs.ravel(), ys.ravel()])
+
+    def pairwise_similarity(self, reference_features, query_features):
+        """Rapid spatial scores (``compare_two_spatial``) of every (reference, query) pair.
+
+        Returns the positive score sum / number of query patches (higher is better);
+        :meth:`finalize_similarity` applies the per-query z-normalisation.
+        """
+        torch = _torch()
+        ref = torch.from_numpy(np.ascontiguousarray(reference_features))  # (R, P, D)
+        qry = torch.from_numpy(np.ascontiguousarray(query_features))
+        n_patches = ref.shape[1]
+        h_feat, w_feat = self.input_size[0] // 16, self.input_size[1] // 16
+        grid = torch.from_numpy(self.patch_grid(h_feat, w_feat)).double()
+        if grid.shape[1] != n_patches:
+            raise ConfigError(f"patch features have {n_patches} patches, expected {grid.shape[1]} for input {self.input_size}")
+        xmax, ymax = grid[0].max(), grid[1].max()
+        S = np.zeros((ref.shape[0], qry.shape[0]))
+        chunk = self.config["reference_chunk"]
+        from ..determinism import fixed_threads
+
+        with fixed_threads(), torch.inference_mode():
+            for j in range(qry.shape[0]):
+                q = qry[j]  # (Pq, D)
+                for start in range(0, ref.shape[0], chunk):
+                    r = ref[start:start + chunk]  # (B, Pr, D)
+                    mul = torch.einsum("pd,brd->bpr", q, r)  # (B, Pq, Pr)
+                    fw = mul.argmax(dim=1)  # (B, Pr): nearest query patch of each reference patch
+                    bw = mul.argmax(dim=2)  # (B, Pq): nearest reference patch of each query patch
+                    mutual = torch.gather(bw, 1, fw) == torch.arange(r.shape[1])[None]
+                    dx = grid[0][None] - grid[0][fw]
+                    dy = grid[1][None] - grid[1][fw]
+                    m = mutual.double()
+                    count = m.sum(1)
+                    mean_x = (dx * m).sum(1) / count.clamp(min=1)
+                    mean_y = (dy * m).sum(1) / count.clamp(min=1)
+                    sx = (dx - mean_x[:, None]).abs()
+                    sy = (dy - mean_y[:, None]).abs()
+                    score = (((xmax - sx) ** 2 + (ymax - sy) ** 2) * m).sum(1) / q.shape[0]
+                    S[start:start + chunk, j] = torch.where(count > 0, score, torch.zeros_like(score)).numpy()
+        return S
+
+    def finalize_similarity(self, S):
+        """VPR_Tutorial's ``normalise_func`` per query (column), as similarities (higher = better)."""
+        std = S.std(axis=0, keepdims=True)
+        return (S - S.mean(axis=0, keepdims=True)) / np.where(std > 0, std, 1.0)
+
+
+# ------------------------------------------------------------------- HDC-DELF
+
+
+@register
+class HDCDELF(Descriptor):
+    name = "hdc-delf"
+    summary = "DELF local features (<= 200) aggregated by HDC (4096-D), cosine"
+    reference = "Neubert & Schubert, CVPR 2021 (HDC); Noh et al., DELF, ICCV 2017"
+    weights = ("delf",)
+    defaults = {"max_features": 200, "n_dims": 4096, "n_x": 5, "n_y": 7}
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        self._delf = None
+
+    def _load(self):
+        if self._delf is None:
+            try:
+                import tensorflow  # noqa: F401
+                import tensorflow_hub as hub
+            except ImportError as exc:
+                raise ConfigError(f"hdc-delf needs TensorFlow and tensorflow-hub ({exc}); install with: pip install 'nvslib[tf]'") from None
+            from .weights import fetch, is_present, path_of
+
+            source = str(path_of("delf")) if is_present("delf") else WEIGHTS["delf"].url
+            if source.startswith("https://"):
+                fetch("delf")  # raises the offline error with the URL and folder
+            self._delf = hub.load(source).signatures["default"]
+        return self._delf
+
+    def local_features(self, image: np.ndarray) -> LocalFeatures:
+        delf = self._load()
+        import tensorflow as tf
+
+        out = delf(image=tf.image.convert_image_dtype(image, tf.float32), score_threshold=tf.constant(0.0),
+                           image_scales=tf.constant([1.0]), max_feature_num=tf.constant(self.config["max_features"]))
+        return LocalFeatures(np.array(out["features"]), np.array(out["locations"]), image.shape[0], image.shape[1])
+
+    def describe(self, images):
+        c = self.config
+        return l2_normalize(np.stack([hdc_aggregate(self.local_features(img), c["n_dims"], c["n_x"], c["n_y"]) for img in images]))

@@ -1,0 +1,129 @@
+"""Published checkpoints: where they come from, where they are looked for, how they load.
+
+Lookup order for a checkpoint file: ``$NVSLIB_WEIGHTS/<file>`` (offline
+installs), else the torch hub checkpoint cache (``$TORCH_HOME/hub/checkpoints``).
+A missing file is downloaded there on first use (pooch, with the SHA-256 where
+one is published), unless ``$NVSLIB_OFFLINE=1``; if that fails, one
+:class:`~nvslib.errors.WeightsError` names the URL, the file name and the folder.
+Checkpoints are read with ``torch.load(weights_only=True)`` and loaded with
+strict key matching.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import WeightsError
+from ..paths import weights_dir
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """One published weights file."""
+
+    url: str
+    filename: str
+    sha256: str | None  # None: the authors publish no checksum
+    licence: str
+    source: str
+    sha256_prefix: str | None = None  # torchvision encodes the first hex digits in the file name
+
+
+PNV_HF = "https://huggingface.co/TobiasRobotics/Patch-NetVLAD/resolve/main/"
+
+WEIGHTS: dict[str, Checkpoint] = {
+    "alexnet": Checkpoint(
+        "https://download.pytorch.org/models/alexnet-owt-7be5be79.pth", "alexnet-owt-7be5be79.pth", None,
+        "BSD-3-Clause (torchvision)", "torchvision AlexNet_Weights.IMAGENET1K_V1", sha256_prefix="7be5be79"),
+    "cosplace": Checkpoint(
+        "https://github.com/gmberton/CosPlace/releases/download/v1.0/ResNet50_2048_cosplace.pth",
+        "ResNet50_2048_cosplace.pth", None, "MIT (gmberton/CosPlace)", "CosPlace hubconf get_trained_model('ResNet50', 2048)"),
+    "eigenplaces": Checkpoint(
+        "https://github.com/gmberton/EigenPlaces/releases/download/v1.0/ResNet50_2048_eigenplaces.pth",
+        "ResNet50_2048_eigenplaces.pth", None, "MIT (gmberton/EigenPlaces)", "EigenPlaces hubconf get_trained_model('ResNet50', 2048)"),
+    "patchnetvlad-mapillary-512": Checkpoint(
+        PNV_HF + "mapillary_WPCA512.pth.tar", "mapillary_WPCA512.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
+        "Patch-NetVLAD configs speed.ini and netvlad_extract.ini (resumePath mapillary_WPCA, num_pcs 512)"),
+    "patchnetvlad-mapillary-4096": Checkpoint(
+        PNV_HF + "mapillary_WPCA4096.pth.tar", "mapillary_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
+        "Patch-NetVLAD performance configuration"),
+    "patchnetvlad-pittsburgh-4096": Checkpoint(
+        PNV_HF + "pitts_WPCA4096.pth.tar", "pittsburgh_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
+        "Patch-NetVLAD Pittsburgh-30k model"),
+    "delf": Checkpoint(
+        "https://tfhub.dev/google/delf/1", "delf_1", None, "Apache-2.0 (TensorFlow Hub)",
+        "VPR_Tutorial feature_extractor_local.DELF (a SavedModel folder, not a file)"),
+}
+
+
+def path_of(key: str) -> Path:
+    """Where the checkpoint ``key`` is (or would be) on disk."""
+    entry = WEIGHTS[key]
+    if os.environ.get("NVSLIB_WEIGHTS"):
+        return Path(os.environ["NVSLIB_WEIGHTS"]).expanduser() / entry.filename
+    return weights_dir() / entry.filename
+
+
+def is_present(key: str) -> bool:
+    return path_of(key).exists()
+
+
+def missing_message(key: str, reason: str = "") -> str:
+    entry, path = WEIGHTS[key], path_of(key)
+    return (f"weights '{entry.filename}' for {key} are not available{(' (' + reason + ')') if reason else ''}: "
+            f"download {entry.url} and save it as {path} (or set NVSLIB_WEIGHTS to a folder holding '{entry.filename}')")
+
+
+def fetch(key: str) -> Path:
+    """Path of checkpoint ``key``, downloading it on first use."""
+    path = path_of(key)
+    if path.exists():
+        return path
+    entry = WEIGHTS[key]
+    if os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0") or entry.url.startswith("https://tfhub.dev"):
+        raise WeightsError(missing_message(key, "offline" if "tfhub" not in entry.url else "a TensorFlow Hub model"))
+    try:
+        import pooch
+
+        pooch.retrieve(entry.url, known_hash=f"sha256:{entry.sha256}" if entry.sha256 else None,
+                       fname=entry.filename, path=path.parent, progressbar=True)
+    except Exception as exc:  # network, checksum, permissions
+        raise WeightsError(missing_message(key, f"{type(exc).__name__}: {exc}")) from None
+    return path
+
+
+def load_state_dict(key: str, path: str | os.PathLike | None = None) -> dict:
+    """The state dict of checkpoint ``key`` (``weights_only=True``; a ``'state_dict'`` entry is unwrapped)."""
+    import torch
+
+    file = Path(path) if path is not None else fetch(key)
+    entry = WEIGHTS[key]
+    if entry.sha256_prefix and path is None:
+        from ..cache import file_hash
+
+        if not file_hash(file).startswith(entry.sha256_prefix):
+            raise WeightsError(f"{file} does not match the published checksum prefix {entry.sha256_prefix}; delete it and download again")
+    try:
+        checkpoint = _load_weights_only(torch, file)
+    except Exception as exc:
+        raise WeightsError(f"cannot read checkpoint {file}: {exc}") from None
+    if isinstance(checkpoint, dict) and "state_dict" in checkpoint:
+        checkpoint = checkpoint["state_dict"]
+    return {k.removeprefix("module."): v for k, v in checkpoint.items()}
+
+
+def _load_weights_only(torch, file: Path):
+    """``torch.load(weights_only=True)``, allowing the numpy scalars that training scripts
+    store beside the weights (Patch-NetVLAD keeps its recall scores in the checkpoint)."""
+    try:
+        return torch.load(file, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        if "numpy" not in str(exc):
+            raise
+        import numpy as np
+
+        allowed = [np.core.multiarray.scalar, np.dtype, *{type(np.dtype(t)) for t in ("float32", "float64", "int64")}]
+        with torch.serialization.safe_globals(allowed):
+            return torch.load(file, map_location="cpu", weights_only=True)
