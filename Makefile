@@ -5,7 +5,6 @@ PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-export NVSLIB_DATA ?= $(abspath ../shared/data)
 
 .PHONY: setup test book notebooks benchmarks clean
 

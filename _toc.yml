@@ -9,6 +9,12 @@ parts:
       - file: book/results/04_grid
       - file: book/results/05_novel_views
       - file: book/results/06_pr_curves
+  - caption: Beyond the paper
+    chapters:
+      - file: book/results/08_uncertainty
+      - file: book/results/09_controls
+      - file: book/results/10_wide_viewpoints
+      - file: book/results/11_fidelity
   - caption: Reference
     chapters:
       - file: book/results/07_descriptors

@@ -61,3 +61,41 @@ chapters:
     output: book/results/07_descriptors.ipynb
     parameters:
       descriptors_used: [sad, hog, hdc-sift, alexnet, netvlad, patchnetvlad, cosplace, eigenplaces, hdc-delf]
+  - name: uncertainty
+    notebook: notebooks/08_uncertainty.ipynb
+    output: book/results/08_uncertainty.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      ks: [10, 50, 100]
+      levels: [small, medium, large]
+      seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  - name: controls
+    notebook: notebooks/09_controls.ipynb
+    output: book/results/09_controls.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      ks: [10, 50, 100]
+      level: medium
+      seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  - name: wide_viewpoints
+    notebook: notebooks/10_wide_viewpoints.ipynb
+    output: book/results/10_wide_viewpoints.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {depth: prior}
+      k: 50
+      angles: [0, 5, 10, 20, 30, 45]
+      seeds: [0, 1, 2, 3, 4]
+  - name: fidelity
+    notebook: notebooks/11_fidelity.ipynb
+    output: book/results/11_fidelity.ipynb
+    parameters:
+      descriptors_used: [sad, hog, hdc-sift, alexnet, netvlad, cosplace, eigenplaces]
+      positions: [0.0, 3.0, 6.0, 9.0, 12.0]
+      angles: [5, 10, 20, 30, 45]
+      datasets: [gardenspoint]

@@ -28,6 +28,31 @@ from .errors import NvslibError
 REPO = Path(__file__).resolve().parents[2]
 
 
+def reproducible_output() -> None:
+    """Make pandas' HTML tables byte-identical between runs.
+
+    ``Styler`` gives every table a random CSS id and its plain-text form shows a
+    memory address; both would make two builds of the same numbers differ. The
+    chapters call this once: ids become a per-notebook counter, the text form a
+    shape.
+    """
+    import itertools
+
+    from pandas.io.formats.style import Styler
+
+    if getattr(Styler, "_nvslib_reproducible", False):
+        return
+    counter = itertools.count()
+    original = Styler.__init__
+
+    def __init__(self, *args, uuid=None, **kwargs):
+        original(self, *args, uuid=uuid or f"nvs{next(counter):03d}", **kwargs)
+
+    Styler.__init__ = __init__
+    Styler.__repr__ = lambda self: f"<Styler {self.data.shape[0]} x {self.data.shape[1]}>"
+    Styler._nvslib_reproducible = True
+
+
 def load_datasets(names, download: bool = True):
     """Load the named datasets that can be had; returns ``(loaded, {name: reason})``."""
     loaded, missing = [], {}

@@ -23,6 +23,7 @@ from .determinism import fixed_threads
 from .features import describe_paths
 from .paths import cache_dir
 from .synthesis import LEVELS, Synthesizer, Viewpoint, save_view, viewpoint_for
+from .synthesis.base import FarPlace
 
 METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
@@ -89,18 +90,34 @@ def synthesize_cached(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoi
     return path
 
 
-def injection_plan(n_images: int, k: int, level: str, seed: int, preset: str = "paper") -> tuple[np.ndarray, list[Viewpoint]]:
+def level_label(level: str | Viewpoint) -> str:
+    """``"medium"`` for a level name, ``"az0_el30_r0"`` for one fixed viewpoint."""
+    if isinstance(level, Viewpoint):
+        return f"az{level.azimuth:g}_el{level.elevation:g}_r{level.radius:g}"
+    return level
+
+
+def _check_level(level: str | Viewpoint) -> None:
+    if not isinstance(level, Viewpoint) and level not in LEVELS:
+        raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)} or pass a Viewpoint")
+
+
+def injection_plan(n_images: int, k: int, level: str | Viewpoint, seed: int,
+                   preset: str = "paper") -> tuple[np.ndarray, list[Viewpoint]]:
     """Source indices and viewpoints of a ``k``-view injection.
 
+    ``level`` is a level name (viewpoints drawn per :data:`~nvslib.synthesis.PRESETS`)
+    or one :class:`~nvslib.synthesis.Viewpoint` used for every view (sweeps).
     Nested by construction: the sources are the first ``k`` of one seeded
     permutation and slot ``i`` draws its viewpoint from its own generator, so
     the plan for ``k=10`` is the first 10 entries of the plan for ``k=50``.
     """
-    if level not in LEVELS:
-        raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)}")
+    _check_level(level)
     if not 0 <= k <= n_images:
         raise ConfigError(f"cannot inject k={k} views: the set has {n_images} images (choose 0 <= k <= {n_images})")
     order = np.random.default_rng(seed).permutation(n_images)[:k]
+    if isinstance(level, Viewpoint):
+        return order, [level] * k
     return order, [viewpoint_for(level, seed, i, preset) for i in range(k)]
 
 
@@ -120,7 +137,8 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
     k
         Number of views; at most the size of the target set.
     level
-        ``"small"``, ``"medium"`` or ``"large"`` (:data:`nvslib.synthesis.LEVELS`).
+        ``"small"``, ``"medium"`` or ``"large"`` (:data:`nvslib.synthesis.LEVELS`),
+        or one :class:`~nvslib.synthesis.Viewpoint` for every view.
     seed
         Seeds both the choice of sources and the viewpoints.
     synthesizer
@@ -132,11 +150,14 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
         raise ConfigError(f"target must be 'query' or 'reference', got {target!r}")
     paths = dataset.paths(target)
     sources, viewpoints = injection_plan(len(paths), k, level, seed, preset)
-    new_paths = [
-        synthesize_cached(synthesizer, paths[s], vp)
-        for s, vp in tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
-                          unit="view", disable=not progress or k == 0)
-    ]
+    if isinstance(synthesizer, FarPlace):  # a control made of real images, not a view synthesizer
+        new_paths = [paths[synthesizer.pick(len(paths), int(s))] for s in sources]
+    else:
+        new_paths = [
+            synthesize_cached(synthesizer, paths[s], vp)
+            for s, vp in tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
+                              unit="view", disable=not progress or k == 0)
+        ]
     if target == "query":
         ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
         hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[:, sources]], axis=1)
@@ -181,7 +202,7 @@ class Cell:
     dataset: str
     descriptor: str
     target: str
-    level: str
+    level: str | Viewpoint
     seed: int
 
 
@@ -191,7 +212,8 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
     rows, todo = [], []
     for k in ks:
         key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": synthesizer.config_hash,
-                           "target": cell.target, "k": k, "level": cell.level, "seed": cell.seed, "preset": preset})
+                           "synth_name": synthesizer.name, "target": cell.target, "k": k,
+                           "level": level_label(cell.level), "seed": cell.seed, "preset": preset})
         cached = results.get(key)
         if cached is None:
             todo.append((k, key))
@@ -210,7 +232,7 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
     out = []
     for k, row in sorted(rows, key=lambda r: list(ks).index(r[0])):
         record = {"dataset": cell.dataset, "descriptor": cell.descriptor, "synthesizer": synthesizer.name,
-                  "target": cell.target, "k": k, "level": cell.level, "seed": cell.seed, "preset": preset}
+                  "target": cell.target, "k": k, "level": level_label(cell.level), "seed": cell.seed, "preset": preset}
         record.update({m: float(v) for m, v in zip(METRIC_KEYS, row[:-1])})
         record["seconds"] = float(row[-1])
         out.append(record)
@@ -246,8 +268,7 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
         if t not in TARGETS:
             raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
     for level in levels:
-        if level not in LEVELS:
-            raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)}")
+        _check_level(level)
     ks = sorted(set(int(k) for k in ks), reverse=True)
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
@@ -264,7 +285,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
             for c in cells)
     with parallel_config(backend=backend) if backend else nullcontext():
         results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
-    table = pd.DataFrame([row for rows in results for row in rows])
-    table = table.merge(pd.DataFrame(base_rows), on=["dataset", "descriptor"], how="left")
+    columns = ["dataset", "descriptor", "synthesizer", "target", "k", "level", "seed", "preset", *METRIC_KEYS, "seconds"]
+    table = pd.DataFrame([row for rows in results for row in rows], columns=columns)
+    base_columns = ["dataset", "descriptor", *(f"base_{m}" for m in METRIC_KEYS)]
+    table = table.merge(pd.DataFrame(base_rows, columns=base_columns), on=["dataset", "descriptor"], how="left")
     table["delta_auc"] = table["auc"] - table["base_auc"]
     return table.sort_values(["dataset", "descriptor", "target", "level", "seed", "k"], kind="stable").reset_index(drop=True)

@@ -43,7 +43,10 @@ def change_class(value: float, base: float) -> str:
 
 def pivot(results: pd.DataFrame, value: str = "auc", datasets=None, descriptors=None) -> pd.DataFrame:
     """Datasets x descriptors table of ``value`` (rows and columns in the paper's order)."""
-    table = results.pivot_table(index="dataset", columns="descriptor", values=value, aggfunc="mean")
+    if results.empty:
+        table = pd.DataFrame(dtype=float)
+    else:
+        table = results.pivot_table(index="dataset", columns="descriptor", values=value, aggfunc="mean")
     rows = [d for d in (datasets or DATASET_LABELS) if d in table.index or datasets is not None]
     cols = [d for d in (descriptors or DESCRIPTOR_LABELS) if d in table.columns or descriptors is not None]
     return table.reindex(index=rows, columns=cols)

@@ -85,3 +85,21 @@ class Identity(Synthesizer):
     def synthesize(self, image, viewpoint, depth=None) -> View:
         image = check_image(image)
         return View(image.copy(), np.ones(image.shape[:2], bool), None, viewpoint)
+
+
+@SYNTHESIZERS.register
+class FarPlace(Synthesizer):
+    """Control: instead of a view of the source, inject a real image of a *different*
+    place (the one half the route away, index ``(i + n // 2) % n``), labelled with
+    the source's ground truth. It needs the dataset, so it works through
+    :func:`nvslib.experiment.inject` only."""
+
+    name = "far-place"
+    summary = "control: a real image half the route away, given the source's ground truth"
+
+    @staticmethod
+    def pick(n_images: int, source: int) -> int:
+        return (source + n_images // 2) % n_images
+
+    def synthesize(self, image, viewpoint, depth=None) -> View:
+        raise ConfigError("'far-place' picks another image of the dataset; use it through nvslib.experiment.inject")

@@ -8,9 +8,9 @@ Algorithm (vectorised numpy/OpenCV, no per-pixel Python loop):
    writes the 2x2 pixels around its sub-pixel position, so that magnified
    surfaces leave no cracks; the nearest surface wins).
 3. For every target pixel with a depth, back-project it into the source and
-   sample the source colour bilinearly (``cv2.remap``); a sample whose source
-   depth disagrees with the splatted surface (by more than ``depth_tolerance``,
-   relative) is an occlusion and becomes a hole.
+   sample the source colour bilinearly (``cv2.remap``); a sample whose depth
+   lies outside the source depths around it (3x3 min/max, widened by
+   ``depth_tolerance``, relative) is an occlusion and becomes a hole.
 4. Fill the holes: pull-push interpolation (default, linear time), OpenCV's
    ``cv2.inpaint`` (``telea`` or ``ns``), or not at all (``none``).
 """
@@ -98,9 +98,15 @@ def forward_warp(
     map_u = us.reshape(h, w).astype(np.float32)
     map_v = vs.reshape(h, w).astype(np.float32)
     colours = cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    seen_depth = cv2.remap(depth.astype(np.float32), map_u, map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    # Occlusion test against the source depth around the sample (3x3 min/max, so that
+    # surfaces seen at grazing angles, whose depth changes fast across pixels, pass).
+    kernel = np.ones((3, 3), np.uint8)
+    depth32 = depth.astype(np.float32)
+    near = cv2.remap(cv2.erode(depth32, kernel), map_u, map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+    far = cv2.remap(cv2.dilate(depth32, kernel), map_u, map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
     inside = (map_u >= -0.5) & (map_u <= w - 0.5) & (map_v >= -0.5) & (map_v <= h - 0.5)
-    consistent = np.abs(seen_depth - zs.reshape(h, w)) <= depth_tolerance * zs.reshape(h, w)
+    zs_img = zs.reshape(h, w)
+    consistent = (zs_img >= near * (1 - depth_tolerance)) & (zs_img <= far * (1 + depth_tolerance))
     mask = has_depth & front.reshape(h, w) & inside & consistent
     colours[~mask] = 0
     return colours, mask

@@ -1,0 +1,103 @@
+"""Statistics over seeds, controls, fixed-viewpoint sweeps, the rendered scene and fidelity scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nvslib import datasets, descriptors, experiment, fidelity, scenes, stats, synthesis
+from nvslib.errors import ConfigError
+
+
+def test_bootstrap_interval_covers_the_mean_and_shrinks_with_n():
+    rng = np.random.default_rng(0)
+    small, large = rng.normal(0.02, 0.01, 5), rng.normal(0.02, 0.01, 200)
+    lo5, hi5 = stats.bootstrap_ci(small)
+    lo200, hi200 = stats.bootstrap_ci(large)
+    assert lo5 < small.mean() < hi5 and lo200 < large.mean() < hi200
+    assert hi200 - lo200 < hi5 - lo5
+    assert stats.bootstrap_ci([0.1]) != stats.bootstrap_ci([0.1])  # nan != nan: one seed has no interval
+    assert stats.bootstrap_ci([0.2, 0.2, 0.2]) == (0.2, 0.2)
+
+
+def test_signed_rank_and_verdicts():
+    assert stats.signed_rank_p([0.01, 0.02, 0.03, 0.015, 0.025, 0.02]) < 0.05
+    assert np.isnan(stats.signed_rank_p([0.1, 0.2]))
+    assert stats.verdict(0.001, 0.01, "positive") == "supported"
+    assert stats.verdict(-0.02, -0.01, "positive") == "contradicted"
+    assert stats.verdict(-0.01, 0.01, "positive") == "not distinguishable from zero"
+    assert stats.verdict(-0.004, 0.006, "zero") == "supported"
+    assert stats.verdict(-0.05, -0.02, "zero") == "contradicted"
+    assert stats.verdict(float("nan"), float("nan"), "negative") == "not enough seeds"
+
+
+def test_summarize_groups():
+    import pandas as pd
+
+    frame = pd.DataFrame({"g": ["a"] * 4 + ["b"] * 4, "v": [1, 2, 3, 4, -1, -2, -3, -4.0]})
+    out = stats.summarize(frame, "v", ["g"]).set_index("g")
+    assert out.loc["a", "mean"] == 2.5 and out.loc["b", "ci_high"] < 0 and out.loc["a", "n"] == 4
+
+
+@pytest.fixture
+def essex(fixture_root):
+    return datasets.load("essex3in1", root=fixture_root)
+
+
+def test_far_place_control_injects_other_real_images(essex):
+    far = synthesis.get("far-place")
+    inj = experiment.inject(essex, "query", 4, "medium", 0, far, progress=False)
+    for path, src in zip(inj.query_paths[12:], inj.injected_sources):
+        assert path == essex.query_paths[(src + 6) % 12]
+    np.testing.assert_array_equal(inj.gt_hard[:, 12:], essex.gt_hard[:, list(inj.injected_sources)])
+    with pytest.raises(ConfigError, match="inject"):
+        far.synthesize(essex.query_image(0), synthesis.Viewpoint())
+
+
+def test_duplicates_beat_other_places(essex):
+    sad = descriptors.get("sad")
+    dup = experiment.run_grid([essex], [sad], synthesis.get("identity"), ks=[6], levels=["small"], seeds=[0, 1], progress=False)
+    far = experiment.run_grid([essex], [sad], synthesis.get("far-place"), ks=[6], levels=["small"], seeds=[0, 1], progress=False)
+    assert (dup["auc"].to_numpy() > far["auc"].to_numpy()).all()
+
+
+def test_fixed_viewpoint_sweep(essex):
+    vps = [synthesis.Viewpoint(0, 0, 0), synthesis.Viewpoint(0, 30, 0)]
+    grid = experiment.run_grid([essex], [descriptors.get("sad")], synthesis.get("warp", depth="plane"), ks=[4],
+                               levels=vps, seeds=[0], progress=False)
+    assert sorted(grid.level) == ["az0_el0_r0", "az0_el30_r0"]
+    flat = grid.set_index("level")
+    # the zero viewpoint injects exact copies (warp returns the source), so it scores like duplicates
+    dup = experiment.run_grid([essex], [descriptors.get("sad")], synthesis.get("identity"), ks=[4], levels=["small"], seeds=[0], progress=False)
+    assert flat.loc["az0_el0_r0", "auc"] == pytest.approx(dup.loc[0, "auc"])
+    _, viewpoints = experiment.injection_plan(12, 3, vps[1], 0)
+    assert viewpoints == [vps[1]] * 3
+
+
+def test_rendered_scene_is_consistent_with_the_camera_model():
+    """Warping the rendered source with its true depth reproduces the rendered target closely."""
+    K = synthesis.intrinsics(160, 120)
+    src, depth = scenes.render(np.eye(4), K, (120, 160))
+    assert np.isfinite(depth).all() and depth.min() > 0
+    vp = synthesis.Viewpoint(0, 5, 0.1)
+    truth, _ = scenes.render(synthesis.relative_pose(vp, float(depth.mean())), K, (120, 160))
+    view = synthesis.get("warp", inpaint="none").synthesize(src, vp, depth=depth)
+    psnr, ssim = fidelity.masked_psnr_ssim(view.image, truth, view.mask)
+    assert psnr > 25 and ssim > 0.8
+    wrong = synthesis.get("warp", depth="plane", inpaint="none").synthesize(src, vp)
+    assert fidelity.masked_psnr_ssim(wrong.image, truth, wrong.mask)[0] < psnr
+
+
+def test_rendered_corridor_dataset(tmp_path):
+    ds = scenes.corridor_dataset(tmp_path, n=6)
+    assert ds.n_reference == ds.n_query == 6
+    r = experiment.evaluate(ds, descriptors.get("sad"), progress=False)
+    assert r["recall@1"] >= 0.5  # the offset traverse is recognisable
+
+
+def test_fidelity_study_rows():
+    table = fidelity.rendered_study({"true": (synthesis.get("warp"), True), "id": (synthesis.get("identity"), False)},
+                                    [synthesis.Viewpoint(0, 5, 0)], [descriptors.get("sad")], positions=(0.0,), progress=False)
+    assert len(table) == 2 and set(table.columns) >= {"psnr", "ssim", "sim_sad", "gain_sad", "valid"}
+    t = table.set_index("synthesizer")
+    assert t.loc["id", "gain_sad"] == 0 and t.loc["true", "gain_sad"] > 0
