@@ -66,6 +66,7 @@ chapters:
     output: book/results/08_uncertainty.ipynb
     parameters:
       <<: *defaults
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {depth: prior}
       ks: [10, 50, 100]
@@ -76,6 +77,7 @@ chapters:
     output: book/results/09_controls.ipynb
     parameters:
       <<: *defaults
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {depth: prior}
       ks: [10, 50, 100]
@@ -86,6 +88,7 @@ chapters:
     output: book/results/10_wide_viewpoints.ipynb
     parameters:
       <<: *defaults
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {depth: prior}
       k: 50

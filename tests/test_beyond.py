@@ -101,3 +101,16 @@ def test_fidelity_study_rows():
     assert len(table) == 2 and set(table.columns) >= {"psnr", "ssim", "sim_sad", "gain_sad", "valid"}
     t = table.set_index("synthesizer")
     assert t.loc["id", "gain_sad"] == 0 and t.loc["true", "gain_sad"] > 0
+
+
+def test_rendered_dataset_needs_no_download(tmp_path, monkeypatch):
+    import dataclasses
+
+    monkeypatch.setenv("NVSLIB_OFFLINE", "1")  # rendering is not a download
+    spec = dataclasses.replace(datasets.DATASETS["rendered"], source=datasets.RenderedSource(n=5))
+    monkeypatch.setitem(datasets.DATASETS, "rendered", spec)
+    assert not datasets.available()["rendered"]
+    ds = datasets.load("rendered")
+    assert ds.n_query == 5 and ds.reference_paths[0].suffix == ".png"
+    assert str(ds.reference_paths[0]).startswith(str(tmp_path.parent))  # under the (test) cache, not the data root
+    assert datasets.available()["rendered"]

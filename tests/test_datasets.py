@@ -66,7 +66,9 @@ def test_numeric_stems_sort_by_value(tmp_path):
 
 
 def test_available(fixture_root, tmp_path):
-    assert all(datasets.available(fixture_root).values())
+    present = datasets.available(fixture_root)
+    assert all(present[name] for name in ("gardenspoint", "sfu", "stlucia", "corridor", "essex3in1"))
+    assert not present["rendered"]  # generated on first load, not part of the fixture tree
     assert not any(datasets.available(tmp_path / "empty").values())
 
 

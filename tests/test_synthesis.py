@@ -249,3 +249,15 @@ def test_cli_synthesize(tmp_path):
     img = np.asarray(Image.open(out))
     assert img.shape == src.shape and not np.array_equal(img, src)
     assert cli.main(["synthesize", str(tmp_path / "in.png"), "--elevation", "120", "-o", str(out)]) == 2
+
+
+def test_learned_depth_without_transformers_says_what_to_install():
+    pytest.importorskip("torch")
+    try:
+        import transformers  # noqa: F401
+        pytest.skip("transformers is installed")
+    except ImportError:
+        pass
+    src, _ = render([BACK], IDENTITY, K)
+    with pytest.raises(ConfigError, match="transformers"):
+        synthesis.get("warp", depth="depth-anything").synthesize(src, Viewpoint(1, 1, 0.1))

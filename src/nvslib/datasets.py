@@ -28,7 +28,7 @@ from PIL import Image, UnidentifiedImageError
 from scipy.signal import convolve2d
 
 from .errors import ConfigError, DatasetError
-from .paths import data_root
+from .paths import cache_dir, data_root
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm")
 SOFT_TOLERANCE_ROWS = 8  # gt_soft = gt_hard convolved with ones(17, 1): +/- 8 rows
@@ -193,6 +193,21 @@ class FileListSource:
             os.makedirs(tmp)  # let TemporaryDirectory clean up an empty folder
 
 
+@dataclass(frozen=True)
+class RenderedSource:
+    """No download: the dataset is rendered by :mod:`nvslib.scenes` (deterministic)."""
+
+    n: int = 120  # as many as the paper's largest injection (k = 100) needs
+    url: str = "rendered locally by nvslib.scenes (no download)"
+
+    def fetch(self, target: Path, spec: "DatasetSpec") -> None:
+        from .scenes import corridor_dataset
+
+        with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
+            corridor_dataset(Path(tmp) / "tree", n=self.n)
+            os.replace(Path(tmp) / "tree", target)
+
+
 # ------------------------------------------------------------------------- registry
 
 
@@ -206,11 +221,13 @@ class DatasetSpec:
     reference_dir: str
     query_dir: str
     ground_truth: Callable[[Path, int, int], tuple[np.ndarray, np.ndarray]]
-    source: ArchiveSource | FileListSource
+    source: ArchiveSource | FileListSource | RenderedSource
     layout: str
     citation: str = ""
 
     def path(self, root: str | os.PathLike | None = None) -> Path:
+        if isinstance(self.source, RenderedSource) and root is None:
+            return cache_dir() / "datasets" / self.folder  # generated data: lives with the cache, not in a (read-only) mirror
         return data_root(root) / self.folder
 
     def is_present(self, root: str | os.PathLike | None = None) -> bool:
@@ -298,6 +315,17 @@ DATASETS: dict[str, DatasetSpec] = {
             layout="reference_combined/0..209.jpg, query_combined/0..209.jpg (frame-for-frame)",
             citation="Zaffar et al., ESSEX3IN1, 2020",
         ),
+        DatasetSpec(
+            name="rendered",
+            title="Rendered street canyon (nvslib)",
+            folder="RenderedCanyon",
+            reference_dir="reference",
+            query_dir="query",
+            ground_truth=gt_identity,
+            source=RenderedSource(),
+            layout="reference/0000.png.., query/0000.png.. (frame-for-frame, rendered by nvslib.scenes)",
+            citation="this project: a textured street canyon, reference on the centre line, query 0.25 m right, turned 2 deg",
+        ),
     ]
 }
 
@@ -305,7 +333,8 @@ DATASETS: dict[str, DatasetSpec] = {
 def spec(name: str) -> DatasetSpec:
     """The registered :class:`DatasetSpec` for ``name`` (case-insensitive)."""
     key = name.strip().lower().replace("_", "").replace("-", "")
-    aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1"}
+    aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1",
+               "renderedcanyon": "rendered", "renderedcorridor": "rendered"}
     key = aliases.get(key, key)
     if key not in DATASETS:
         raise ConfigError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}")
@@ -453,7 +482,7 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
     s = spec(name)
     folder = s.path(root)
     if not s.is_present(root):
-        offline = os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0")
+        offline = os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0") and not isinstance(s.source, RenderedSource)
         if not download or offline:
             raise DatasetError(f"dataset {s.name!r} is not present: {s.manual_instructions(root)}")
         _download(s, folder, root)

@@ -28,17 +28,17 @@ class Box:
     half_width: float = 3.0
     floor: float = 1.6
     wall_top: float = 3.0
-    far: float = 40.0
+    far: float = 60.0
 
 
 def _texture(u: np.ndarray, v: np.ndarray, surface: int) -> np.ndarray:
     """Smooth colour pattern on a surface's 2-D coordinates in metres (0-255), with
-    dark door frames every 6 m along the walls; periods of 2 m and more."""
+    dark door frames at irregular spacing (about 6 m) along the walls; periods of 2 m and more."""
     phase = 1.7 * surface
     r = 120 + 50 * np.sin(1.3 * u + phase) * np.cos(1.1 * v) + 30 * np.sin(0.45 * u + 2.1 * v)
     g = 120 + 45 * np.cos(0.9 * u - 1.4 * v + phase) + 20 * np.sin(2.7 * u)
     b = 110 + 40 * np.sin(1.9 * v + 0.3 * u + phase) + 25 * np.cos(2.1 * u + 1.0)
-    frames = 70 * (np.cos(2 * np.pi * u / 6.0) > 0.97)
+    frames = 70 * (np.cos(2 * np.pi * u / 6.0 + 2.0 * np.sin(0.23 * u)) > 0.97)  # irregular spacing
     return np.clip(np.stack([r - frames, g - frames, b - frames], -1), 0, 255)
 
 
@@ -96,12 +96,12 @@ def traverse_pose(z: float, x: float = 0.0, yaw_deg: float = 0.0) -> np.ndarray:
     return T
 
 
-def corridor_dataset(folder: str | Path, n: int = 40, step: float = 0.5, lateral: float = 0.4,
-                     shape: tuple[int, int] = (120, 160), fovy_deg: float = 64.6) -> Dataset:
+def corridor_dataset(folder: str | Path, n: int = 120, step: float = 0.3, lateral: float = 0.25,
+                     yaw_deg: float = 2.0, shape: tuple[int, int] = (120, 160), fovy_deg: float = 64.6) -> Dataset:
     """Write and load a two-traverse dataset of the rendered corridor.
 
     Reference image ``i`` is taken at ``z = i * step`` on the centre line; query
-    ``i`` at the same ``z``, ``lateral`` metres to the right and yawed 5 degrees.
+    ``i`` at the same ``z``, ``lateral`` metres to the right and turned by ``yaw_deg``.
     Ground truth: ``gt_hard`` = same index, ``gt_soft`` = +/-8 (the rule used for
     the real datasets).
     """
@@ -110,7 +110,7 @@ def corridor_dataset(folder: str | Path, n: int = 40, step: float = 0.5, lateral
     folder = Path(folder)
     K = intrinsics(shape[1], shape[0], fovy_deg)
     paths = {"reference": [], "query": []}
-    for side, (x, yaw) in {"reference": (0.0, 0.0), "query": (lateral, 5.0)}.items():
+    for side, (x, yaw) in {"reference": (0.0, 0.0), "query": (lateral, yaw_deg)}.items():
         (folder / side).mkdir(parents=True, exist_ok=True)
         for i in range(n):
             path = folder / side / f"{i:04d}.png"
@@ -118,4 +118,4 @@ def corridor_dataset(folder: str | Path, n: int = 40, step: float = 0.5, lateral
                 Image.fromarray(render(traverse_pose(i * step, x, yaw), K, shape)[0]).save(path)
             paths[side].append(path)
     hard = np.eye(n, dtype=bool)
-    return Dataset("rendered-corridor", paths["reference"], paths["query"], hard, dilate_rows(hard))
+    return Dataset("rendered", paths["reference"], paths["query"], hard, dilate_rows(hard))

@@ -15,7 +15,8 @@ from importlib import resources
 
 import pandas as pd
 
-DATASET_LABELS = {"gardenspoint": "GardensPoint", "sfu": "SFU", "stlucia": "StLucia", "corridor": "Corridor", "essex3in1": "ESSEX3IN1"}
+DATASET_LABELS = {"gardenspoint": "GardensPoint", "sfu": "SFU", "stlucia": "StLucia", "corridor": "Corridor",
+                  "essex3in1": "ESSEX3IN1", "rendered": "Rendered canyon"}
 DESCRIPTOR_LABELS = {"netvlad": "Net", "hdc-delf": "HDC", "patchnetvlad": "Patch", "cosplace": "Cos", "eigenplaces": "Eigen",
                      "alexnet": "Alex", "sad": "SAD", "hog": "HOG", "hdc-sift": "HDC-SIFT"}
 CSS = {
