@@ -272,16 +272,22 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     ks = sorted(set(int(k) for k in ks), reverse=True)
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
+    results_cache = ArrayCache("grid")
     for ds in datasets:
         for d in descriptors:
-            bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
-            base = scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds)
-            base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": base[m] for m in METRIC_KEYS}})
+            key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True})
+            base = results_cache.get(key)
+            if base is None:  # a warm grid needs neither the base features nor S
+                bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
+                values = scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds)
+                base = np.array([values[m] for m in METRIC_KEYS])
+                results_cache.put(key, base)
+            base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": float(v) for m, v in zip(METRIC_KEYS, base)}})
     by_name = {ds.name: ds for ds in datasets}
     by_desc = {d.name: d for d in descriptors}
     cells = [Cell(ds.name, d.name, t, lv, int(s)) for ds in datasets for d in descriptors for t in targets for lv in levels for s in seeds]
     jobs = (delayed(_run_cell)(c, by_name[c.dataset], by_desc[c.descriptor], synthesizer, ks, preset,
-                               fingerprints[c.dataset], progress and n_jobs == 1, bases[c.dataset, c.descriptor])
+                               fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
             for c in cells)
     with parallel_config(backend=backend) if backend else nullcontext():
         results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
