@@ -73,10 +73,9 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     from . import synthesis
     from .datasets import load_image
 
-    options = {"depth": args.depth}
-    if args.fovy is not None:
-        options["fovy_deg"] = args.fovy
-    synth = synthesis.get(args.synthesizer, **options) if args.synthesizer == "warp" else synthesis.get(args.synthesizer)
+    options = {"depth": args.depth, "fovy_deg": args.fovy}
+    accepted = synthesis.SYNTHESIZERS.classes.get(args.synthesizer, synthesis.Synthesizer).defaults
+    synth = synthesis.get(args.synthesizer, **{k: v for k, v in options.items() if k in accepted and v is not None})
     view = synth.synthesize(load_image(args.image), synthesis.Viewpoint(args.azimuth, args.elevation, args.radius))
     synthesis.save_view(view, args.output)
     print(f"wrote {args.output} ({view.mask.mean():.1%} of pixels warped from the source)")

@@ -178,19 +178,18 @@ class FileListSource:
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
         import pooch
 
-        with tempfile.TemporaryDirectory(dir=target.parent, prefix=".download-") as tmp:
-            fetcher = pooch.create(
-                path=tmp,
-                base_url=self.base_url,
-                registry={k: f"sha256:{v}" for k, v in self.registry().items()},
-            )
-            downloader = pooch.HTTPDownloader(timeout=60, progressbar=False)
-            from tqdm.auto import tqdm
+        from tqdm.auto import tqdm
 
+        tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=".download-"))
+        try:
+            fetcher = pooch.create(path=tmp, base_url=self.base_url,
+                                   registry={k: f"sha256:{v}" for k, v in self.registry().items()})
+            downloader = pooch.HTTPDownloader(timeout=60, progressbar=False)
             for name in tqdm(sorted(fetcher.registry), desc=f"download {spec.name}", unit="file"):
                 fetcher.fetch(name, downloader=downloader)
-            os.replace(tmp, target)
-            os.makedirs(tmp)  # let TemporaryDirectory clean up an empty folder
+            os.replace(tmp, target)  # all files verified: move the folder into place at once
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @dataclass(frozen=True)

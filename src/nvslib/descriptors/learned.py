@@ -113,7 +113,6 @@ class TorchDescriptor(Descriptor):
     def model(self):
         """The network with the published weights loaded (strict keys), in eval mode."""
         if self._model is None:
-            torch = _torch()
             net = self.build()
             state = load_state_dict(self.checkpoint, self.config.get("weights_file"))
             missing, unexpected = net.load_state_dict(state, strict=False)
@@ -123,7 +122,6 @@ class TorchDescriptor(Descriptor):
                     f"unexpected keys {unexpected[:5]} (is it {WEIGHTS[self.checkpoint].filename}?)")
             self._device = select_device(self.config["device"])
             self._model = net.to(self._device).eval()
-            del torch
         return self._model
 
     def forward(self, x):
@@ -139,14 +137,13 @@ class TorchDescriptor(Descriptor):
         however images are grouped.
         """
         torch = _torch()
-        model = self.model()
+        self.model()  # loads the weights and picks the device
         step = 1 if self._device == "cpu" else self.config["batch_size"]
         out = []
         with torch.inference_mode():
             for start in range(0, len(images), step):
                 x = preprocess(images[start:start + step], self.input_size, self.input_short_side)
                 out.append(self.postprocess(self.forward(x.to(self._device)).float().cpu().numpy()))
-        del model
         return np.concatenate(out)
 
 
