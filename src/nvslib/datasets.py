@@ -242,7 +242,7 @@ class DatasetSpec:
         return None
 
     def manual_instructions(self, root: str | os.PathLike | None = None) -> str:
-        url = getattr(self.source, "url", None) or getattr(self.source, "base_url")
+        url = getattr(self.source, "url", None) or self.source.base_url
         return (
             f"put the {self.title} dataset in {self.path(root)} with the layout {self.layout} "
             f"(official source: {url}), or set NVSLIB_DATA to the folder that holds "
