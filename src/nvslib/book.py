@@ -90,6 +90,8 @@ def provenance(loaded, missing_datasets, used_descriptors, missing_descriptors, 
         lines.append(f"**Synthesizer:** `{synthesizer!r}`.")
     for name, why in missing_datasets.items():
         short = why.split(": put the")[0] if ": put the" in why else why
+        if short.startswith("could not download"):
+            short = short.split(" (")[0] + " (no network access, or the server refused)"
         lines.append(f"- *Dataset `{name}` missing* (shown as n/a): {short}. "
                      f"`nvslib.datasets.load('{name}')` downloads it, or see `nvslib datasets`.")
     for name, why in missing_descriptors.items():
