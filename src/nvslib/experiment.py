@@ -229,8 +229,8 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
             row = np.array([values[m] for m in METRIC_KEYS] + [time.perf_counter() - start])
             results.put(key, row)
             rows.append((k, row))
-    out = []
-    for k, row in sorted(rows, key=lambda r: list(ks).index(r[0])):
+    out = []  # run_grid sorts the rows of all cells
+    for k, row in rows:
         record = {"dataset": cell.dataset, "descriptor": cell.descriptor, "synthesizer": synthesizer.name,
                   "target": cell.target, "k": k, "level": level_label(cell.level), "seed": cell.seed, "preset": preset}
         record.update({m: float(v) for m, v in zip(METRIC_KEYS, row[:-1])})

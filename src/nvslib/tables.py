@@ -48,8 +48,8 @@ def pivot(results: pd.DataFrame, value: str = "auc", datasets=None, descriptors=
         table = pd.DataFrame(dtype=float)
     else:
         table = results.pivot_table(index="dataset", columns="descriptor", values=value, aggfunc="mean")
-    rows = [d for d in (datasets or DATASET_LABELS) if d in table.index or datasets is not None]
-    cols = [d for d in (descriptors or DESCRIPTOR_LABELS) if d in table.columns or descriptors is not None]
+    rows = list(datasets) if datasets is not None else [d for d in DATASET_LABELS if d in table.index]
+    cols = list(descriptors) if descriptors is not None else [d for d in DESCRIPTOR_LABELS if d in table.columns]
     return table.reindex(index=rows, columns=cols)
 
 

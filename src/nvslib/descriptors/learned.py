@@ -325,10 +325,6 @@ class _PatchNetVLADBase(TorchDescriptor):
     def checkpoint(self) -> str:  # type: ignore[override]
         return PNV_CHECKPOINTS[self.config["model"]][0]
 
-    @property
-    def weights(self) -> tuple[str, ...]:  # type: ignore[override]
-        return (self.checkpoint,)
-
     def build(self):
         return patchnetvlad_net(PNV_CHECKPOINTS[self.config["model"]][1])
 
