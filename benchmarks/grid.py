@@ -43,6 +43,7 @@ def main():
     args = parser.parse_args()
     ds = datasets.load(args.dataset, download=False)
     descriptor, synth = descriptors.get(args.descriptor), synthesis.get("warp")
+    bound = synth.for_dataset(ds)  # what run_grid uses: the dataset's depth prior and frame
     with tempfile.TemporaryDirectory() as cache:
         os.environ["NVSLIB_CACHE"] = cache
         t0 = time.perf_counter()
@@ -52,7 +53,7 @@ def main():
         warm = experiment.run_grid([ds], [descriptor], synth, ks=KS, levels=LEVELS, n_jobs=args.n_jobs, progress=False)
         t_warm = time.perf_counter() - t0
     t0 = time.perf_counter()
-    reference = naive(ds, descriptor, synth)
+    reference = naive(ds, descriptor, bound)
     t_naive = time.perf_counter() - t0
     ours = cold.sort_values(["level", "k"], key=lambda c: c.map({"medium": 0, "large": 1}) if c.name == "level" else c)["auc"].to_numpy()
     assert np.allclose(sorted(ours), sorted(reference)), "the three ways must give the same AUCs"

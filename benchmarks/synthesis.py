@@ -1,6 +1,10 @@
 """Cost of one geometric novel view at 640x480, relative to one cv2.remap of the same image.
 
-Run: .venv/bin/python benchmarks/synthesis.py  (prints ratios measured in this one run)
+The image is a view of the rendered street canyon with its true depth (walls, ground, backdrop:
+magnified, minified and disoccluded regions in one view). Every time below is the best of
+several runs, measured in this one run, and reported as a ratio to the remap.
+
+Run: .venv/bin/python benchmarks/synthesis.py
 """
 
 from __future__ import annotations
@@ -11,10 +15,12 @@ import tracemalloc
 import cv2
 import numpy as np
 
-from nvslib import synthesis
+from nvslib import scenes, synthesis
+from nvslib.synthesis import Viewpoint, intrinsics
 
 
-def best_of(fn, repeats=5):
+def best_of(fn, repeats=7):
+    fn()
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -24,25 +30,29 @@ def best_of(fn, repeats=5):
 
 
 def main():
-    rng = np.random.default_rng(0)
-    small = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
-    image = cv2.resize(small, (640, 480), interpolation=cv2.INTER_CUBIC)
-    vp = synthesis.Viewpoint(10, 10, 0.2)
-    mx, my = np.meshgrid(np.arange(640, dtype=np.float32) + 0.3, np.arange(480, dtype=np.float32) + 0.2)
-    base = best_of(lambda: cv2.remap(image, mx, my, cv2.INTER_LINEAR), repeats=20)
+    h, w = 480, 640
+    image, depth = scenes.render(scenes.traverse_pose(3.0), intrinsics(w, h), (h, w), supersample=1)
+    mx, my = np.meshgrid(np.arange(w, dtype=np.float32) + 0.3, np.arange(h, dtype=np.float32) + 0.2)
+    base = best_of(lambda: cv2.remap(image, mx, my, cv2.INTER_LINEAR), repeats=50)
     print(f"cv2.remap 640x480: {base * 1e3:.2f} ms (the unit)")
-    for label, synth in [
-        ("warp, prior depth, no inpainting", synthesis.get("warp", inpaint="none")),
-        ("warp, prior depth, pull-push filling (default)", synthesis.get("warp")),
-        ("warp, prior depth, Telea inpainting", synthesis.get("warp", inpaint="telea")),
-        ("warp, plane depth, pull-push filling", synthesis.get("warp", depth="plane")),
-    ]:
-        t = best_of(lambda: synth.synthesize(image, vp))
-        tracemalloc.start()
-        synth.synthesize(image, vp)
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        print(f"{label}: {t * 1e3:.1f} ms = {t / base:.0f}x remap; peak Python memory {peak / 2**20:.0f} MiB")
+    cases = [
+        ("mesh renderer, no hole filling", synthesis.get("warp", inpaint="none"), depth),
+        ("mesh renderer, pull-push filling (default)", synthesis.get("warp"), depth),
+        ("mesh renderer, box prior depth, pull-push", synthesis.get("warp", depth="box"), None),
+        ("0.1 splat renderer, no hole filling", synthesis.get("warp", renderer="splat", inpaint="none"), depth),
+        ("0.1 splat renderer, pull-push filling", synthesis.get("warp", renderer="splat"), depth),
+        ("mesh renderer, Telea inpainting", synthesis.get("warp", inpaint="telea"), depth),
+    ]
+    for vp in (Viewpoint(5, 5, 0.1), Viewpoint(15, 15, 0.25)):
+        print(f"\nviewpoint {vp.azimuth:g} deg azimuth, {vp.elevation:g} deg elevation, radius {vp.radius:g}")
+        for label, synth, d in cases:
+            t = best_of(lambda: synth.synthesize(image, vp, depth=d))
+            tracemalloc.start()
+            view = synth.synthesize(image, vp, depth=d)
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
+            print(f"  {label}: {t * 1e3:.1f} ms = {t / base:.0f}x remap; holes {1 - view.mask.mean():.0%}; "
+                  f"peak memory {peak / 2**20:.0f} MiB")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ chapters:
     parameters:
       <<: *defaults
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       k: 10
       level: small
       seeds: [0]
@@ -32,7 +32,7 @@ chapters:
     parameters:
       <<: *defaults
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       ks: [10, 50, 100]
       levels: [medium, large]
       seeds: [0]
@@ -43,16 +43,17 @@ chapters:
     parameters:
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       query_index: 40
       seed: 0
+      levels: [small, medium, large]
   - name: pr_curves
     notebook: notebooks/06_pr_curves.ipynb
     output: book/results/06_pr_curves.ipynb
     parameters:
       <<: *defaults
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       k: 100
       level: large
       seed: 0
@@ -68,7 +69,7 @@ chapters:
       <<: *defaults
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       ks: [10, 50, 100]
       levels: [small, medium, large]
       seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
@@ -79,7 +80,7 @@ chapters:
       <<: *defaults
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       ks: [10, 50, 100]
       level: medium
       seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
@@ -90,7 +91,7 @@ chapters:
       <<: *defaults
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
-      synthesizer_options: {depth: prior}
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       k: 50
       angles: [0, 5, 10, 20, 30, 45]
       seeds: [0, 1, 2, 3, 4]

@@ -87,3 +87,12 @@ def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor):
     assert outputs[0] == outputs[1]
     assert any("text/html" in (o or {}) for o in outputs[0] if isinstance(o, dict))
     del SHARED_DATA
+
+
+def test_first_page_states_every_dataset_scene_prior():
+    """The assumptions table on the book's first page is the registry's, word for word."""
+    from nvslib import datasets
+
+    intro = (REPO / "book" / "intro.md").read_text()
+    for spec in datasets.DATASETS.values():
+        assert f"| {spec.title} | {spec.scene.describe()} | {spec.scene.note} |" in intro, spec.name

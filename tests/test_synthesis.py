@@ -208,6 +208,10 @@ def test_bad_inputs():
         relative_pose(Viewpoint(0, 0, -6.0), 5.0)
     with pytest.raises(ConfigError, match="depth source"):
         synthesis.get("warp", depth="lidar")
+    with pytest.raises(ConfigError, match="renderer"):
+        synthesis.get("warp", renderer="raytrace")
+    with pytest.raises(ConfigError, match="frame"):
+        synthesis.get("warp", frame="auto")
     with pytest.raises(ConfigError, match="no option"):
         synthesis.get("warp", fov=60)
 
@@ -227,13 +231,14 @@ def test_level_sampling_and_presets():
         synthesis.sample_viewpoints("small", 1, 0, preset="genwarp")
 
 
-def test_prior_depth_is_ground_below_horizon():
-    from nvslib.synthesis.depth import prior_depth
+def test_ground_depth_is_ground_below_horizon():
+    from nvslib.synthesis.depth import DEPTH_SOURCES, ground_depth
 
-    d = prior_depth(np.zeros((H, W, 3), np.uint8), K, camera_height=1.6, far=30.0)
+    d = ground_depth(np.zeros((H, W, 3), np.uint8), K, camera_height=1.6, far=30.0)
     assert np.all(d[: H // 2] == 30.0)
     assert d[-1, 0] == pytest.approx(1.6 * K[1, 1] / (H - 1 - K[1, 2]))
     assert np.all(np.diff(d[H // 2 + 5 :, 0]) <= 0)  # nearer towards the bottom
+    assert DEPTH_SOURCES["prior"].estimate is ground_depth  # the 0.1 name still works
 
 
 def test_cli_synthesize(tmp_path):
@@ -249,15 +254,3 @@ def test_cli_synthesize(tmp_path):
     img = np.asarray(Image.open(out))
     assert img.shape == src.shape and not np.array_equal(img, src)
     assert cli.main(["synthesize", str(tmp_path / "in.png"), "--elevation", "120", "-o", str(out)]) == 2
-
-
-def test_learned_depth_without_transformers_says_what_to_install():
-    pytest.importorskip("torch")
-    try:
-        import transformers  # noqa: F401
-        pytest.skip("transformers is installed")
-    except ImportError:
-        pass
-    src, _ = render([BACK], IDENTITY, K)
-    with pytest.raises(ConfigError, match="transformers"):
-        synthesis.get("warp", depth="depth-anything").synthesize(src, Viewpoint(1, 1, 0.1))

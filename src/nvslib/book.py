@@ -80,6 +80,31 @@ def load_descriptors(names):
     return usable, missing
 
 
+def scene_of(name: str):
+    """The registry :class:`~nvslib.datasets.Scene` of a dataset (its depth prior), without loading it."""
+    return datasets_module.spec(name).scene
+
+
+def load_depth_sources(names):
+    """The learned depth sources whose weights are on disk; returns ``(present, {name: reason})``."""
+    from .synthesis import depth
+
+    present, missing = [], {}
+    for name in names:
+        try:
+            ok = depth.weights_present(name)
+        except NvslibError as exc:
+            missing[name] = str(exc)
+            continue
+        if ok:
+            present.append(name)
+        else:
+            missing[name] = (f"its weights ({depth.default_model(name)}) are not on disk; they download from "
+                             f"https://huggingface.co/{depth.default_model(name)} on first use with network access "
+                             "(`pip install 'nvslib[torch,depth]'`)")
+    return present, missing
+
+
 def provenance(loaded, missing_datasets, used_descriptors, missing_descriptors, synthesizer=None) -> str:
     """A Markdown paragraph saying what made this chapter."""
     lines = [

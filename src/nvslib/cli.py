@@ -71,12 +71,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 @command
 def cmd_synthesize(args: argparse.Namespace) -> int:
     from . import synthesis
-    from .datasets import load_image
+    from .datasets import load_image, spec
 
-    options = {"depth": args.depth, "fovy_deg": args.fovy}
+    options = {"depth": args.depth, "fovy_deg": args.fovy, "frame": args.frame}
+    if args.scene:  # a registry dataset's depth prior, without loading its images
+        scene = spec(args.scene).scene
+        options["depth"] = scene.depth if args.depth in (None, "scene") else args.depth
+        options["depth_options"] = dict(scene.depth_options) if options["depth"] == scene.depth else {}
     accepted = synthesis.SYNTHESIZERS.classes.get(args.synthesizer, synthesis.Synthesizer).defaults
     synth = synthesis.get(args.synthesizer, **{k: v for k, v in options.items() if k in accepted and v is not None})
-    view = synth.synthesize(load_image(args.image), synthesis.Viewpoint(args.azimuth, args.elevation, args.radius))
+    viewpoint = synthesis.Viewpoint(args.azimuth, args.elevation, args.radius)
+    view = synth.synthesize(load_image(args.image), viewpoint, seed=args.seed)
     synthesis.save_view(view, args.output)
     print(f"wrote {args.output} ({view.mask.mean():.1%} of pixels warped from the source)")
     return 0
@@ -100,7 +105,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--azimuth", type=float, default=0.0, help="degrees, positive = camera moves right")
     p.add_argument("--elevation", type=float, default=0.0, help="degrees, positive = camera rises, looks down")
     p.add_argument("--radius", type=float, default=0.0, help="offset from the pivot distance, depth units")
-    p.add_argument("--depth", default="prior", help="depth source for the warp synthesizer: plane, prior, ...")
+    p.add_argument("--depth", default=None,
+                   help="depth source of the warp synthesizer: scene (default), ground, box, plane, zoedepth, depth-anything")
+    p.add_argument("--scene", help="use this registry dataset's scene prior (e.g. corridor: a 2 m wide box)")
+    p.add_argument("--frame", choices=["none", "detect"], default=None, help="detect and keep a camera frame (vignette)")
+    p.add_argument("--seed", type=int, default=0, help="seed of a stochastic synthesizer (genwarp)")
     p.add_argument("--fovy", type=float, default=None, help="vertical field of view in degrees")
     p.add_argument("--synthesizer", default="warp")
     p.add_argument("-o", "--output", required=True, help="output PNG")

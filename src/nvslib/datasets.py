@@ -211,6 +211,34 @@ class RenderedSource:
 
 
 @dataclass(frozen=True)
+class Scene:
+    """What a geometric synthesizer may assume about a dataset's images.
+
+    Attributes
+    ----------
+    depth
+        A depth source of :mod:`nvslib.synthesis.depth` (``box`` or ``ground``).
+    depth_options
+        Its parameters, in metres.
+    frame
+        True when the camera has a fixed frame (vignette, fisheye circle) to
+        detect once over the dataset's images (:mod:`nvslib.synthesis.frame`).
+    note
+        Why these values: what the images show.
+    """
+
+    depth: str = "ground"
+    depth_options: dict = field(default_factory=dict)
+    frame: bool = False
+    note: str = ""
+
+    def describe(self) -> str:
+        options = ", ".join(f"{k.replace('_', ' ')} {v:g} m" if isinstance(v, (int, float)) else f"{k.replace('_', ' ')}: open"
+                            for k, v in self.depth_options.items())
+        return f"{self.depth} ({options})" + ("; framed camera" if self.frame else "")
+
+
+@dataclass(frozen=True)
 class DatasetSpec:
     """Everything needed to find, fetch and parse one dataset."""
 
@@ -223,6 +251,7 @@ class DatasetSpec:
     source: ArchiveSource | FileListSource | RenderedSource
     layout: str
     citation: str = ""
+    scene: Scene = Scene()
 
     def path(self, root: str | os.PathLike | None = None) -> Path:
         if isinstance(self.source, RenderedSource) and root is None:
@@ -263,6 +292,8 @@ DATASETS: dict[str, DatasetSpec] = {
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/GardensPoint_Walking.zip"),
             layout="day_left/, day_right/ (reference), night_right/ (query), Image000.jpg ...",
             citation="Glover, Gardens Point Walking dataset (QUT), via VPR_Tutorial",
+            scene=Scene("ground", {"camera_height": 1.6, "far": 30.0},
+                        note="hand-held walk on campus paths: open ground, buildings and trees some 10-40 m away"),
         ),
         DatasetSpec(
             name="sfu",
@@ -274,6 +305,8 @@ DATASETS: dict[str, DatasetSpec] = {
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/SFU.zip"),
             layout="dry/ (reference), jan/ (query), GT.npz",
             citation="Bruce et al., SFU Mountain dataset, via VPR_Tutorial",
+            scene=Scene("box", {"width": 8.0, "height": None, "camera_height": 1.0, "far": 40.0, "wall_height": 15.0},
+                        note="a robot on forest trails: a path some 8 m wide between trees, open sky, camera about 1 m high"),
         ),
         DatasetSpec(
             name="stlucia",
@@ -285,6 +318,9 @@ DATASETS: dict[str, DatasetSpec] = {
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/StLucia_small.zip"),
             layout="100909_0845/ (reference), 180809_1545/ (query), GT.npz",
             citation="Glover et al., St Lucia multiple times of day, via VPR_Tutorial",
+            scene=Scene("box", {"width": 20.0, "height": None, "camera_height": 1.5, "far": 50.0, "lateral": -2.0,
+                                "wall_height": 8.0},
+                        note="a car on suburban streets: a 20 m street between houses and trees, driving on the left (2 m left of centre), open sky"),
         ),
         DatasetSpec(
             name="corridor",
@@ -300,6 +336,8 @@ DATASETS: dict[str, DatasetSpec] = {
             ),
             layout="ref/, query/, ground_truth_new.npy (VPR-Bench)",
             citation="Milford, Vision-based place recognition: how low can you go?, IJRR 2013",
+            scene=Scene("box", {"width": 2.0, "height": 2.6, "camera_height": 1.2, "far": 25.0}, frame=True,
+                        note="an office corridor about 2 m wide and 2.6 m high, seen through a fisheye lens (dark circular frame)"),
         ),
         DatasetSpec(
             name="essex3in1",
@@ -313,6 +351,8 @@ DATASETS: dict[str, DatasetSpec] = {
             ),
             layout="reference_combined/0..209.jpg, query_combined/0..209.jpg (frame-for-frame)",
             citation="Zaffar et al., ESSEX3IN1, 2020",
+            scene=Scene("box", {"width": 4.0, "height": 3.0, "camera_height": 1.5, "far": 15.0},
+                        note="indoor and campus scenes at close range (treated as indoor): a 4 m wide, 3 m high room or passage"),
         ),
         DatasetSpec(
             name="rendered",
@@ -324,6 +364,8 @@ DATASETS: dict[str, DatasetSpec] = {
             source=RenderedSource(),
             layout="reference/0000.png.., query/0000.png.. (frame-for-frame, rendered by nvslib.scenes)",
             citation="this project: a textured street canyon, reference on the centre line, query 0.25 m right, turned 2 deg",
+            scene=Scene("box", {"width": 6.0, "height": None, "camera_height": 1.6, "far": 60.0, "wall_height": 4.6},
+                        note="the rendered canyon's own geometry: walls 6 m apart and 3 m above the camera, backdrop at 60 m"),
         ),
     ]
 }
@@ -370,6 +412,9 @@ class Dataset:
         For each appended image, the index of its source image in the target set.
     injected_viewpoints
         For each appended image, the :class:`~nvslib.synthesis.Viewpoint` used.
+    scene
+        The :class:`Scene` a geometric synthesizer assumes (registry datasets
+        carry their own; ``None``: a generic ground plane, no frame).
     """
 
     name: str
@@ -380,6 +425,7 @@ class Dataset:
     injected_target: str | None = None
     injected_sources: tuple[int, ...] = ()
     injected_viewpoints: tuple = field(default=())
+    scene: Scene | None = None
 
     def __post_init__(self) -> None:
         self.reference_paths = [Path(p) for p in self.reference_paths]
@@ -492,7 +538,7 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
             raise DatasetError(f"no images in {folder / (s.reference_dir if side == 'reference' else s.query_dir)}")
     _check_headers(reference + query)
     gt_hard, gt_soft = s.ground_truth(folder, len(reference), len(query))
-    return Dataset(s.name, reference, query, gt_hard, gt_soft)
+    return Dataset(s.name, reference, query, gt_hard, gt_soft, scene=s.scene)
 
 
 def _download(s: DatasetSpec, folder: Path, root: str | os.PathLike | None) -> None:

@@ -76,17 +76,26 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
 TARGETS = ("query", "reference")
 
 
-def view_path(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint) -> Path:
-    """Cache location of one synthesised view (PNG, keyed by synthesizer, image content and pose)."""
-    key = stable_hash({"source": file_hash(source), "viewpoint": viewpoint.as_dict()}, length=24)
+def view_seed(seed: int, slot: int) -> int:
+    """The seed of injection slot ``slot``: a 32-bit integer drawn from ``(seed, slot)`` alone."""
+    return int(np.random.SeedSequence([int(seed), int(slot)]).generate_state(1)[0])
+
+
+def view_path(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint, seed: int | None = None) -> Path:
+    """Cache location of one synthesised view (PNG, keyed by synthesizer, image content, pose and,
+    for a stochastic synthesizer, the view's seed)."""
+    fields = {"source": file_hash(source), "viewpoint": viewpoint.as_dict()}
+    if synthesizer.stochastic:
+        fields["seed"] = seed
+    key = stable_hash(fields, length=24)
     return cache_dir() / "views" / f"{synthesizer.name}-{synthesizer.config_hash}" / key[:2] / f"{key}.png"
 
 
-def synthesize_cached(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint) -> Path:
+def synthesize_cached(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint, seed: int | None = None) -> Path:
     """Path of the synthesised view, rendering and caching it on first use (atomic write)."""
-    path = view_path(synthesizer, source, viewpoint)
+    path = view_path(synthesizer, source, viewpoint, seed)
     if not path.is_file():
-        save_view(synthesizer.synthesize(load_image(source), viewpoint), path)
+        save_view(synthesizer.synthesize(load_image(source), viewpoint, seed=seed), path)
     return path
 
 
@@ -142,7 +151,10 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
     seed
         Seeds both the choice of sources and the viewpoints.
     synthesizer
-        Any :class:`~nvslib.synthesis.Synthesizer`; views are cached on disk.
+        Any :class:`~nvslib.synthesis.Synthesizer`, configured for this dataset
+        by its ``for_dataset`` (depth prior, frame); views are cached on disk.
+        A stochastic one gets the seed :func:`view_seed` ``(seed, slot)`` for
+        the view of slot ``slot``, so a plan always gives the same views.
     preset
         How viewpoints are drawn (:data:`nvslib.synthesis.PRESETS`).
     """
@@ -153,10 +165,11 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
     if isinstance(synthesizer, FarPlace):  # a control made of real images, not a view synthesizer
         new_paths = [paths[synthesizer.pick(len(paths), int(s))] for s in sources]
     else:
+        bound = synthesizer.for_dataset(dataset) if k else synthesizer
         new_paths = [
-            synthesize_cached(synthesizer, paths[s], vp)
-            for s, vp in tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
-                              unit="view", disable=not progress or k == 0)
+            synthesize_cached(bound, paths[s], vp, view_seed(seed, slot))
+            for slot, (s, vp) in enumerate(tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
+                                                unit="view", disable=not progress or k == 0))
         ]
     if target == "query":
         ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
@@ -167,7 +180,8 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
         hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[sources, :]], axis=0)
         soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[sources, :]], axis=0)
     return Dataset(dataset.name, ref, qry, hard, soft, injected_target=target,
-                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints))
+                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints),
+                   scene=dataset.scene)
 
 
 # ------------------------------------------------------------------ the grid
@@ -210,8 +224,9 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
               preset: str, fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
     results = ArrayCache("grid")  # one small array per configuration row
     rows, todo = [], []
+    resolved = synthesizer if isinstance(synthesizer, FarPlace) else synthesizer.for_dataset(dataset)
     for k in ks:
-        key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": synthesizer.config_hash,
+        key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
                            "synth_name": synthesizer.name, "target": cell.target, "k": k,
                            "level": level_label(cell.level), "seed": cell.seed, "preset": preset})
         cached = results.get(key)

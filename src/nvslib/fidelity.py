@@ -1,10 +1,13 @@
 """How close is a synthetic view to the true view from the same pose?
 
-On the rendered street canyon (:mod:`nvslib.scenes`) every pose has its true
-image, so a synthesised view can be scored against it: PSNR and SSIM on the
-pixels the synthesizer carried over from the source (its mask), and descriptor
-similarity synthetic-to-true against source-to-true (does the synthetic view
-bring the source closer to what the camera at the new pose sees?).
+Two scenes of :mod:`nvslib.scenes` have exact novel views. On the rendered
+street canyon every pose has its true image (:func:`rendered_study`); on the
+ground plane the true view of the ground is a homography of the source
+(:func:`ground_study`). A synthesised view is scored against the truth by PSNR
+and SSIM on the pixels the synthesizer carried over from the source (its mask),
+and, on the canyon, by descriptor similarity synthetic-to-true against
+source-to-true (does the synthetic view bring the source closer to what the
+camera at the new pose sees?).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import pandas as pd
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 from tqdm.auto import tqdm
 
-from . import scenes
+from . import datasets, scenes
 from .descriptors.base import Descriptor
 from .synthesis import Synthesizer, Viewpoint, intrinsics, relative_pose
 
@@ -43,7 +46,10 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
 
     ``synthesizers`` maps a label to ``(synthesizer, use_true_depth)``: with
     ``True`` the synthesizer gets the rendered depth map, otherwise it uses its
-    own depth source. One row per (label, position, viewpoint).
+    own depth source. A view is scored against the true image from the pose it
+    rendered: the orbit pivot is the mean of the depth the synthesizer used (its
+    own prior's, when not given the true depth). One row per (label, position,
+    viewpoint).
     """
     K = intrinsics(shape[1], shape[0])
     rows = []
@@ -51,15 +57,50 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     for z, vp in tqdm(jobs, desc="fidelity", disable=not progress):
         source_pose = scenes.traverse_pose(z)
         source, depth = scenes.render(source_pose, K, shape)
-        truth, _ = scenes.render(relative_pose(vp, float(depth.mean())) @ source_pose, K, shape)
-        baseline = {d.name: pair_similarity(d, source, truth) for d in descriptors}
+        truths: dict[float, np.ndarray] = {}
         for label, (synth, true_depth) in synthesizers.items():
             view = synth.synthesize(source, vp, depth=depth if true_depth else None)
+            if not view.mask.any():
+                continue
+            pivot = float((view.depth if view.depth is not None else depth).mean())
+            if pivot not in truths:
+                truths[pivot] = scenes.render(relative_pose(vp, pivot) @ source_pose, K, shape)[0]
+            truth = truths[pivot]
             psnr, ssim = masked_psnr_ssim(view.image, truth, view.mask)
             row = {"synthesizer": label, "position": z, "azimuth": vp.azimuth, "elevation": vp.elevation,
                    "radius": vp.radius, "valid": float(view.mask.mean()), "psnr": psnr, "ssim": ssim}
             for d in descriptors:
                 row[f"sim_{d.name}"] = pair_similarity(d, view.image, truth)
-                row[f"gain_{d.name}"] = row[f"sim_{d.name}"] - baseline[d.name]
+                row[f"gain_{d.name}"] = row[f"sim_{d.name}"] - pair_similarity(d, source, truth)
             rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def canyon_scene() -> datasets.Scene:
+    """The rendered canyon's own geometry as a scene prior (what the registry states for it)."""
+    return datasets.DATASETS["rendered"].scene
+
+
+def ground_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints: Sequence[Viewpoint],
+                 shape: tuple[int, int] = (240, 320), fovy_deg: float = 60.0, camera_height: float = 1.6,
+                 far: float = 30.0) -> pd.DataFrame:
+    """Score synthesizers on the ground plane (:func:`nvslib.scenes.ground_scene`), on the ground only.
+
+    ``synthesizers`` maps a label to ``(synthesizer, use_true_depth)`` as in
+    :func:`rendered_study`; each must render with ``fovy_deg``. One row per
+    (label, viewpoint): PSNR and SSIM against the exact homography, over the
+    ground pixels of the new view that the synthesizer covered (``valid``: their
+    share of all ground pixels of the new view).
+    """
+    image, depth, ground = scenes.ground_scene(shape, fovy_deg, camera_height, far)
+    K = intrinsics(shape[1], shape[0], fovy_deg)
+    rows = []
+    for vp in viewpoints:
+        for label, (synth, true_depth) in synthesizers.items():
+            view = synth.synthesize(image, vp, depth=depth if true_depth else None)
+            pivot = float((view.depth if view.depth is not None else depth).mean())  # the pose it rendered
+            truth, seen = scenes.ground_truth_view(image, ground, relative_pose(vp, pivot), K, camera_height)
+            psnr, ssim = masked_psnr_ssim(view.image, truth, seen & view.mask)
+            rows.append({"synthesizer": label, "azimuth": vp.azimuth, "elevation": vp.elevation, "radius": vp.radius,
+                         "valid": float((seen & view.mask).sum() / max(seen.sum(), 1)), "psnr": psnr, "ssim": ssim})
     return pd.DataFrame(rows)

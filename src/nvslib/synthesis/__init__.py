@@ -2,11 +2,12 @@
 
 >>> from nvslib import synthesis
 >>> synthesis.available()
-['identity', 'warp', 'genwarp']
->>> view = synthesis.get("warp", depth="prior").synthesize(img, synthesis.Viewpoint(5, 5, 0.1))  # doctest: +SKIP
+['identity', 'far-place', 'genwarp', 'warp']
+>>> view = synthesis.get("warp", depth="box").synthesize(img, synthesis.Viewpoint(5, 5, 0.1))  # doctest: +SKIP
+>>> warp = synthesis.get("warp").for_dataset(corridor)  # the dataset's depth prior and camera frame  # doctest: +SKIP
 """
 
-from . import genwarp, warp  # noqa: F401  (registration)
+from . import depth, frame, genwarp, warp  # noqa: F401  (registration)
 from .base import SYNTHESIZERS, Synthesizer, View, save_view
 from .camera import (
     DEFAULT_FOVY_DEG,

@@ -61,12 +61,30 @@ def check_depth(depth: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 
 class Synthesizer(Configurable):
-    """Base class: ``synthesize(image, viewpoint, depth=None) -> View``."""
+    """Base class: ``synthesize(image, viewpoint, depth=None, seed=None) -> View``.
+
+    ``stochastic`` synthesizers (diffusion models) draw random numbers; they must
+    take them from ``seed`` alone, so the same (image, viewpoint, seed) gives the
+    same view. :func:`nvslib.experiment.inject` passes every view its own seed,
+    derived from the injection seed and the view's slot; deterministic
+    synthesizers ignore it (and their cached views are shared across seeds).
+    """
 
     summary: ClassVar[str] = ""
+    stochastic: ClassVar[bool] = False
 
-    def synthesize(self, image: np.ndarray, viewpoint: Viewpoint, depth: np.ndarray | None = None) -> View:
+    def synthesize(self, image: np.ndarray, viewpoint: Viewpoint, depth: np.ndarray | None = None,
+                   seed: int | None = None) -> View:
         raise NotImplementedError
+
+    def for_dataset(self, dataset) -> "Synthesizer":
+        """This synthesizer configured for the images of ``dataset`` (default: unchanged)."""
+        return self
+
+    @property
+    def frame_mask(self) -> np.ndarray | None:
+        """The picture area of the camera this synthesizer is configured for (None: no frame)."""
+        return getattr(self, "_frame_mask", None)
 
 
 def save_view(view: View, path: str | Path) -> Path:
@@ -82,7 +100,7 @@ class Identity(Synthesizer):
     name = "identity"
     summary = "the source image itself (control)"
 
-    def synthesize(self, image, viewpoint, depth=None) -> View:
+    def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
         image = check_image(image)
         return View(image.copy(), np.ones(image.shape[:2], bool), None, viewpoint)
 
@@ -101,5 +119,5 @@ class FarPlace(Synthesizer):
     def pick(n_images: int, source: int) -> int:
         return (source + n_images // 2) % n_images
 
-    def synthesize(self, image, viewpoint, depth=None) -> View:
+    def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
         raise ConfigError("'far-place' picks another image of the dataset; use it through nvslib.experiment.inject")

@@ -1,0 +1,189 @@
+"""The mesh renderer against exact novel views, frames, and the scene priors of the datasets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nvslib import datasets, scenes, synthesis
+from nvslib.errors import ConfigError
+from nvslib.synthesis import Viewpoint, intrinsics, relative_pose
+from nvslib.synthesis.depth import box_depth, estimate
+from nvslib.synthesis.frame import detect_frame
+from nvslib.synthesis.warp import forward_warp, splat_warp
+
+GROUND_SHAPE, GROUND_FOV = (240, 320), 60.0
+ACCEPTANCE_VIEWS = [Viewpoint(0, 5, 0.1), Viewpoint(10, 10, 0.2), Viewpoint(0, 20, 0.3), Viewpoint(20, 0, 0.3),
+                    Viewpoint(-15, 15, 0.25)]
+
+
+def ground_errors(renderer, vp):
+    """PSNR, mean |error| and coverage of one view of the ground against the exact homography."""
+    image, depth, ground = scenes.ground_scene(GROUND_SHAPE, GROUND_FOV)
+    K = intrinsics(GROUND_SHAPE[1], GROUND_SHAPE[0], GROUND_FOV)
+    pose = relative_pose(vp, float(depth.mean()))
+    truth, seen = scenes.ground_truth_view(image, ground, pose, K)
+    out, mask = renderer(image, depth, K, pose)
+    err = np.abs(out.astype(float) - truth.astype(float))[seen & mask]
+    return 10 * np.log10(255**2 / np.mean(err**2)), err.mean(), (seen & mask).sum() / seen.sum()
+
+
+@pytest.mark.parametrize("vp", ACCEPTANCE_VIEWS, ids=str)
+def test_mesh_matches_the_exact_homography_on_the_ground(vp):
+    """Acceptance: PSNR >= 30 dB and mean |error| <= 4 grey levels (measured 47.7-52.1 dB, 0.18-0.37);
+    every ground pixel of the new view is covered (no cracks where the ground is magnified)."""
+    psnr, mae, coverage = ground_errors(forward_warp, vp)
+    assert psnr >= 30 and mae <= 4, (psnr, mae)
+    assert coverage > 0.999, coverage
+
+
+def test_mesh_beats_the_old_splat_renderer_where_the_ground_is_magnified():
+    """The 0.1 splat renderer streaks magnified ground (measured 19.8 dB at 20 degrees elevation)."""
+    mesh, _, _ = ground_errors(forward_warp, Viewpoint(0, 20, 0.3))
+    splat, _, _ = ground_errors(splat_warp, Viewpoint(0, 20, 0.3))
+    assert mesh > splat + 15, (mesh, splat)
+
+
+def test_no_stair_steps_on_magnified_ground():
+    """The camera moves 5 m closer and 10 degrees up: the ground is magnified. Against the exact
+    homography, 99% of the mesh renderer's pixels are within 5 grey levels (measured 4); the 0.1
+    splat renderer's stair steps put its 99th percentile at 58."""
+    image, depth, ground = scenes.ground_scene(GROUND_SHAPE, GROUND_FOV)
+    K = intrinsics(GROUND_SHAPE[1], GROUND_SHAPE[0], GROUND_FOV)
+    pose = relative_pose(Viewpoint(0, 10, -5.0), float(depth.mean()))
+    truth, seen = scenes.ground_truth_view(image, ground, pose, K)
+    p99 = {}
+    for name, renderer in (("mesh", forward_warp), ("splat", splat_warp)):
+        out, mask = renderer(image, depth, K, pose)
+        p99[name] = np.percentile(np.abs(out.astype(float) - truth)[seen & mask], 99)
+    assert p99["mesh"] <= 5 and p99["splat"] >= 30, p99
+
+
+def test_depth_edge_becomes_a_hole_not_a_rubber_sheet():
+    """A near plane in front of a far one: the disoccluded band between them is left empty."""
+    h, w = 120, 160
+    K = intrinsics(w, h)
+    image = np.zeros((h, w, 3), np.uint8)
+    image[:, : w // 2] = 200  # near half bright, far half dark
+    depth = np.where(np.arange(w)[None, :] < w // 2, 2.0, 8.0) * np.ones((h, 1))
+    out, mask = forward_warp(image, depth, K, relative_pose(Viewpoint(10, 0, 0), 4.0))
+    row = mask[h // 2]
+    edge = np.flatnonzero(row[:-1] != row[1:])
+    assert edge.size >= 2  # covered, hole, covered
+    band = out[h // 2][~row]
+    assert band.size > 3 and not band.any()
+    covered = out[h // 2][row, 0]
+    assert set(np.unique(covered)) <= set(range(0, 1)) | set(range(190, 201))  # no grey smear across the edge
+
+
+def test_renderer_is_deterministic_and_threads_do_not_matter():
+    image, depth, _ = scenes.ground_scene((60, 80), 60.0)
+    vp = Viewpoint(7, 9, 0.2)
+    a = synthesis.get("warp").synthesize(image, vp, depth=depth)
+    b = synthesis.get("warp").synthesize(image, vp, depth=depth)
+    assert a.image.tobytes() == b.image.tobytes() and np.array_equal(a.mask, b.mask)
+
+
+# ------------------------------------------------------------------ the box prior
+
+
+def test_box_depth_is_the_ray_cast_of_the_box():
+    h, w = 121, 161
+    K = intrinsics(w, h, 60.0)
+    img = np.zeros((h, w, 3), np.uint8)
+    d = box_depth(img, K, width=2.0, height=2.5, camera_height=1.2, far=25.0)
+    cy, cx, f = K[1, 2], K[0, 2], K[1, 1]
+    assert d[int(cy), int(cx)] == pytest.approx(25.0)  # the far end straight ahead
+    # the bottom centre pixel sees the floor (1.2 m below) unless a wall is nearer
+    v = h - 1
+    assert d[v, int(cx)] == pytest.approx(1.2 * f / (v - cy))
+    assert d[0, int(cx)] == pytest.approx(1.3 * f / cy)  # the ceiling, 1.3 m above the camera
+    assert d[int(cy), 0] == pytest.approx(1.0 * f / cx)  # the left wall, 1 m away
+    lateral = box_depth(img, K, width=2.0, height=2.5, camera_height=1.2, far=25.0, lateral=0.5)
+    assert lateral[int(cy), 0] == pytest.approx(1.5 * f / cx) and lateral[int(cy), -1] == pytest.approx(0.5 * f / cx)
+    street = box_depth(img, K, width=2.0, height=None, camera_height=1.2, far=25.0, wall_height=1.5)
+    assert street[0, int(cx)] == pytest.approx(25.0)  # open sky: the backdrop
+    assert street[0, 0] == pytest.approx(25.0)  # above the walls' top
+    assert d.min() > 0 and np.isfinite(d).all()
+
+
+@pytest.mark.parametrize("bad,message", [
+    ({"width": -1.0}, "positive"), ({"height": 1.0, "camera_height": 1.2}, "above the camera"),
+    ({"lateral": 1.5}, "outside"), ({"colour": 3}, "unexpected keyword"),
+])
+def test_box_depth_rejects_impossible_boxes(bad, message):
+    with pytest.raises(ConfigError, match=message):
+        estimate("box", np.zeros((10, 10, 3), np.uint8), intrinsics(10, 10), **bad)
+
+
+def test_every_registered_dataset_states_a_scene_that_runs():
+    img = np.zeros((48, 64, 3), np.uint8)
+    K = intrinsics(64, 48)
+    for spec in datasets.DATASETS.values():
+        d = estimate(spec.scene.depth, img, K, **spec.scene.depth_options)
+        assert d.shape == (48, 64) and d.min() > 0, spec.name
+        assert spec.scene.note
+    indoor = {n for n, s in datasets.DATASETS.items() if s.scene.depth == "box" and s.scene.depth_options.get("height")}
+    assert {"corridor", "essex3in1"} <= indoor
+    assert datasets.DATASETS["corridor"].scene.frame
+
+
+def test_warp_for_dataset_uses_its_scene(fixture_root):
+    corridor = datasets.load("corridor", root=fixture_root)
+    gardens = datasets.load("gardenspoint", root=fixture_root)
+    warp = synthesis.get("warp")
+    a, b = warp.for_dataset(corridor), warp.for_dataset(gardens)
+    assert a.config["depth"] == "box" and a.config["depth_options"]["width"] == 2.0
+    assert b.config["depth"] == "ground"
+    assert a.config_hash != b.config_hash != warp.config_hash  # the resolved prior enters every cache key
+    assert a.config["frame"] == "none"  # the fixture images have no frame to find
+    mine = synthesis.get("warp", depth="plane", depth_options={"distance": 3.0}).for_dataset(corridor)
+    assert mine.config["depth"] == "plane"  # an explicit choice wins over the scene
+    image = corridor.query_image(0)
+    assert synthesis.get("warp").depth_of(image).max() == 30.0  # a lone image: the generic ground prior
+
+
+# ------------------------------------------------------------------ frames
+
+
+def framed_images(n=12, shape=(90, 120), seed=0):
+    """Images seen through a circular lens: a dark ring and housing outside, random scenes inside."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    inside = (yy - h / 2) ** 2 + (xx - w / 2) ** 2 < (0.47 * w) ** 2
+    images = []
+    for _ in range(n):
+        scene = rng.integers(40, 255, (h // 6, w // 6, 3)).astype(np.uint8).repeat(6, 0).repeat(6, 1)
+        img = np.where(inside[..., None], scene, rng.integers(0, 30, (h, w, 3))).astype(np.uint8)
+        images.append(img)
+    return images, inside
+
+
+def test_detect_frame_finds_the_lens_circle():
+    images, inside = framed_images()
+    found = detect_frame(images)
+    iou = (found & inside).sum() / (found | inside).sum()
+    assert iou > 0.95 and not (found & ~inside).any()  # shrunk by its margin, never bigger
+
+
+def test_detect_frame_leaves_unframed_and_dark_datasets_alone():
+    rng = np.random.default_rng(1)
+    plain = [rng.integers(60, 255, (40, 60, 3)).astype(np.uint8) for _ in range(5)]
+    assert detect_frame(plain).all()
+    night = [np.clip(rng.normal(25, 10, (40, 60, 3)), 0, 255).astype(np.uint8) for _ in range(5)]  # dark everywhere
+    day = [rng.integers(60, 255, (40, 60, 3)).astype(np.uint8) for _ in range(5)]
+    assert detect_frame(night + day).all()
+
+
+def test_new_view_keeps_the_frame_and_never_warps_it():
+    images, inside = framed_images(n=1, shape=(90, 120))
+    source = images[0]
+    h, w = inside.shape
+    view = synthesis.get("warp", frame="detect").synthesize(source, Viewpoint(12, 12, 0.2), depth=np.full((h, w), 3.0))
+    frame = detect_frame([source])
+    np.testing.assert_array_equal(view.image[~frame], source[~frame])  # the camera's own frame, unchanged
+    assert not view.mask[~frame].any()
+    assert view.image[frame].max(axis=1).min() >= 30  # no dark frame pixel warped or blended into the picture
+    plain = synthesis.get("warp", frame="none").synthesize(source, Viewpoint(12, 12, 0.2), depth=np.full((h, w), 3.0))
+    assert plain.image[frame].max(axis=1).min() < 30  # without the frame it is warped as if it were scene
