@@ -8,10 +8,13 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: setup test book notebooks benchmarks clean
 
-$(STAMP): pyproject.toml
+# patchnetvlad is the tests' reference implementation, installed without its declared
+# requirements (opencv-python and faiss would clash with opencv-python-headless).
+$(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[torch,depth,book,test]"
+	$(PY) -m pip install -q --no-deps "patchnetvlad==0.1.8"
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)
 

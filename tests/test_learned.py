@@ -98,45 +98,11 @@ def test_netvlad_and_patchnetvlad(weights_dir):
     assert S.shape == (3, 3) and np.all(np.argmax(S, axis=0) == np.arange(3))
 
 
-def _spatial_upstream(qfeat, dbfeat, indices):
-    """Patch-NetVLAD's torch_nn + compare_two_spatial for one pair (patch_matcher.py)."""
-    mul = torch.matmul(qfeat, dbfeat)
-    dist = torch.sqrt(2 - 2 * mul + 1e-9)
-    _, fw_inds = torch.min(dist, 0)
-    bw_inds = torch.argmin(dist, 1)
-    fw_inds, bw_inds = fw_inds.numpy(), bw_inds.numpy()
-    mutuals = np.atleast_1d(np.argwhere(bw_inds[fw_inds] == np.arange(len(fw_inds))).squeeze())
-    if len(mutuals) == 0:
-        return 0.0
-    spatial = indices[:, mutuals] - indices[:, fw_inds[mutuals]]
-    mean = np.mean(spatial, axis=1)
-    sx, sy = np.abs(spatial[0] - mean[0]), np.abs(spatial[1] - mean[1])
-    xmax, ymax = np.max(indices[0]), np.max(indices[1])
-    return -(((xmax - sx) ** 2 + (ymax - sy) ** 2).sum()) / qfeat.shape[0]
-
-
-def test_patch_matching_equals_upstream_scoring():
-    pnv = descriptors.get("patchnetvlad", reference_chunk=2)
-    rng = np.random.default_rng(0)
-    P = 26 * 36
-    ref = rng.standard_normal((5, P, 16)).astype(np.float32)
-    qry = rng.standard_normal((3, P, 16)).astype(np.float32)
-    ref[2] = qry[1] + 0.05 * rng.standard_normal((P, 16))  # one true match
-    ref /= np.linalg.norm(ref, axis=2, keepdims=True)
-    qry /= np.linalg.norm(qry, axis=2, keepdims=True)
-    ours = pnv.similarity(ref, qry)
-    indices = learned.PatchNetVLAD.patch_grid(30, 40)
-    diffs = np.array([[_spatial_upstream(torch.tensor(qry[j]), torch.tensor(ref[i]).T, indices) for i in range(5)] for j in range(3)])
-    normed = (diffs - diffs.mean(axis=1, keepdims=True)) / diffs.std(axis=1, keepdims=True)  # normalise_func
-    np.testing.assert_allclose(ours, -normed.T, rtol=1e-9, atol=1e-9)  # VPR_Tutorial: np.array(raw_diffs).T * -1
-    assert np.argmax(ours[:, 1]) == 2
-
-
 def test_checkpoint_with_wrong_keys_is_refused(weights_dir):
     state = learned.geolocalization_net(2048).state_dict()
     state["aggregation.4.weight"] = state.pop("aggregation.3.weight")
     torch.save(state, weights_dir / WEIGHTS["cosplace"].filename)
-    with pytest.raises(ConfigError, match="missing keys.*aggregation.3.weight"):
+    with pytest.raises(WeightsError, match="missing keys.*aggregation.3.weight"):
         descriptors.get("cosplace").describe(images(1))
 
 

@@ -2,8 +2,10 @@
 
 * ``alexnet``: ImageNet AlexNet, conv3 output (``features[:7]``), 224x224 input,
   flattened and projected to 4096-D by a fixed Gaussian matrix (seed 0, unit-norm rows).
-* ``netvlad``: Patch-NetVLAD's VGG-16 + NetVLAD (64 clusters) + whitening PCA,
-  holistic descriptors (``netvlad_extract.ini``); cosine similarity.
+* ``netvlad``: Patch-NetVLAD's VGG-16 + NetVLAD + whitening PCA, holistic
+  descriptors (``netvlad_extract.ini``); cosine similarity. The number of
+  clusters and the PCA dimension are read from the checkpoint, as VPR_Tutorial
+  reads them (``pool.centroids``, ``WPCA.0.bias``).
 * ``patchnetvlad``: the same network's patch descriptors (patch size 5, stride 1,
   ``speed.ini``) compared by rapid spatial scoring, z-normalised per query as
   VPR_Tutorial does. Matching is batched over references, memory-bounded.
@@ -12,9 +14,13 @@
 * ``hdc-delf``: DELF (TensorFlow Hub, at most 200 features) aggregated by HDC
   (:mod:`nvslib.descriptors.hdc`).
 
-Networks are defined here with the published checkpoints' module names, so a
-state dict loads offline with strict keys, without executing hub code. PyTorch
-is imported only when a learned descriptor is used.
+Images go through torchvision's own transforms, composed as each VPR_Tutorial
+extractor composes them (``ToPILImage``, ``Resize``, ``ToTensor``,
+``Normalize``): Pillow resizes the uint8 image, so inputs are equal to upstream
+bit for bit. Networks are defined here with the published checkpoints' module
+names, so a state dict loads offline with strict keys, without executing hub
+code; every key or shape mismatch is one :class:`~nvslib.errors.WeightsError`
+naming the file. PyTorch is imported only when a learned descriptor is used.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from typing import Any, ClassVar, Sequence
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, WeightsError
 from .base import Descriptor, l2_normalize, register
 from .hdc import LocalFeatures, hdc_aggregate
 from .weights import WEIGHTS, load_state_dict
@@ -54,30 +60,47 @@ def select_device(name: str = "auto") -> str:
     return "cpu"
 
 
-def preprocess(images: Sequence[np.ndarray], size: tuple[int, int] | None = None, short_side: int | None = None):
-    """The one image pipeline of the learned descriptors: resize (bilinear, antialiased, as
-    torchvision's ``Resize`` on PIL images), scale to [0, 1], ImageNet normalisation."""
-    torch = _torch()
-    import torch.nn.functional as F
+def image_pipeline(resize):
+    """VPR_Tutorial's input transform: ``ToPILImage``, ``Resize(resize)``, ``ToTensor``, ImageNet ``Normalize``.
 
-    batch = []
-    for img in images:
-        x = torch.from_numpy(np.array(img, dtype=np.uint8)).permute(2, 0, 1).float().div(255.0)[None]
-        h, w = img.shape[:2]
-        if size is not None:
-            target = size
-        elif short_side is not None:
-            scale = short_side / min(h, w)
-            target = (round(h * scale), round(w * scale)) if h != w else (short_side, short_side)
-        else:
-            target = (h, w)
-        if target != (h, w):
-            x = F.interpolate(x, size=target, mode="bilinear", align_corners=False, antialias=True)
-        batch.append(x[0])
-    x = torch.stack(batch)
-    mean = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
-    std = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
-    return (x - mean) / std
+    ``resize`` is what the upstream extractor passes to ``transforms.Resize``: a
+    ``[height, width]`` pair (AlexNet, Patch-NetVLAD) or one int, the short side
+    (CosPlace, EigenPlaces; the long side is truncated, ``int(size * long / short)``).
+    """
+    _torch()
+    from torchvision import transforms
+
+    return transforms.Compose([
+        transforms.ToPILImage(),
+        transforms.Resize(resize),
+        transforms.ToTensor(),
+        transforms.Normalize(mean=list(IMAGENET_MEAN), std=list(IMAGENET_STD)),
+    ])
+
+
+def preprocess(images: Sequence[np.ndarray], resize):
+    """A batch ``(N, 3, H, W)`` of images through :func:`image_pipeline`."""
+    torch = _torch()
+    pipeline = image_pipeline(resize)
+    return torch.stack([pipeline(np.ascontiguousarray(img)) for img in images])
+
+
+def check_state(net, state: dict, file) -> None:
+    """Strict key and shape check of ``state`` against ``net``: one clear error naming what differs."""
+    own = net.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    shapes = [f"{k}: expected {tuple(own[k].shape)}, found {tuple(state[k].shape)}"
+              for k in own if k in state and tuple(own[k].shape) != tuple(state[k].shape)]
+    if missing or unexpected or shapes:
+        parts = []
+        if shapes:
+            parts.append("shape mismatch " + "; ".join(shapes[:4]) + (f" (+{len(shapes) - 4} more)" if len(shapes) > 4 else ""))
+        if missing:
+            parts.append(f"missing keys {missing[:5]}" + (f" (+{len(missing) - 5} more)" if len(missing) > 5 else ""))
+        if unexpected:
+            parts.append(f"unexpected keys {unexpected[:5]}" + (f" (+{len(unexpected) - 5} more)" if len(unexpected) > 5 else ""))
+        raise WeightsError(f"checkpoint {file} does not fit the {type(net).__name__} network: {', '.join(parts)}")
 
 
 class TorchDescriptor(Descriptor):
@@ -86,8 +109,7 @@ class TorchDescriptor(Descriptor):
     checkpoint: ClassVar[str] = ""
     defaults: ClassVar[dict[str, Any]] = {"device": "auto", "batch_size": 8, "weights_file": None}
     cache_irrelevant = ("device", "batch_size", "weights_file")
-    input_size: ClassVar[tuple[int, int] | None] = None
-    input_short_side: ClassVar[int | None] = None
+    resize: ClassVar[Any] = None  # the upstream extractor's transforms.Resize argument
 
     def __init__(self, **options):
         super().__init__(**options)
@@ -106,20 +128,17 @@ class TorchDescriptor(Descriptor):
             return Path(self.config["weights_file"]).exists()
         return is_present(self.checkpoint)
 
-    def build(self):
-        """The network with the checkpoint's module names (random weights)."""
+    def build(self, state: dict):
+        """The network with the checkpoint's module names and shapes (random weights)."""
         raise NotImplementedError
 
     def model(self):
-        """The network with the published weights loaded (strict keys), in eval mode."""
+        """The network with the published weights loaded (strict keys and shapes), in eval mode."""
         if self._model is None:
-            net = self.build()
-            state = load_state_dict(self.checkpoint, self.config.get("weights_file"))
-            missing, unexpected = net.load_state_dict(state, strict=False)
-            if missing or unexpected:
-                raise ConfigError(
-                    f"checkpoint for {self.name} does not match the network: missing keys {missing[:5]}, "
-                    f"unexpected keys {unexpected[:5]} (is it {WEIGHTS[self.checkpoint].filename}?)")
+            state, file = load_state_dict(self.checkpoint, self.config.get("weights_file"))
+            net = self.build(state)
+            check_state(net, state, file)
+            net.load_state_dict(state, strict=True)
             self._device = select_device(self.config["device"])
             self._model = net.to(self._device).eval()
         return self._model
@@ -142,10 +161,9 @@ class TorchDescriptor(Descriptor):
         out = []
         with torch.inference_mode():
             for start in range(0, len(images), step):
-                x = preprocess(images[start:start + step], self.input_size, self.input_short_side)
+                x = preprocess(images[start:start + step], self.resize)
                 out.append(self.postprocess(self.forward(x.to(self._device)).float().cpu().numpy()))
         return np.concatenate(out)
-
 
     def postprocess(self, features: np.ndarray) -> np.ndarray:
         return l2_normalize(features.reshape(len(features), -1))
@@ -167,10 +185,10 @@ class AlexNetConv3(TorchDescriptor):
     summary = "ImageNet AlexNet conv3, 4096-D Gaussian random projection, cosine"
     reference = "Krizhevsky et al., NeurIPS 2012; conv3 place descriptor of Sunderhauf et al., IROS 2015"
     checkpoint = "alexnet"
-    input_size = (224, 224)
+    resize = [224, 224]
     defaults = {**TorchDescriptor.defaults, "n_dims": 4096}
 
-    def build(self):
+    def build(self, state):
         import torchvision
 
         return torchvision.models.alexnet(weights=None)
@@ -237,9 +255,9 @@ class CosPlace(TorchDescriptor):
     summary = "CosPlace ResNet-50 + GeM, 2048-D, cosine"
     reference = "Berton et al., Rethinking visual geo-localization for large-scale applications, CVPR 2022"
     checkpoint = "cosplace"
-    input_short_side = 480
+    resize = 480  # the short side, as VPR_Tutorial's transforms.Resize(480)
 
-    def build(self):
+    def build(self, state):
         return geolocalization_net(2048)
 
 
@@ -255,12 +273,13 @@ class EigenPlaces(CosPlace):
 
 PNV_CHECKPOINTS = {"mapillary-512": ("patchnetvlad-mapillary-512", 512), "mapillary-4096": ("patchnetvlad-mapillary-4096", 4096),
                    "pittsburgh-4096": ("patchnetvlad-pittsburgh-4096", 4096)}
+ENCODER_DIM = 512  # VGG-16 conv5_3 channels
 
 
-def patchnetvlad_net(num_pcs: int = 512, num_clusters: int = 64, patch_size: int = 5, stride: int = 1):
-    """Patch-NetVLAD's model (models_generic.get_model): ``encoder`` = VGG-16 conv layers up to
+def patchnetvlad_net(num_pcs: int | None = 512, num_clusters: int = 64, patch_size: int = 5, stride: int = 1):
+    """Patch-NetVLAD's model (``models_generic.get_model``): ``encoder`` = VGG-16 conv layers up to
     conv5_3 (ReLU and pool removed), ``pool`` = (Patch)NetVLAD with ``conv.weight`` and
-    ``centroids`` (vladv1, no bias), ``WPCA`` = 1x1 conv to ``num_pcs`` + L2."""
+    ``centroids`` (vladv1, no bias), ``WPCA`` = 1x1 conv to ``num_pcs`` + L2 (none when ``num_pcs`` is None)."""
     torch = _torch()
     import torchvision
     from torch import nn
@@ -270,8 +289,8 @@ def patchnetvlad_net(num_pcs: int = 512, num_clusters: int = 64, patch_size: int
     class VLAD(nn.Module):
         def __init__(self):
             super().__init__()
-            self.conv = nn.Conv2d(512, num_clusters, kernel_size=(1, 1), bias=False)
-            self.centroids = nn.Parameter(torch.rand(num_clusters, 512))
+            self.conv = nn.Conv2d(ENCODER_DIM, num_clusters, kernel_size=(1, 1), bias=False)
+            self.centroids = nn.Parameter(torch.rand(num_clusters, ENCODER_DIM))
 
         def residuals(self, x):
             """Soft-assigned residuals ``(N, K, C, H, W)`` of L2-normalised local features."""
@@ -288,11 +307,20 @@ def patchnetvlad_net(num_pcs: int = 512, num_clusters: int = 64, patch_size: int
             return F.normalize(F.normalize(vlad, p=2, dim=2).flatten(1), p=2, dim=1)
 
         def patches(self, x):
-            """Patch descriptors (N, K*C, P) over patch_size x patch_size windows of the feature map."""
+            """Patch descriptors (N, K*C, P) over patch_size x patch_size windows of the feature map.
+
+            Window means come from an integral image and a dilated grouped convolution,
+            the operations (and so the rounding) of Patch-NetVLAD's own
+            ``get_integral_feature`` and ``get_square_regions_from_integral``.
+            """
             n = x.shape[0]
             res = self.residuals(x)
             _, k, c, h, w = res.shape
-            regions = F.avg_pool2d(res.reshape(n, k * c, h, w), patch_size, stride)  # mean over each window
+            integral = F.pad(torch.cumsum(torch.cumsum(res.reshape(n, k * c, h, w), dim=-1), dim=-2), (1, 0, 1, 0))
+            kernel = torch.ones(k * c, 1, 2, 2, dtype=integral.dtype, device=integral.device)
+            kernel[:, :, 0, -1] = -1
+            kernel[:, :, -1, 0] = -1
+            regions = F.conv2d(integral, kernel, stride=stride, groups=k * c, dilation=patch_size) / patch_size**2
             regions = F.normalize(regions.reshape(n, k, c, -1), p=2, dim=2).reshape(n, k * c, -1)
             return F.normalize(regions, p=2, dim=1)
 
@@ -307,13 +335,14 @@ def patchnetvlad_net(num_pcs: int = 512, num_clusters: int = 64, patch_size: int
     net = nn.Module()
     net.add_module("encoder", nn.Sequential(*list(torchvision.models.vgg16(weights=None).features.children())[:-2]))
     net.add_module("pool", VLAD())
-    net.add_module("WPCA", nn.Sequential(nn.Conv2d(512 * num_clusters, num_pcs, kernel_size=(1, 1)), Flatten(), L2Norm()))
+    if num_pcs is not None:
+        net.add_module("WPCA", nn.Sequential(nn.Conv2d(ENCODER_DIM * num_clusters, num_pcs, kernel_size=(1, 1)), Flatten(), L2Norm()))
     return net
 
 
 class _PatchNetVLADBase(TorchDescriptor):
     reference = "Hausler et al., Patch-NetVLAD, CVPR 2021 (official release); Arandjelovic et al., NetVLAD, CVPR 2016"
-    input_size = (480, 640)
+    resize = [480, 640]  # netvlad_extract.ini / speed.ini: imageresizeh, imageresizew
     defaults = {**TorchDescriptor.defaults, "model": "mapillary-512"}
 
     def __init__(self, **options):
@@ -325,18 +354,37 @@ class _PatchNetVLADBase(TorchDescriptor):
     def checkpoint(self) -> str:  # type: ignore[override]
         return PNV_CHECKPOINTS[self.config["model"]][0]
 
-    def build(self):
-        return patchnetvlad_net(PNV_CHECKPOINTS[self.config["model"]][1])
+    def build(self, state):
+        """The network the checkpoint describes: clusters from ``pool.centroids``, PCA from ``WPCA.0.bias``.
+
+        A release checkpoint must have the PCA dimension its name promises (512 or
+        4096); a ``weights_file`` of the user's may have any, or none.
+        """
+        from .weights import path_of
+
+        file = self.config.get("weights_file") or path_of(self.checkpoint)
+        centroids = state.get("pool.centroids")
+        if centroids is None or centroids.ndim != 2 or centroids.shape[1] != ENCODER_DIM:
+            found = "none" if centroids is None else tuple(centroids.shape)
+            raise WeightsError(f"checkpoint {file} has no NetVLAD layer: pool.centroids expected (clusters, {ENCODER_DIM}), found {found}")
+        bias = state.get("WPCA.0.bias")
+        num_pcs = None if bias is None else int(bias.shape[0])
+        expected = PNV_CHECKPOINTS[self.config["model"]][1]
+        if not self.config.get("weights_file") and num_pcs != expected:
+            raise WeightsError(f"checkpoint {file} is not the {self.config['model']} release: WPCA.0.bias expected ({expected},), "
+                               f"found {'no WPCA layer' if num_pcs is None else (num_pcs,)}")
+        return patchnetvlad_net(num_pcs, int(centroids.shape[0]))
 
     def pca(self, vlad):
-        """Patch-NetVLAD's get_pca_encoding: WPCA on (M, K*C) -> (M, num_pcs)."""
-        return self.model().WPCA(vlad[..., None, None])
+        """Patch-NetVLAD's get_pca_encoding: WPCA on (M, K*C) -> (M, num_pcs); the identity without WPCA."""
+        net = self.model()
+        return net.WPCA(vlad[..., None, None]) if hasattr(net, "WPCA") else vlad
 
 
 @register
 class NetVLAD(_PatchNetVLADBase):
     name = "netvlad"
-    summary = "NetVLAD (VGG-16, 64 clusters) + whitening PCA, Patch-NetVLAD release, cosine"
+    summary = "NetVLAD (VGG-16, clusters as in the checkpoint) + whitening PCA, Patch-NetVLAD release, cosine"
 
     def forward(self, x):
         net = self.model()
@@ -375,10 +423,10 @@ class PatchNetVLAD(_PatchNetVLADBase):
         ref = torch.from_numpy(np.ascontiguousarray(reference_features))  # (R, P, D)
         qry = torch.from_numpy(np.ascontiguousarray(query_features))
         n_patches = ref.shape[1]
-        h_feat, w_feat = self.input_size[0] // 16, self.input_size[1] // 16
+        h_feat, w_feat = self.resize[0] // 16, self.resize[1] // 16
         grid = torch.from_numpy(self.patch_grid(h_feat, w_feat)).double()
         if grid.shape[1] != n_patches:
-            raise ConfigError(f"patch features have {n_patches} patches, expected {grid.shape[1]} for input {self.input_size}")
+            raise ConfigError(f"patch features have {n_patches} patches, expected {grid.shape[1]} for input {self.resize}")
         xmax, ymax = grid[0].max(), grid[1].max()
         S = np.zeros((ref.shape[0], qry.shape[0]))
         chunk = self.config["reference_chunk"]

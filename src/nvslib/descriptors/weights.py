@@ -5,14 +5,18 @@ installs), else the torch hub checkpoint cache (``$TORCH_HOME/hub/checkpoints``)
 A missing file is downloaded there on first use (pooch, with the SHA-256 where
 one is published), unless ``$NVSLIB_OFFLINE=1``; if that fails, one
 :class:`~nvslib.errors.WeightsError` names the URL, the file name and the folder.
-Checkpoints are read with ``torch.load(weights_only=True)`` and loaded with
-strict key matching.
+Checkpoints are read with ``torch.load(weights_only=True)``, allowing only the
+numpy scalars that training scripts store beside the weights (of both numpy
+generations: ``numpy.core`` and ``numpy._core``), and loaded with strict keys and
+shapes; the ``module.`` that ``DataParallel`` leaves in keys (anywhere, e.g.
+``encoder.module.0.weight``) is removed first.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import WeightsError
@@ -29,9 +33,13 @@ class Checkpoint:
     licence: str
     source: str
     sha256_prefix: str | None = None  # torchvision encodes the first hex digits in the file name
+    shapes: dict[str, str] = field(default_factory=dict)  # what is known of the file's tensors (checked on load)
 
 
 PNV_HF = "https://huggingface.co/TobiasRobotics/Patch-NetVLAD/resolve/main/"
+# The release files' cluster count is not published; Patch-NetVLAD's train.ini (num_clusters = 16) and the
+# files' sizes point to 16. It is read from the file (pool.centroids), as VPR_Tutorial does, not assumed.
+PNV_SHAPES = {"pool.centroids": "(clusters, 512), clusters read from the file (16 expected, not verified here)"}
 
 WEIGHTS: dict[str, Checkpoint] = {
     "alexnet": Checkpoint(
@@ -45,13 +53,14 @@ WEIGHTS: dict[str, Checkpoint] = {
         "ResNet50_2048_eigenplaces.pth", None, "MIT (gmberton/EigenPlaces)", "EigenPlaces hubconf get_trained_model('ResNet50', 2048)"),
     "patchnetvlad-mapillary-512": Checkpoint(
         PNV_HF + "mapillary_WPCA512.pth.tar", "mapillary_WPCA512.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD configs speed.ini and netvlad_extract.ini (resumePath mapillary_WPCA, num_pcs 512)"),
+        "Patch-NetVLAD configs speed.ini and netvlad_extract.ini (resumePath mapillary_WPCA, num_pcs 512)",
+        shapes=PNV_SHAPES | {"WPCA.0.bias": "(512,)"}),
     "patchnetvlad-mapillary-4096": Checkpoint(
         PNV_HF + "mapillary_WPCA4096.pth.tar", "mapillary_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD performance configuration"),
+        "Patch-NetVLAD performance configuration", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}),
     "patchnetvlad-pittsburgh-4096": Checkpoint(
         PNV_HF + "pitts_WPCA4096.pth.tar", "pittsburgh_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD Pittsburgh-30k model"),
+        "Patch-NetVLAD Pittsburgh-30k model", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}),
     "delf": Checkpoint(
         "https://tfhub.dev/google/delf/1", "delf_1", None, "Apache-2.0 (TensorFlow Hub)",
         "VPR_Tutorial feature_extractor_local.DELF (a SavedModel folder, not a file)"),
@@ -94,12 +103,19 @@ def fetch(key: str) -> Path:
     return path
 
 
-def load_state_dict(key: str, path: str | os.PathLike | None = None) -> dict:
-    """The state dict of checkpoint ``key`` (``weights_only=True``; a ``'state_dict'`` entry is unwrapped)."""
+def strip_data_parallel(key: str) -> str:
+    """``encoder.module.0.weight`` -> ``encoder.0.weight``: the ``module.`` DataParallel leaves, anywhere in a key."""
+    return re.sub(r"(^|\.)module\.", r"\1", key)
+
+
+def load_state_dict(key: str, path: str | os.PathLike | None = None) -> tuple[dict, Path]:
+    """``(state dict, file)`` of checkpoint ``key`` (``weights_only=True``; a ``'state_dict'`` entry is unwrapped)."""
     import torch
 
     file = Path(path) if path is not None else fetch(key)
     entry = WEIGHTS[key]
+    if not file.is_file():
+        raise WeightsError(f"checkpoint {file} does not exist; " + missing_message(key))
     if entry.sha256_prefix and path is None:
         from ..cache import file_hash
 
@@ -108,22 +124,28 @@ def load_state_dict(key: str, path: str | os.PathLike | None = None) -> dict:
     try:
         checkpoint = _load_weights_only(torch, file)
     except Exception as exc:
-        raise WeightsError(f"cannot read checkpoint {file}: {exc}") from None
+        raise WeightsError(f"cannot read checkpoint {file}: {str(exc).splitlines()[0]}") from None
     if isinstance(checkpoint, dict) and "state_dict" in checkpoint:
         checkpoint = checkpoint["state_dict"]
-    return {k.removeprefix("module."): v for k, v in checkpoint.items()}
+    if not isinstance(checkpoint, dict) or not all(isinstance(v, torch.Tensor) for v in checkpoint.values()):
+        raise WeightsError(f"checkpoint {file} holds no state dict of tensors (found {type(checkpoint).__name__})")
+    return {strip_data_parallel(k): v for k, v in checkpoint.items()}, file
+
+
+def _numpy_scalar_globals() -> list:
+    """The numpy globals a checkpoint may name for scalars stored beside the weights, under both names."""
+    import numpy as np
+
+    core = np._core.multiarray if hasattr(np, "_core") else np.core.multiarray
+    dtype_classes = {type(np.dtype(t)) for t in ("float16", "float32", "float64", "int32", "int64", "bool")}
+    allowed = [core.scalar, (core.scalar, "numpy.core.multiarray.scalar"), (core.scalar, "numpy._core.multiarray.scalar"),
+               np.dtype]
+    for cls in sorted(dtype_classes, key=lambda c: c.__name__):
+        allowed.append(cls)
+    return allowed
 
 
 def _load_weights_only(torch, file: Path):
-    """``torch.load(weights_only=True)``, allowing the numpy scalars that training scripts
-    store beside the weights (Patch-NetVLAD keeps its recall scores in the checkpoint)."""
-    try:
+    """``torch.load(weights_only=True)`` with numpy's scalars and dtypes allowed (nothing else)."""
+    with torch.serialization.safe_globals(_numpy_scalar_globals()):
         return torch.load(file, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        if "numpy" not in str(exc):
-            raise
-        import numpy as np
-
-        allowed = [np.core.multiarray.scalar, np.dtype, *{type(np.dtype(t)) for t in ("float32", "float64", "int64")}]
-        with torch.serialization.safe_globals(allowed):
-            return torch.load(file, map_location="cpu", weights_only=True)
