@@ -30,7 +30,9 @@ METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
 def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
                     progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(S_pairwise, reference_features, query_features)``; :func:`similarity_matrix` finalises S."""
+    """``(S_pairwise, reference_features, query_features)``; :func:`similarity_matrix` finalises S.
+
+    ``descriptor`` should already be configured for ``dataset`` (:meth:`Descriptor.for_dataset`)."""
     ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
     with fixed_threads():
@@ -40,6 +42,7 @@ def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = 
 
 def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
     """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor``."""
+    descriptor = descriptor.for_dataset(dataset)
     raw = base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
     return np.asarray(descriptor.finalize_similarity(raw), dtype=np.float64)
 
@@ -288,8 +291,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
     results_cache = ArrayCache("grid")
+    configured = {(ds.name, d.name): d.for_dataset(ds) for ds in datasets for d in descriptors}  # e.g. a learned vocabulary
     for ds in datasets:
-        for d in descriptors:
+        for d in (configured[ds.name, d.name] for d in descriptors):
             key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True})
             base = results_cache.get(key)
             if base is None:  # a warm grid needs neither the base features nor S
@@ -299,9 +303,8 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
                 results_cache.put(key, base)
             base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": float(v) for m, v in zip(METRIC_KEYS, base)}})
     by_name = {ds.name: ds for ds in datasets}
-    by_desc = {d.name: d for d in descriptors}
     cells = [Cell(ds.name, d.name, t, lv, int(s)) for ds in datasets for d in descriptors for t in targets for lv in levels for s in seeds]
-    jobs = (delayed(_run_cell)(c, by_name[c.dataset], by_desc[c.descriptor], synthesizer, ks, preset,
+    jobs = (delayed(_run_cell)(c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, ks, preset,
                                fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
             for c in cells)
     with parallel_config(backend=backend) if backend else nullcontext():

@@ -5,12 +5,14 @@
 ['sad', 'hog', 'hdc-sift']
 >>> sad = descriptors.get("sad")
 
-Weight-free: ``sad``, ``hog``, ``hdc-sift``. Learned (need PyTorch and published
-weights, downloaded on first use): ``alexnet``, ``netvlad``, ``patchnetvlad``,
-``cosplace``, ``eigenplaces``, ``hdc-delf`` (TensorFlow).
+Weight-free: ``sad``, ``hog``, ``cohog``, ``densevlad`` (its vocabulary is learned
+from the dataset's reference images), ``hdc-sift``. Learned (need PyTorch and
+published weights, downloaded on first use): the paper's ``alexnet``, ``netvlad``,
+``patchnetvlad``, ``cosplace``, ``eigenplaces``, ``hdc-delf`` (TensorFlow), and
+today's ``megaloc``, ``boq``, ``salad``.
 """
 
-from . import sad, hog, hdc, learned  # noqa: F401,I001  (registration order = listing order)
+from . import sad, hog, cohog, densevlad, hdc, learned, modern  # noqa: F401,I001  (registration order = listing order)
 from .base import REGISTRY, Descriptor, available, get, l2_normalize, register
 
 __all__ = ["Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]

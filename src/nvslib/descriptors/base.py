@@ -60,6 +60,11 @@ class Descriptor(Configurable):
         """Whole-matrix step after pairwise scoring (default: none; PatchNetVLAD z-scores each query)."""
         return S
 
+    def for_dataset(self, dataset) -> "Descriptor":
+        """This descriptor configured for ``dataset`` (default: unchanged). A descriptor that learns
+        from the data (DenseVLAD's vocabulary) learns here, from the reference images only."""
+        return self
+
     def weights_present(self) -> bool:
         """True when every checkpoint this descriptor needs is on disk (or none is needed)."""
         from .weights import is_present

@@ -1,10 +1,14 @@
-"""HOG: one histogram-of-oriented-gradients vector for the whole image.
+"""HOG: one histogram-of-oriented-gradients vector for the whole image, as VPR-Bench computes it.
 
 Origin: Dalal and Triggs (CVPR 2005) introduced HOG for detection; VPR-Bench
-(Zaffar et al., IJCV 2021) uses it as a holistic place descriptor by resizing the
-greyscale image to 512x512 and computing OpenCV's HOG over the whole image with
-32x32 blocks, 16x16 block stride and cells, and 9 orientation bins, compared by
-cosine similarity. Those are the defaults here.
+(Zaffar et al., IJCV 2021, ``VPR_Techniques/HOG_VPR.py``) uses it as a holistic
+place descriptor: the colour image as OpenCV reads it, resized to 512x512 with
+``cv2.resize``'s default (bilinear) interpolation, OpenCV's HOG over the whole
+image with 16x16 blocks, 8x8 block stride, 16x16 cells and 9 orientation bins
+(a colour image contributes, at each pixel, the gradient of its strongest
+channel, the first in OpenCV's BGR order where channels tie, so the image is
+given in the BGR order VPR-Bench reads), compared by cosine similarity. Those
+are the defaults here.
 """
 
 from __future__ import annotations
@@ -20,19 +24,15 @@ from .base import Descriptor, l2_normalize, register
 @register
 class HOG(Descriptor):
     name = "hog"
-    summary = "whole-image HOG on a 512x512 greyscale resize (VPR-Bench settings), cosine"
-    reference = "Dalal & Triggs, CVPR 2005; VPR-Bench configuration (Zaffar et al., IJCV 2021)"
-    defaults = {"size": 512, "block": 32, "stride": 16, "cell": 16, "bins": 9}
+    summary = "whole-image HOG of the colour image resized to 512x512 (VPR-Bench's HOG_VPR), cosine"
+    reference = "Dalal & Triggs, CVPR 2005; VPR-Bench HOG_VPR (Zaffar et al., IJCV 2021)"
+    version = 2  # 2: VPR-Bench's parameters and image handling
+    defaults = {"size": 512, "block": 16, "stride": 8, "cell": 16, "bins": 9}
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
         c = self.config
-        hog = cv2.HOGDescriptor(
-            (c["size"], c["size"]), (c["block"], c["block"]), (c["stride"], c["stride"]),
-            (c["cell"], c["cell"]), c["bins"],
-        )
-        feats = []
-        for img in images:
-            grey = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2GRAY)
-            grey = cv2.resize(grey, (c["size"], c["size"]), interpolation=cv2.INTER_AREA)
-            feats.append(hog.compute(grey).ravel())
-        return l2_normalize(np.stack(feats))
+        hog = cv2.HOGDescriptor((c["size"], c["size"]), (c["block"], c["block"]), (c["stride"], c["stride"]),
+                                (c["cell"], c["cell"]), c["bins"])
+        # OpenCV's HOG keeps the first strongest channel's gradient: ties (grey pixels) make the order matter
+        bgr = (np.ascontiguousarray(img[..., ::-1]) for img in images)
+        return l2_normalize(np.stack([hog.compute(cv2.resize(im, (c["size"], c["size"]))).ravel() for im in bgr]))

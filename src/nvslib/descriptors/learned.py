@@ -132,6 +132,10 @@ class TorchDescriptor(Descriptor):
         """The network with the checkpoint's module names and shapes (random weights)."""
         raise NotImplementedError
 
+    def pipeline(self):
+        """The upstream input transform of one uint8 image (default: VPR_Tutorial's, :func:`image_pipeline`)."""
+        return image_pipeline(self.resize)
+
     def model(self):
         """The network with the published weights loaded (strict keys and shapes), in eval mode."""
         if self._model is None:
@@ -157,11 +161,12 @@ class TorchDescriptor(Descriptor):
         """
         torch = _torch()
         self.model()  # loads the weights and picks the device
+        pipeline = self.pipeline()
         step = 1 if self._device == "cpu" else self.config["batch_size"]
         out = []
         with torch.inference_mode():
             for start in range(0, len(images), step):
-                x = preprocess(images[start:start + step], self.resize)
+                x = torch.stack([pipeline(np.ascontiguousarray(img)) for img in images[start:start + step]])
                 out.append(self.postprocess(self.forward(x.to(self._device)).float().cpu().numpy()))
         return np.concatenate(out)
 

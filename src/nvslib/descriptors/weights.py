@@ -61,6 +61,25 @@ WEIGHTS: dict[str, Checkpoint] = {
     "patchnetvlad-pittsburgh-4096": Checkpoint(
         PNV_HF + "pitts_WPCA4096.pth.tar", "pittsburgh_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
         "Patch-NetVLAD Pittsburgh-30k model", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}),
+    "megaloc": Checkpoint(
+        "https://huggingface.co/gberton/MegaLoc/resolve/main/model.safetensors", "megaloc.safetensors", None,
+        "MIT (gmberton/MegaLoc)", "MegaLoc hubconf get_trained_model (gberton/MegaLoc on Hugging Face)",
+        shapes={"backbone.pos_embed": "(1, 1370, 768)", "aggregator.linear.weight": "(8448, 16640)",
+                "aggregator.agg.score.3.weight": "(64, 512, 1, 1)"}),
+    "boq-dinov2": Checkpoint(
+        "https://github.com/amaralibey/Bag-of-Queries/releases/download/v1.0/dinov2_12288.pth", "dinov2_12288.pth", None,
+        "MIT (amaralibey/Bag-of-Queries)", "BoQ hubconf get_trained_boq('dinov2', 12288)",
+        shapes={"backbone.dino.pos_embed": "(1, 1370, 768)", "aggregator.proj_c.weight": "(384, 768, 3, 3)",
+                "aggregator.fc.weight": "(32, 128)"}),
+    "boq-resnet50": Checkpoint(
+        "https://github.com/amaralibey/Bag-of-Queries/releases/download/v1.0/resnet50_16384.pth", "resnet50_16384.pth", None,
+        "MIT (amaralibey/Bag-of-Queries)", "BoQ hubconf get_trained_boq('resnet50', 16384)",
+        shapes={"aggregator.proj_c.weight": "(512, 1024, 3, 3)", "aggregator.fc.weight": "(32, 128)"}),
+    "salad": Checkpoint(
+        "https://github.com/serizba/salad/releases/download/v1.0.0/dino_salad.ckpt", "dino_salad.ckpt", None,
+        "GPL-3.0 (serizba/salad)", "SALAD hubconf dinov2_salad",
+        shapes={"backbone.model.pos_embed": "(1, 1370, 768)", "aggregator.score.3.weight": "(64, 512, 1, 1)",
+                "aggregator.cluster_features.3.weight": "(128, 512, 1, 1)"}),
     "delf": Checkpoint(
         "https://tfhub.dev/google/delf/1", "delf_1", None, "Apache-2.0 (TensorFlow Hub)",
         "VPR_Tutorial feature_extractor_local.DELF (a SavedModel folder, not a file)"),
@@ -122,7 +141,12 @@ def load_state_dict(key: str, path: str | os.PathLike | None = None) -> tuple[di
         if not file_hash(file).startswith(entry.sha256_prefix):
             raise WeightsError(f"{file} does not match the published checksum prefix {entry.sha256_prefix}; delete it and download again")
     try:
-        checkpoint = _load_weights_only(torch, file)
+        if file.suffix == ".safetensors":
+            from safetensors.torch import load_file
+
+            checkpoint = load_file(str(file))
+        else:
+            checkpoint = _load_weights_only(torch, file)
     except Exception as exc:
         raise WeightsError(f"cannot read checkpoint {file}: {str(exc).splitlines()[0]}") from None
     if isinstance(checkpoint, dict) and "state_dict" in checkpoint:

@@ -1,0 +1,203 @@
+"""MegaLoc, BoQ and SALAD: strict loading of checkpoints with the upstream key names, preprocessing
+as each method's own evaluation code, shapes, norms, batch invariance, and the clear errors.
+
+The key names asserted below were read from the upstream code (gmberton/MegaLoc megaloc_model.py;
+amaralibey/Bag-of-Queries src/backbones.py, src/boq.py, hubconf.py; serizba/salad
+models/backbones/dinov2.py, models/aggregators/salad.py, hubconf.py; facebookresearch/dinov2
+vision_transformer.py). The test checkpoints are small (ViT width 128, 2 blocks) so that they can be
+written here; the networks read their architecture from the checkpoint, and the full-size
+architectures are checked against the release shapes separately.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import place_image
+from nvslib import descriptors
+from nvslib.descriptors import modern
+from nvslib.descriptors.weights import WEIGHTS
+from nvslib.errors import ConfigError, WeightsError
+
+torch = pytest.importorskip("torch")
+pytestmark = pytest.mark.torch
+
+UPSTREAM_KEYS = {
+    "megaloc": ["backbone.cls_token", "backbone.pos_embed", "backbone.patch_embed.proj.weight", "backbone.blocks.1.norm1.weight",
+                "backbone.blocks.1.attn.qkv.weight", "backbone.blocks.1.attn.proj.bias", "backbone.blocks.1.ls1.gamma",
+                "backbone.blocks.1.mlp.fc1.weight", "backbone.blocks.1.mlp.fc2.bias", "backbone.blocks.1.ls2.gamma",
+                "backbone.norm.weight", "aggregator.agg.token_features.0.weight", "aggregator.agg.token_features.2.bias",
+                "aggregator.agg.cluster_features.0.weight", "aggregator.agg.cluster_features.3.weight",
+                "aggregator.agg.score.0.weight", "aggregator.agg.score.3.bias", "aggregator.agg.dust_bin",
+                "aggregator.linear.weight", "aggregator.linear.bias"],
+    "boq-dinov2": ["backbone.dino.cls_token", "backbone.dino.mask_token", "backbone.dino.pos_embed",
+                   "backbone.dino.patch_embed.proj.weight", "backbone.dino.blocks.1.attn.qkv.weight", "backbone.dino.norm.bias",
+                   "aggregator.proj_c.weight", "aggregator.norm_input.weight", "aggregator.boqs.0.encoder.self_attn.in_proj_weight",
+                   "aggregator.boqs.0.encoder.self_attn.out_proj.weight", "aggregator.boqs.0.encoder.linear1.weight",
+                   "aggregator.boqs.0.encoder.linear2.bias", "aggregator.boqs.0.encoder.norm1.weight", "aggregator.boqs.0.encoder.norm2.bias",
+                   "aggregator.boqs.1.queries", "aggregator.boqs.1.self_attn.in_proj_bias", "aggregator.boqs.1.norm_q.weight",
+                   "aggregator.boqs.1.cross_attn.in_proj_weight", "aggregator.boqs.1.cross_attn.out_proj.bias",
+                   "aggregator.boqs.1.norm_out.weight", "aggregator.fc.weight", "aggregator.fc.bias"],
+    "boq-resnet50": ["backbone.net.0.weight", "backbone.net.1.weight", "backbone.net.1.running_mean", "backbone.net.4.0.conv1.weight",
+                     "backbone.net.5.3.bn3.running_var", "backbone.net.6.5.conv3.weight", "backbone.net.6.0.downsample.0.weight",
+                     "aggregator.proj_c.weight", "aggregator.boqs.1.cross_attn.in_proj_weight", "aggregator.fc.weight"],
+    "salad": ["backbone.model.cls_token", "backbone.model.mask_token", "backbone.model.pos_embed", "backbone.model.blocks.1.ls2.gamma",
+              "backbone.model.norm.weight", "aggregator.token_features.0.weight", "aggregator.cluster_features.3.bias",
+              "aggregator.score.0.weight", "aggregator.score.3.weight", "aggregator.dust_bin"],
+}
+
+
+def tiny_state(key: str, seed: int = 0) -> dict:
+    """A small network of the checkpoint's layout, random weights (ViT width 128, 2 blocks, 4x4 position grid)."""
+    torch.manual_seed(seed)
+    vit = {"embed_dim": 128, "depth": 2, "num_patches": 16}
+    if key == "megaloc":
+        net = torch.nn.Module()
+        net.backbone = modern.dinov2(**vit, mask_token=False, explicit_attention=True)
+        net.aggregator = torch.nn.Module()
+        net.aggregator.agg = modern.sinkhorn_aggregator(128, 8, 16, 16, 32)
+        net.aggregator.linear = torch.nn.Linear(8 * 16 + 16, 24)
+    elif key == "salad":
+        net = torch.nn.Module()
+        net.backbone = torch.nn.Module()
+        net.backbone.model = modern.dinov2(**vit)
+        net.aggregator = modern.sinkhorn_aggregator(128, 8, 16, 16, 32)
+    elif key == "boq-dinov2":
+        net = torch.nn.Module()
+        net.backbone = torch.nn.Module()
+        net.backbone.dino = modern.dinov2(**vit)
+        net.aggregator = modern.bag_of_queries(128, 64, 4, 2, 4)
+    else:
+        import torchvision
+
+        r = torchvision.models.resnet50(weights=None)
+        net = torch.nn.Module()
+        net.backbone = torch.nn.Module()
+        net.backbone.net = torch.nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2, r.layer3)
+        net.aggregator = modern.bag_of_queries(1024, 64, 4, 2, 4)
+    with torch.no_grad():
+        for name, p in net.named_parameters():
+            if name.endswith(("pos_embed", "cls_token", "mask_token", "queries")):
+                p.normal_(std=0.5)
+    return net.state_dict()
+
+
+CASES = {"megaloc": ({}, 24), "salad": ({}, 8 * 16 + 16), "boq-dinov2": ({"backbone": "dinov2"}, 64 * 4),
+         "boq-resnet50": ({"backbone": "resnet50"}, 64 * 4)}
+
+
+def images(n=3, seed=0, size=(120, 160)):
+    rng = np.random.default_rng(seed)
+    return [place_image(rng, size) for _ in range(n)]
+
+
+def descriptor_name(key: str) -> str:
+    return key.split("-")[0]
+
+
+@pytest.mark.parametrize("key", list(CASES))
+def test_checkpoint_with_the_upstream_keys_loads_strictly_and_describes(key, tmp_path):
+    state = tiny_state(key)
+    assert set(UPSTREAM_KEYS[key]) <= set(state), set(UPSTREAM_KEYS[key]) - set(state)
+    if key == "megaloc":
+        assert not any("mask_token" in k for k in state)  # MegaLoc's own ViT has none; the hub DINOv2 has one
+    if key == "boq-resnet50":
+        assert not any(k.startswith("backbone.net.7") for k in state)  # crop_last_block: no layer4
+    path = tmp_path / WEIGHTS[key].filename
+    if path.suffix == ".safetensors":  # MegaLoc publishes a safetensors file
+        from safetensors.torch import save_file
+
+        save_file({k: v.contiguous() for k, v in state.items()}, str(path))
+    else:
+        torch.save({"state_dict": state} if key == "salad" else state, path)
+    options, dims = CASES[key]
+    d = descriptors.get(descriptor_name(key), weights_file=str(path), **options)
+    imgs = images(3)
+    f = d.describe(imgs)
+    assert f.shape == (3, dims) and f.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(f, axis=1), 1.0, rtol=1e-5)
+    np.testing.assert_array_equal(f, d.describe(imgs))
+    np.testing.assert_array_equal(f, np.concatenate([d.describe([img]) for img in imgs]))  # batch invariant
+    assert np.abs(f[0] - f[1]).max() > 1e-4  # different images, different descriptors
+
+
+@pytest.mark.parametrize("key,build", [
+    ("megaloc", lambda: descriptors.get("megaloc").network),
+    ("salad", lambda: descriptors.get("salad").network),
+    ("boq-dinov2", lambda: descriptors.get("boq").network),
+    ("boq-resnet50", lambda: descriptors.get("boq", backbone="resnet50").network),
+])
+def test_full_size_architectures_have_the_release_shapes(key, build):
+    """The release files' shapes (in the weights table) are those of the published architectures."""
+    full = {"megaloc": lambda: _megaloc_full(), "salad": lambda: _salad_full(), "boq-dinov2": lambda: _boq_full("dinov2"),
+            "boq-resnet50": lambda: _boq_full("resnet50")}[key]()
+    for name, shape in WEIGHTS[key].shapes.items():
+        assert str(tuple(full[name].shape)) == shape, name
+    del build
+
+
+def _megaloc_full():
+    net = torch.nn.Module()
+    net.backbone = modern.dinov2(mask_token=False)
+    net.aggregator = torch.nn.Module()
+    net.aggregator.agg = modern.sinkhorn_aggregator(768, 64, 256, 256, 512)
+    net.aggregator.linear = torch.nn.Linear(64 * 256 + 256, 8448)
+    return {k: v for k, v in net.state_dict().items() if k in WEIGHTS["megaloc"].shapes}
+
+
+def _salad_full():
+    return {"backbone.model.pos_embed": modern.dinov2().pos_embed,
+            **{f"aggregator.{k}": v for k, v in modern.sinkhorn_aggregator(768, 64, 128, 256, 512).state_dict().items()}}
+
+
+def _boq_full(backbone):
+    state = {f"aggregator.{k}": v for k, v in (modern.bag_of_queries(768, 384, 64, 2, 32) if backbone == "dinov2"
+                                               else modern.bag_of_queries(1024, 512, 64, 2, 32)).state_dict().items()}
+    if backbone == "dinov2":
+        state["backbone.dino.pos_embed"] = modern.dinov2().pos_embed
+    return state
+
+
+def test_preprocessing_is_each_methods_own():
+    from torchvision import transforms as T
+
+    img = images(1, size=(333, 500))[0]
+    mean, std = [0.485, 0.456, 0.406], [0.229, 0.224, 0.225]
+    boq = T.Compose([T.ToTensor(), T.Resize((322, 322), interpolation=T.InterpolationMode.BICUBIC, antialias=True), T.Normalize(mean, std)])
+    salad = T.Compose([T.ToPILImage(), T.Resize((322, 322), interpolation=T.InterpolationMode.BILINEAR), T.ToTensor(), T.Normalize(mean, std)])
+    megaloc = T.Compose([T.ToTensor(), T.Normalize(mean, std)])
+    assert torch.equal(descriptors.get("boq").pipeline()(img), boq(img))
+    assert tuple(descriptors.get("boq", backbone="resnet50").pipeline()(img).shape) == (3, 384, 384)
+    assert torch.equal(descriptors.get("salad").pipeline()(img), salad(img))
+    assert torch.equal(descriptors.get("megaloc").pipeline()(img), megaloc(img))
+
+
+@pytest.mark.parametrize("name,options,key", [("megaloc", {}, "megaloc"), ("boq", {}, "boq-dinov2"),
+                                              ("boq", {"backbone": "resnet50"}, "boq-resnet50"), ("salad", {}, "salad")])
+def test_offline_without_weights_names_url_file_and_folder(name, options, key, tmp_path, monkeypatch):
+    monkeypatch.setenv("NVSLIB_WEIGHTS", str(tmp_path))
+    monkeypatch.setenv("NVSLIB_OFFLINE", "1")
+    d = descriptors.get(name, **options)
+    assert not d.weights_present()
+    entry = WEIGHTS[key]
+    with pytest.raises(WeightsError) as err:
+        d.describe(images(1))
+    message = str(err.value)
+    assert entry.url in message and entry.filename in message and str(tmp_path) in message
+
+
+def test_a_wrong_file_under_a_release_name_gets_the_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("NVSLIB_WEIGHTS", str(tmp_path))
+    torch.save(tiny_state("boq-dinov2"), tmp_path / WEIGHTS["boq-dinov2"].filename)
+    with pytest.raises(WeightsError, match=r"dinov2_12288\.pth is not the .* release: backbone\.dino\.pos_embed: "
+                                           r"expected \(1, 1370, 768\), found \(1, 17, 128\)"):
+        descriptors.get("boq").describe(images(1))
+    torch.save(tiny_state("salad"), tmp_path / "not-salad.ckpt")
+    with pytest.raises(WeightsError, match=r"not-salad\.ckpt does not fit boq: no aggregator\.proj_c\.weight"):
+        descriptors.get("boq", weights_file=str(tmp_path / "not-salad.ckpt")).describe(images(1))
+
+
+def test_unknown_boq_backbone():
+    with pytest.raises(ConfigError, match="dinov2, resnet50"):
+        descriptors.get("boq", backbone="vgg16")
