@@ -13,15 +13,16 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[torch,depth,book,test]"
+	$(PY) -m pip install -q -e ".[torch,depth,dask,book,test]"
 	$(PY) -m pip install -q --no-deps "patchnetvlad==0.1.8"
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)
 
 setup: $(STAMP)
 
+# The tests never touch the network (notebooks run in their own kernels, hence the variables here too).
 test: $(STAMP)
-	$(PY) -m pytest --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
+	NVSLIB_OFFLINE=1 HF_HUB_OFFLINE=1 $(PY) -m pytest --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
 
 book: $(STAMP)
 	$(PY) -m nvslib.book

@@ -7,6 +7,7 @@ parts:
       - file: book/results/02_inclusion
       - file: book/results/03_query_vs_reference
       - file: book/results/04_grid
+      - file: book/results/12_reference_grid
       - file: book/results/05_novel_views
       - file: book/results/06_pr_curves
   - caption: Beyond the paper
@@ -15,6 +16,7 @@ parts:
       - file: book/results/09_controls
       - file: book/results/10_wide_viewpoints
       - file: book/results/11_fidelity
+      - file: book/results/13_why_auc_moves
   - caption: Reference
     chapters:
       - file: book/results/07_descriptors

@@ -2,7 +2,13 @@
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
 defaults: &defaults
   datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
-  descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, hdc-sift]
+  # the paper's seven, VPR-Bench's baselines, nvslib's HDC-SIFT, today's learned descriptors (n/a without weights)
+  descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, cohog, densevlad, hdc-sift,
+                     megaloc, boq, salad]
+# The ten-seed chapters leave out CoHOG and DenseVLAD: their region matching and dense SIFT would add
+# hours on two cores (see benchmarks/descriptors.py); add them to descriptors_used to include them.
+seeded: &seeded
+  descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, hdc-sift, megaloc, boq, salad]
 chapters:
   - name: baseline
     notebook: notebooks/01_baseline.ipynb
@@ -37,6 +43,17 @@ chapters:
       levels: [medium, large]
       seeds: [0]
       preset: paper
+  - name: reference_grid
+    notebook: notebooks/12_reference_grid.ipynb
+    output: book/results/12_reference_grid.ipynb
+    parameters:
+      <<: *defaults
+      synthesizer_name: warp
+      synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
+      ks: [10, 50, 100]
+      levels: [small, medium, large]
+      seeds: [0]
+      preset: paper
   - name: novel_views
     notebook: notebooks/05_novel_views.ipynb
     output: book/results/05_novel_views.ipynb
@@ -61,12 +78,14 @@ chapters:
     notebook: notebooks/07_descriptors.ipynb
     output: book/results/07_descriptors.ipynb
     parameters:
-      descriptors_used: [sad, hog, hdc-sift, alexnet, netvlad, patchnetvlad, cosplace, eigenplaces, hdc-delf]
+      descriptors_used: [sad, hog, cohog, densevlad, hdc-sift, alexnet, netvlad, patchnetvlad, cosplace, eigenplaces, hdc-delf,
+                         megaloc, boq, salad]
+      datasets: [corridor]
   - name: uncertainty
     notebook: notebooks/08_uncertainty.ipynb
     output: book/results/08_uncertainty.ipynb
     parameters:
-      <<: *defaults
+      <<: *seeded
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
@@ -77,7 +96,7 @@ chapters:
     notebook: notebooks/09_controls.ipynb
     output: book/results/09_controls.ipynb
     parameters:
-      <<: *defaults
+      <<: *seeded
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
@@ -88,7 +107,7 @@ chapters:
     notebook: notebooks/10_wide_viewpoints.ipynb
     output: book/results/10_wide_viewpoints.ipynb
     parameters:
-      <<: *defaults
+      <<: *seeded
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
@@ -103,3 +122,18 @@ chapters:
       positions: [0.0, 3.0, 6.0, 9.0, 12.0]
       angles: [5, 10, 20, 30, 45]
       datasets: [gardenspoint]
+  - name: why_auc_moves
+    notebook: notebooks/13_why_auc_moves.ipynb
+    output: book/results/13_why_auc_moves.ipynb
+    parameters:
+      dataset: corridor
+      descriptor_name: sad
+      target: query
+      k: 100
+      level: large
+      seed: 0
+      grid_ks: [10, 50, 100]
+      grid_levels: [medium, large]
+      synthesizer_name: warp
+      synthesizer_options: {}
+      n_examples: 6

@@ -15,8 +15,17 @@ SHARED_DATA = Path(os.environ.get("NVSLIB_DATA", Path(__file__).resolve().parent
 
 @pytest.fixture(autouse=True)
 def isolated_cache(tmp_path_factory, monkeypatch):
-    """Every test writes its cache to a fresh folder and never downloads by accident."""
+    """Every test writes its cache to a fresh folder and never touches the network: datasets and
+    weights are never downloaded (tests of the download code use :func:`allow_downloads` and a
+    server on loopback)."""
     monkeypatch.setenv("NVSLIB_CACHE", str(tmp_path_factory.mktemp("cache")))
+    monkeypatch.setenv("NVSLIB_OFFLINE", "1")
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+
+
+@pytest.fixture
+def allow_downloads(monkeypatch):
+    """For the tests of the download code, which serve files on 127.0.0.1."""
     monkeypatch.delenv("NVSLIB_OFFLINE", raising=False)
 
 
@@ -115,5 +124,5 @@ def corridor():
     if not (SHARED_DATA / "Corridor").is_dir():
         if os.environ.get("CI"):
             pytest.fail(f"CI must provide Corridor under NVSLIB_DATA={SHARED_DATA}")
-        pytest.skip("Corridor mirror not available")
+        pytest.skip(f"the Corridor mirror is not at {SHARED_DATA / 'Corridor'} (set NVSLIB_DATA to the folder holding it)")
     return datasets.load("corridor", root=SHARED_DATA, download=False)

@@ -51,13 +51,25 @@ def test_tagging_hides_injected_parameters(tmp_path):
     assert cells[2]["metadata"] == {"tags": []}
 
 
-def test_missing_dataset_is_a_marked_gap(tmp_path, monkeypatch):
+def test_missing_dataset_is_a_marked_gap_in_one_compact_box(tmp_path, monkeypatch):
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
-    monkeypatch.setenv("NVSLIB_OFFLINE", "1")
     loaded, missing = book.load_datasets(["corridor", "sfu"])
     assert not loaded and set(missing) == {"corridor", "sfu"}
-    text = book.provenance(loaded, missing, [], {})
-    assert "*Dataset `sfu` missing* (shown as n/a)" in text
+    html = book.what_made_this(loaded, missing, [], {"patchnetvlad": "weights not on disk"}).data
+    assert html.count('class="admonition note nvslib-provenance"') == 1
+    assert "<details><summary>Not in this build: 2 datasets, 1 descriptors" in html
+    assert "dataset <code>sfu</code> (shown as n/a)" in html and 'nvslib.datasets.load(\\"sfu\\")'.replace("\\", "") in html
+    assert "tu-chemnitz.de" in html  # where to get it
+
+
+def test_names_are_checked_before_anything_loads(tmp_path, monkeypatch):
+    from nvslib.errors import ConfigError
+
+    monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
+    with pytest.raises(ConfigError, match="unknown dataset 'tokyo'"):
+        book.load_datasets(["corridor", "tokyo"])
+    with pytest.raises(ConfigError, match="unknown descriptor 'vlad'"):
+        book.load_descriptors(["sad", "vlad"])
 
 
 @pytest.mark.parametrize("name", ["04_grid", "08_uncertainty"])
@@ -69,7 +81,7 @@ def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
     papermill.execute_notebook(str(REPO / "notebooks" / f"{name}.ipynb"), str(out), kernel_name="python3",
                                progress_bar=False, cwd=str(REPO))
     text = out.read_text()
-    assert "missing* (shown as n/a)" in text
+    assert "(shown as n/a)" in text and "nvslib-provenance" in text
 
 
 def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor):
@@ -96,3 +108,47 @@ def test_first_page_states_every_dataset_scene_prior():
     intro = (REPO / "book" / "intro.md").read_text()
     for spec in datasets.DATASETS.values():
         assert f"| {spec.title} | {spec.scene.describe()} | {spec.scene.note} |" in intro, spec.name
+
+
+def tiny_spec(tmp_path, name="inclusion", notebook="02_inclusion", parameters=None):
+    spec = tmp_path / "chapters.yml"
+    spec.write_text(yaml.safe_dump({"chapters": [{"name": name, "notebook": f"notebooks/{notebook}.ipynb",
+                                                  "output": str(tmp_path / "results" / f"{notebook}.ipynb"),
+                                                  "parameters": parameters or {"datasets": ["corridor"]}}]}))
+    return spec
+
+
+def test_book_pages_carry_no_logs_warnings_or_progress(tmp_path, monkeypatch):
+    """A chapter built by the book runner: warnings and library logs go to its log file, not the page."""
+    pytest.importorskip("papermill")
+    monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
+    book.run_chapters(tiny_spec(tmp_path), jobs=1, force=True)
+    nb = json.loads((tmp_path / "results" / "02_inclusion.ipynb").read_text())
+    streams = [o for c in nb["cells"] for o in c.get("outputs", []) if o.get("output_type") == "stream" and o["name"] == "stderr"]
+    assert streams == []
+    text = json.dumps(nb)
+    assert "Downloading" not in text and "Warning" not in text and "it/s]" not in text
+    log = (REPO / "_build" / "logs" / "inclusion.log").read_text()
+    assert "IProgress" in log or log == ""  # tqdm's notebook warning, when it fires, lands in the log
+
+
+def test_an_unchanged_chapter_is_not_re_executed(tmp_path, monkeypatch):
+    pytest.importorskip("papermill")
+    monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
+    record = REPO / "book" / "results" / ".build.json"
+    saved = record.read_text() if record.is_file() else None
+    try:
+        spec = tiny_spec(tmp_path, name="inclusion-test")
+        first = book.run_chapters(spec, jobs=1)
+        output = tmp_path / "results" / "02_inclusion.ipynb"
+        stamp = output.stat().st_mtime_ns
+        second = book.run_chapters(spec, jobs=1)
+        assert not first[0].get("skipped") and second[0].get("skipped")
+        assert output.stat().st_mtime_ns == stamp
+        changed = book.run_chapters(tiny_spec(tmp_path, name="inclusion-test", parameters={"datasets": ["corridor"], "ks": [10]}), jobs=1)
+        assert not changed[0].get("skipped")  # new parameters: executed again
+    finally:
+        if saved is None:
+            record.unlink(missing_ok=True)
+        else:
+            record.write_text(saved)

@@ -131,7 +131,7 @@ def test_identity_needs_equal_counts(fixture_root):
 
 
 @pytest.fixture
-def http_server(tmp_path):
+def http_server(tmp_path, allow_downloads):
     """Serve ``tmp_path / 'www'`` on a loopback port for the duration of a test."""
     www = tmp_path / "www"
     www.mkdir()
@@ -173,6 +173,7 @@ def test_archive_checksum_mismatch_is_reported(tmp_path, http_server, monkeypatc
 
 
 def test_unreachable_server_gives_manual_instructions(tmp_path, monkeypatch):
+    monkeypatch.delenv("NVSLIB_OFFLINE", raising=False)
     _register(monkeypatch, "sfu", source=datasets.ArchiveSource("http://127.0.0.1:9/SFU.zip"))
     with pytest.raises(DatasetError, match=r"could not download dataset 'sfu'.*dry/ \(reference\)"):
         datasets.load("sfu", root=tmp_path / "data")

@@ -201,3 +201,41 @@ def test_a_wrong_file_under_a_release_name_gets_the_clear_error(tmp_path, monkey
 def test_unknown_boq_backbone():
     with pytest.raises(ConfigError, match="dinov2, resnet50"):
         descriptors.get("boq", backbone="vgg16")
+
+
+def test_weights_table_sizes_are_the_architectures():
+    """The table's sizes (MiB of float32 tensors) are computed from the networks, not typed in."""
+    import torchvision
+
+    from nvslib.descriptors import learned
+
+    def mib(module):
+        return round(sum(t.numel() for t in module.state_dict().values() if t.dtype.is_floating_point) * 4 / 2**20)
+
+    def boq(backbone):
+        net = torch.nn.Module()
+        if backbone == "dinov2":
+            net.b, net.a = modern.dinov2(), modern.bag_of_queries(768, 384, 64, 2, 32)
+        else:
+            r = torchvision.models.resnet50(weights=None)
+            net.b = torch.nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2, r.layer3)
+            net.a = modern.bag_of_queries(1024, 512, 64, 2, 32)
+        return net
+
+    def salad():
+        net = torch.nn.Module()
+        net.b, net.a = modern.dinov2(), modern.sinkhorn_aggregator(768, 64, 128, 256, 512)
+        return net
+
+    def megaloc():
+        net = torch.nn.Module()
+        net.b, net.a = modern.dinov2(mask_token=False), modern.sinkhorn_aggregator(768, 64, 256, 256, 512)
+        net.l = torch.nn.Linear(16640, 8448)
+        return net
+
+    built = {"alexnet": lambda: torchvision.models.alexnet(weights=None), "cosplace": lambda: learned.geolocalization_net(2048),
+             "patchnetvlad-mapillary-512": lambda: learned.patchnetvlad_net(512, 16),  # 16 clusters, as the release is expected to have
+             "patchnetvlad-mapillary-4096": lambda: learned.patchnetvlad_net(4096, 16), "megaloc": megaloc,
+             "boq-dinov2": lambda: boq("dinov2"), "boq-resnet50": lambda: boq("resnet50"), "salad": salad}
+    for key, build in built.items():
+        assert mib(build()) == WEIGHTS[key].size_mib, key

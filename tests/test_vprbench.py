@@ -29,11 +29,11 @@ PRECOMPUTED = SHARED_DATA / "vprbench_precomputed" / "corridor"
 
 
 def benchmark_matrix(method: str) -> np.ndarray:
-    path = PRECOMPUTED / method / "precomputed_data_corrected.npy"
-    if not path.is_file():
-        pytest.skip(f"VPR-Bench's precomputed {method} matrix is not available ({path})")
-    data = np.load(path, allow_pickle=True, encoding="latin1")
-    return np.array([np.asarray(row, float).ravel() for row in data[3]]).T  # reference x query
+    from nvslib.datasets import vprbench_matrix
+
+    if not (PRECOMPUTED / method / "precomputed_data_corrected.npy").is_file():
+        pytest.skip(f"VPR-Bench's precomputed {method} matrix is not available under {PRECOMPUTED}")
+    return vprbench_matrix(method, root=SHARED_DATA)  # reference x query
 
 
 def compare(corridor, name: str, method: str):

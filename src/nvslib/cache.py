@@ -8,6 +8,7 @@ and what was already written survives.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -18,6 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .errors import CacheError
 from .paths import cache_dir
 
 
@@ -43,16 +45,29 @@ def _file_hash(path: str, size: int, mtime_ns: int) -> str:
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary sibling of ``path``, then rename it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    """Call ``write(tmp)`` on a temporary sibling of ``path``, then rename it into place.
+
+    A reader never sees a partial entry, a writer killed half-way leaves only a
+    ``.tmp-*`` file beside the entries, and two processes writing the same entry
+    at once are harmless (each rename is atomic; the entries are equal). An
+    ``OSError`` (no permission, a file where a folder should be, a full disk)
+    becomes one :class:`~nvslib.errors.CacheError` naming the entry; the
+    temporary file is removed and nothing already written is touched.
+    """
+    tmp_path = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+        os.close(fd)
+        tmp_path = Path(tmp)
         write(tmp_path)
         os.replace(tmp_path, path)
+    except OSError as exc:
+        reason = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        raise CacheError(f"cannot write cache entry {path}: {reason}; free some space or set NVSLIB_CACHE to a "
+                         "writable folder (the cache can be deleted at any time)") from None
     finally:
-        if tmp_path.exists():
+        if tmp_path is not None and tmp_path.exists():
             tmp_path.unlink()
     return path
 

@@ -9,11 +9,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Callable
 
 import pandas as pd
 
-from .errors import NvslibError
+from .errors import DatasetError, NvslibError
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
 
@@ -56,8 +57,9 @@ def cmd_descriptors(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from . import datasets, descriptors, experiment
 
+    descriptor = descriptors.get(args.descriptor)  # every name is checked before anything is loaded or downloaded
+    datasets.spec(args.dataset)
     dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download)
-    descriptor = descriptors.get(args.descriptor)
     result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=not args.json)
     if args.json:
         print(json.dumps(result))
@@ -73,6 +75,8 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     from . import synthesis
     from .datasets import load_image, spec
 
+    if not Path(args.image).is_file():
+        raise DatasetError(f"image file not found: {args.image}")
     options = {"depth": args.depth, "fovy_deg": args.fovy, "frame": args.frame}
     if args.scene:  # a registry dataset's depth prior, without loading its images
         scene = spec(args.scene).scene

@@ -132,6 +132,16 @@ def gt_vprbench(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarra
 # ------------------------------------------------------------------------ downloads
 
 
+def _move_into_place(folder: Path, target: Path, spec: "DatasetSpec") -> None:
+    """Rename a finished dataset folder to ``target``; if another process got there first with a
+    complete copy (parallel chapters fetching the same dataset), keep that one."""
+    try:
+        os.replace(folder, target)
+    except OSError:
+        if not ((target / spec.reference_dir).is_dir() and (target / spec.query_dir).is_dir()):
+            raise
+
+
 @dataclass(frozen=True)
 class ArchiveSource:
     """One zip archive that unpacks to (a folder holding) the dataset's folders."""
@@ -158,7 +168,7 @@ class ArchiveSource:
                     f"{self.url} unpacked without the folders {spec.reference_dir}/ and "
                     f"{spec.query_dir}/; place the dataset by hand in {target}"
                 )
-            os.replace(found, target)
+            _move_into_place(found, target, spec)
 
 
 @dataclass(frozen=True)
@@ -187,7 +197,7 @@ class FileListSource:
             downloader = pooch.HTTPDownloader(timeout=60, progressbar=False)
             for name in tqdm(sorted(fetcher.registry), desc=f"download {spec.name}", unit="file"):
                 fetcher.fetch(name, downloader=downloader)
-            os.replace(tmp, target)  # all files verified: move the folder into place at once
+            _move_into_place(tmp, target, spec)  # all files verified: move the folder into place at once
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
@@ -204,7 +214,7 @@ class RenderedSource:
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
             corridor_dataset(Path(tmp) / "tree", n=self.n)
-            os.replace(Path(tmp) / "tree", target)
+            _move_into_place(Path(tmp) / "tree", target, spec)
 
 
 # ------------------------------------------------------------------------- registry
@@ -559,3 +569,23 @@ def _download(s: DatasetSpec, folder: Path, root: str | os.PathLike | None) -> N
             f"could not download dataset {s.name!r} ({type(exc).__name__}: {exc}); "
             f"{s.manual_instructions(root)}"
         ) from None
+
+
+# ------------------------------------------------------------------ VPR-Bench's precomputed matches
+
+VPRBENCH_PRECOMPUTED = ("https://github.com/MubarizZaffar/VPR-Bench/tree/77ad30f3684476717188c67d7f3f66be19f832af/"
+                        "precomputed_matches/corridor/")
+
+
+def vprbench_matrix(method: str, root: str | os.PathLike | None = None) -> np.ndarray:
+    """VPR-Bench's own Corridor score matrix for ``method`` (``HOG``, ``CoHOG``, ``denseVLAD``), as reference x query.
+
+    Read from ``<data root>/vprbench_precomputed/corridor/<method>/precomputed_data_corrected.npy``,
+    the benchmark's file (element 3 holds one score row per query, written by Python 2).
+    """
+    path = data_root(root) / "vprbench_precomputed" / "corridor" / method / "precomputed_data_corrected.npy"
+    if not path.is_file():
+        raise DatasetError(f"VPR-Bench's precomputed {method} matrix is not at {path}; download "
+                           f"{VPRBENCH_PRECOMPUTED}{method}/precomputed_data_corrected.npy into that folder")
+    data = np.load(path, allow_pickle=True, encoding="latin1")
+    return np.array([np.asarray(row, float).ravel() for row in data[3]]).T

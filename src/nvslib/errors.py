@@ -19,3 +19,7 @@ class WeightsError(NvslibError):
 
 class ConfigError(NvslibError, ValueError):
     """An unknown name or an option outside its allowed values."""
+
+
+class CacheError(NvslibError):
+    """The cache folder cannot be written (permissions, a file in the way, a full disk)."""

@@ -257,6 +257,95 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
     return out
 
 
+def _run_cell_in(cache_root: str, *args) -> list[dict[str, Any]]:
+    """:func:`_run_cell` under the grid's cache folder (a task on another process or machine)."""
+    from .paths import using_cache
+
+    with using_cache(cache_root):
+        return _run_cell(*args)
+
+
+def _as_int_list(name: str, values, minimum: int = 0) -> list[int]:
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise ConfigError(f"{name} must be a list of integers, got {values!r}")
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+            raise ConfigError(f"{name} must be a list of integers >= {minimum}, got {list(values)!r}")
+        out.append(int(v))
+    if not out:
+        raise ConfigError(f"{name} is empty; give at least one value")
+    return out
+
+
+BACKENDS = ("loky", "threading", "multiprocessing", "dask")
+
+
+def check_grid(datasets, descriptors, synthesizer, targets, ks, levels, seeds, preset, n_jobs, backend) -> tuple[list, list]:
+    """Every option of :func:`run_grid` checked at once, before any image is read; returns ``(ks, seeds)``."""
+    from .synthesis import PRESETS
+
+    if not all(isinstance(d, Dataset) for d in datasets):
+        raise ConfigError("datasets must be nvslib Dataset objects (nvslib.datasets.load(name))")
+    if not all(isinstance(d, Descriptor) for d in descriptors):
+        raise ConfigError("descriptors must be nvslib Descriptor objects (nvslib.descriptors.get(name))")
+    if not isinstance(synthesizer, Synthesizer):
+        raise ConfigError(f"synthesizer must be an nvslib Synthesizer (nvslib.synthesis.get(name)), got {synthesizer!r}")
+    if isinstance(targets, str) or not targets:
+        raise ConfigError(f"targets must be a list of 'query' and/or 'reference', got {targets!r}")
+    for t in targets:
+        if t not in TARGETS:
+            raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
+    if isinstance(levels, str) or not levels:
+        raise ConfigError(f"levels must be a list of level names or Viewpoints, got {levels!r}")
+    for level in levels:
+        _check_level(level)
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    ks, seeds = _as_int_list("ks", ks), _as_int_list("seeds", seeds)
+    for ds in datasets:
+        for t in targets:
+            if max(ks) > len(ds.paths(t)):
+                raise ConfigError(f"cannot inject k={max(ks)} views into the {t} set of {ds.name}: it has {len(ds.paths(t))} "
+                                  f"images (choose ks <= {len(ds.paths(t))})")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs == 0:
+        raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {n_jobs!r}")
+    if backend is not None and backend not in BACKENDS:
+        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)} or None, got {backend!r}")
+    return sorted(set(ks), reverse=True), seeds
+
+
+def _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fingerprints, bases, cache_root, progress):
+    """The cells as tasks of the current ``dask.distributed`` client: datasets, descriptors, the
+    synthesizer and the base matrices are scattered once to every worker, not shipped with each task."""
+    try:
+        from distributed import get_client
+    except ImportError:
+        raise ConfigError("backend='dask' needs dask.distributed: pip install 'nvslib[dask]'") from None
+    try:
+        client = get_client()
+    except ValueError:
+        raise ConfigError("backend='dask' runs on the current dask client: create one first, e.g. "
+                          "distributed.Client(LocalCluster()) or Client('scheduler-address:8786')") from None
+    names = sorted(by_name)
+    dataset_futures = dict(zip(names, client.scatter([by_name[n] for n in names], broadcast=True)))
+    pairs = sorted(configured)
+    descriptor_futures = dict(zip(pairs, client.scatter([configured[p] for p in pairs], broadcast=True)))
+    base_pairs = sorted(bases)
+    base_futures = dict(zip(base_pairs, client.scatter([bases[p] for p in base_pairs], broadcast=True))) if bases else {}
+    [synth_future] = client.scatter([synthesizer], broadcast=True)
+    futures = [client.submit(_run_cell_in, cache_root, c, dataset_futures[c.dataset], descriptor_futures[c.dataset, c.descriptor],
+                             synth_future, ks, preset, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
+                             pure=False)
+               for c in cells]
+    from distributed import as_completed
+
+    done = {}
+    for future in tqdm(as_completed(futures), total=len(futures), desc="grid", unit="cell", disable=not progress):
+        done[future.key] = future.result()
+    return [done[f.key] for f in futures]
+
+
 def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], synthesizer: Synthesizer,
              targets: Sequence[str] = ("query",), ks: Sequence[int] = (10, 50, 100),
              levels: Sequence[str] = ("medium", "large"), seeds: Sequence[int] = (0,), preset: str = "paper",
@@ -267,14 +356,20 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     and each image described once per descriptor; an injected dataset only adds
     the new rows or columns to the base similarity matrix. Every finished
     configuration is cached, so a grid killed half-way resumes where it stopped
-    and gives the same table as an uninterrupted run.
+    and gives the same table as an uninterrupted run. Every option is checked
+    before any work starts.
 
     Parameters
     ----------
     n_jobs, backend
-        Passed to :class:`joblib.Parallel` (cells run in parallel). ``backend``
-        may be any joblib backend, e.g. ``"dask"`` or ``"ray"`` once their
-        joblib integration is registered, to spread a large grid over a cluster.
+        Cells run in parallel: ``backend`` ``None``/``"loky"`` (processes),
+        ``"threading"`` or ``"multiprocessing"`` through :class:`joblib.Parallel`
+        with ``n_jobs`` workers, or ``"dask"``: the cells become tasks of the
+        current ``dask.distributed`` client (a ``LocalCluster`` or a cluster of
+        machines; ``n_jobs`` is then ignored), with the datasets, descriptors and
+        synthesizer scattered once to every worker. Workers on other machines need
+        the image files and the cache folder at the same paths: a shared file
+        system (the tasks use this process's cache folder, see :mod:`nvslib.paths`).
 
     Returns
     -------
@@ -282,12 +377,7 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
         One row per configuration with the metrics of :data:`METRIC_KEYS`, the
         base-case values (``base_auc``, ...), ``delta_auc`` and ``seconds``.
     """
-    for t in targets:
-        if t not in TARGETS:
-            raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
-    for level in levels:
-        _check_level(level)
-    ks = sorted(set(int(k) for k in ks), reverse=True)
+    ks, seeds = check_grid(datasets, descriptors, synthesizer, targets, ks, levels, seeds, preset, n_jobs, backend)
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
     results_cache = ArrayCache("grid")
@@ -304,11 +394,15 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
             base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": float(v) for m, v in zip(METRIC_KEYS, base)}})
     by_name = {ds.name: ds for ds in datasets}
     cells = [Cell(ds.name, d.name, t, lv, int(s)) for ds in datasets for d in descriptors for t in targets for lv in levels for s in seeds]
-    jobs = (delayed(_run_cell)(c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, ks, preset,
-                               fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
-            for c in cells)
-    with parallel_config(backend=backend) if backend else nullcontext():
-        results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
+    cache_root = str(cache_dir())
+    if backend == "dask":
+        results = _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fingerprints, bases, cache_root, progress)
+    else:
+        jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, ks,
+                                      preset, fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
+                for c in cells)
+        with parallel_config(backend=backend) if backend else nullcontext():
+            results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
     columns = ["dataset", "descriptor", "synthesizer", "target", "k", "level", "seed", "preset", *METRIC_KEYS, "seconds"]
     table = pd.DataFrame([row for rows in results for row in rows], columns=columns)
     base_columns = ["dataset", "descriptor", *(f"base_{m}" for m in METRIC_KEYS)]

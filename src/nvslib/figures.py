@@ -71,3 +71,110 @@ def pr_curves(curves: dict[str, tuple[np.ndarray, Dataset]], title: str = "", ax
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return ax
+
+
+# ------------------------------------------------------------------ seeing why AUC moves
+
+MATCH_COLOURS = {"true": (119, 172, 48), "tolerated": (230, 159, 0), "false": (162, 20, 47)}  # VPR_Tutorial's green and red
+
+
+def framed(image: np.ndarray, colour, width: int | None = None) -> np.ndarray:
+    """``image`` inside a coloured frame (about 3% of its width)."""
+    w = width or max(2, round(0.03 * image.shape[1]))
+    out = np.empty((image.shape[0] + 2 * w, image.shape[1] + 2 * w, 3), np.uint8)
+    out[:] = colour
+    out[w:-w, w:-w] = image
+    return out
+
+
+def _side_by_side(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.shape != b.shape:
+        import cv2
+
+        b = cv2.resize(b, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_AREA)
+    gap = np.full((a.shape[0], max(2, a.shape[1] // 40), 3), 255, np.uint8)
+    return np.concatenate([a, gap, b], axis=1)
+
+
+def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, threshold: float | None = None, title: str = ""):
+    """True (green) and false (red) positives of ``S >= threshold`` (VPR_Tutorial's automatic
+    threshold by default), ``n`` of each drawn with ``seed``: reference left, query right."""
+    from .diagnostics import auto_threshold, true_and_false_positives
+
+    t = auto_threshold(S) if threshold is None else threshold
+    tp, fp = true_and_false_positives(S, dataset, t)
+    rng = np.random.default_rng(seed)
+    picks = [("true", p) for p in (tp[rng.choice(len(tp), min(n, len(tp)), replace=False)] if len(tp) else [])]
+    picks += [("false", p) for p in (fp[rng.choice(len(fp), min(n, len(fp)), replace=False)] if len(fp) else [])]
+    if not picks:
+        fig, ax = plt.subplots(figsize=(4, 1))
+        ax.text(0.5, 0.5, f"no pair has S >= {t:.3g}", ha="center")
+        ax.axis("off")
+        return fig
+    cols = 3
+    rows = -(-len(picks) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 1.55 * rows + 0.5), constrained_layout=True, squeeze=False)
+    for ax, (kind, (r, q)) in zip(axes.ravel(), picks):
+        ax.imshow(framed(_side_by_side(dataset.reference_image(int(r)), dataset.query_image(int(q))), MATCH_COLOURS[kind]))
+        ax.set_title(f"{kind} positive: ref {r}, query {q}, S {S[r, q]:.3f}", fontsize=7)
+    for ax in axes.ravel():
+        ax.axis("off")
+    fig.suptitle(title or f"matches with S >= {t:.3g}: {len(tp)} true, {len(fp)} false positives", fontsize=9)
+    return fig
+
+
+def view_matches(dataset: Dataset, report, n: int = 6, title: str = ""):
+    """Injected views next to their best match, framed by the match's class
+    (green: true, amber: tolerated, red: false). ``report`` is :func:`nvslib.diagnostics.view_report`."""
+    query_side = dataset.injected_target == "query"
+    rows = report.iloc[np.linspace(0, len(report) - 1, min(n, len(report))).round().astype(int)] if len(report) else report
+    cols = 3
+    r = max(1, -(-len(rows) // cols))
+    fig, axes = plt.subplots(r, cols, figsize=(3.4 * cols, 1.6 * r + 0.5), constrained_layout=True, squeeze=False)
+    best_col = "best_reference" if query_side else "best_query"
+    for ax, (_, row) in zip(axes.ravel(), rows.iterrows()):
+        view = dataset.query_image(int(row.view)) if query_side else dataset.reference_image(int(row.view))
+        match = dataset.reference_image(int(row[best_col])) if query_side else dataset.query_image(int(row[best_col]))
+        ax.imshow(framed(_side_by_side(view, match), MATCH_COLOURS[row.best_match]))
+        ax.set_title(f"view of {'query' if query_side else 'ref'} {row.source} (az {row.azimuth:g}, el {row.elevation:g}) -> "
+                     f"{best_col.split('_')[1]} {row[best_col]}: {row.best_match}", fontsize=6.5)
+    for ax in axes.ravel():
+        ax.axis("off")
+    counts = report.best_match.value_counts()
+    fig.suptitle(title or "injected views and their best matches: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in MATCH_COLOURS),
+                 fontsize=9)
+    return fig
+
+
+def similarity_image(S: np.ndarray, dataset: Dataset, ax=None, title: str = ""):
+    """``S`` as an image (reference x query) with the true matches outlined (white) and the
+    tolerated band (grey); injected views are beyond the dashed line."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.2, 4.0), constrained_layout=True)
+    im = ax.imshow(S, cmap="viridis", interpolation="nearest", aspect="auto")
+    ax.contour(dataset.gt_soft.astype(float), levels=[0.5], colors="0.75", linewidths=0.6)
+    ax.contour(dataset.gt_hard.astype(float), levels=[0.5], colors="white", linewidths=0.8)
+    n = len(dataset.injected_sources)
+    if n and dataset.injected_target == "query":
+        ax.axvline(dataset.n_query - n - 0.5, color="white", ls="--", lw=1)
+    elif n:
+        ax.axhline(dataset.n_reference - n - 0.5, color="white", ls="--", lw=1)
+    ax.set(xlabel="query", ylabel="reference", title=title)
+    plt.colorbar(im, ax=ax, shrink=0.8, label="S")
+    return ax
+
+
+def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, title: str = "", axes=None):
+    """recall@N and precision@N, N = 1..n_max, one line per label: ``{label: (S, dataset)}``."""
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), constrained_layout=True)
+    n = np.arange(1, n_max + 1)
+    for label, (S, dataset) in curves.items():
+        axes[0].plot(n, metrics.recall_at_n(S, dataset.gt_hard, dataset.gt_soft, n_max), marker=".", label=label)
+        axes[1].plot(n, metrics.precision_at_n(S, dataset.gt_hard, dataset.gt_soft, n_max), marker=".", label=label)
+    axes[0].set(xlabel="N", ylabel="recall@N", ylim=(0, 1.02), title=f"{title} recall@N".strip())
+    axes[1].set(xlabel="N", ylabel="precision@N", ylim=(0, 1.02), title=f"{title} precision@N".strip())
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return axes

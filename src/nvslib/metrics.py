@@ -77,18 +77,29 @@ def pr_curve(S, gt_hard, gt_soft=None, n_thresh: int = 100, matching: str = "mul
     if n_positives == 0:
         raise ConfigError("ground truth has no positive match; precision-recall is undefined")
     thresholds = np.linspace(S.max(), S.min(), n_thresh)
-    # Count pairs with S >= threshold through one sort instead of n_thresh
-    # full comparisons: same counts, O(N log N) time and O(N) memory.
-    values, labels = S.ravel(), gt.ravel()
-    order = np.argsort(-values, kind="stable")
-    descending = -values[order]  # ascending sequence of -S
-    true_so_far = np.cumsum(labels[order])
-    n_above = np.searchsorted(descending, -thresholds, side="right")  # >= 1: t <= max(S)
-    tp = true_so_far[n_above - 1]
-    fp = n_above - tp
+    tp, fp = counts_above(S.ravel(), gt.ravel(), thresholds)
     precision = np.concatenate([[1.0], tp / (tp + fp)])
     recall = np.concatenate([[0.0], tp / n_positives])
     return precision, recall
+
+
+def counts_above(values: np.ndarray, labels: np.ndarray, thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """True and false positives among ``values >= t`` for every threshold ``t``.
+
+    One sort instead of a full comparison per threshold: the same counts in
+    O(N log N) time and O(N) memory.
+    """
+    order = np.argsort(-values, kind="stable")
+    descending = -values[order]  # ascending sequence of -S
+    true_so_far = np.concatenate([[0], np.cumsum(labels[order])])
+    n_above = np.searchsorted(descending, -np.asarray(thresholds), side="right")
+    tp = true_so_far[n_above]
+    return tp, n_above - tp
+
+
+def prepared(S, gt_hard, gt_soft=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(S, gt_hard)`` as the PR curve sees them: entries true only in ``gt_soft`` set to ``min(S)``."""
+    return _prepare(S, gt_hard, gt_soft)
 
 
 def auc(S, gt_hard, gt_soft=None, n_thresh: int = 100, matching: str = "multi") -> float:
@@ -121,6 +132,41 @@ def recall_at_k(S, gt_hard, gt_soft=None, k: int = 1) -> float:
     top = np.argsort(S, axis=0, kind="stable")[-k:, :]
     hits = np.take_along_axis(gt, top, axis=0).any(axis=0)
     return float(hits.mean())
+
+
+def _ranked_hits(S, gt_hard, gt_soft, n: int) -> np.ndarray:
+    """``(n_queries_with_a_match, n)`` bool: is the reference at rank ``i`` a true match (best first)."""
+    S, gt = _prepare(S, gt_hard, gt_soft)
+    with_match = gt.any(axis=0)
+    if not with_match.any():
+        raise ConfigError("ground truth has no positive match; recall@N and precision@N are undefined")
+    S, gt = S[:, with_match], gt[:, with_match]
+    n = min(n, S.shape[0])
+    top = np.argsort(S, axis=0, kind="stable")[::-1][:n, :]  # the order of recall_at_k: ties as it breaks them
+    return np.take_along_axis(gt, top, axis=0).T
+
+
+def recall_at_n(S, gt_hard, gt_soft=None, n_max: int = 25) -> np.ndarray:
+    """recall@N for N = 1..n_max (VPR_Tutorial's ``recallAtK`` at every N), as an array."""
+    if n_max < 1:
+        raise ConfigError(f"n_max must be >= 1, got {n_max}")
+    hits = _ranked_hits(S, gt_hard, gt_soft, n_max)
+    curve = np.logical_or.accumulate(hits, axis=1).mean(axis=0)
+    return np.concatenate([curve, np.full(n_max - len(curve), curve[-1])])
+
+
+def precision_at_n(S, gt_hard, gt_soft=None, n_max: int = 25) -> np.ndarray:
+    """precision@N for N = 1..n_max: the share of each query's N most similar references that
+    are true matches, averaged over the queries with at least one true match."""
+    if n_max < 1:
+        raise ConfigError(f"n_max must be >= 1, got {n_max}")
+    hits = _ranked_hits(S, gt_hard, gt_soft, n_max)
+    n = np.arange(1, hits.shape[1] + 1)
+    curve = (np.cumsum(hits, axis=1) / n).mean(axis=0)
+    if len(curve) < n_max:  # fewer references than N: the extra ranks hold no match
+        total = hits.sum(axis=1).mean()
+        curve = np.concatenate([curve, total / np.arange(len(curve) + 1, n_max + 1)])
+    return curve
 
 
 def summary(S, gt_hard, gt_soft=None, ks=(1, 5, 10)) -> dict[str, float]:

@@ -14,11 +14,14 @@ Resolution order (first that applies wins):
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 import platformdirs
 
 _APP = "nvslib"
+_CACHE_OVERRIDE: ContextVar[Path | None] = ContextVar("nvslib_cache", default=None)
 
 
 def _checkout_data_dir() -> Path | None:
@@ -43,6 +46,9 @@ def data_root(root: str | os.PathLike | None = None) -> Path:
 
 def cache_dir() -> Path:
     """Folder for cached descriptors, synthesised views and grid results."""
+    override = _CACHE_OVERRIDE.get()
+    if override is not None:
+        return override
     if os.environ.get("NVSLIB_CACHE"):
         return Path(os.environ["NVSLIB_CACHE"]).expanduser()
     checkout = _checkout_data_dir()
@@ -58,3 +64,17 @@ def weights_dir() -> Path:
     torch_home = os.environ.get("TORCH_HOME")
     base = Path(torch_home) if torch_home else Path.home() / ".cache" / "torch"
     return base / "hub" / "checkpoints"
+
+
+@contextmanager
+def using_cache(folder: str | os.PathLike):
+    """Use ``folder`` as the cache inside the ``with`` block, in this thread or task only.
+
+    Grid tasks on other machines run under the cache folder of the process that
+    started the grid (a shared file system), whatever their own environment says.
+    """
+    token = _CACHE_OVERRIDE.set(Path(folder))
+    try:
+        yield
+    finally:
+        _CACHE_OVERRIDE.reset(token)

@@ -18,7 +18,8 @@ import pandas as pd
 DATASET_LABELS = {"gardenspoint": "GardensPoint", "sfu": "SFU", "stlucia": "StLucia", "corridor": "Corridor",
                   "essex3in1": "ESSEX3IN1", "rendered": "Rendered canyon"}
 DESCRIPTOR_LABELS = {"netvlad": "Net", "hdc-delf": "HDC", "patchnetvlad": "Patch", "cosplace": "Cos", "eigenplaces": "Eigen",
-                     "alexnet": "Alex", "sad": "SAD", "hog": "HOG", "hdc-sift": "HDC-SIFT"}
+                     "alexnet": "Alex", "sad": "SAD", "hog": "HOG", "cohog": "CoHOG", "densevlad": "DenseVLAD",
+                     "hdc-sift": "HDC-SIFT", "megaloc": "MegaLoc", "boq": "BoQ", "salad": "SALAD"}
 CSS = {
     "green": "color: #1a7f37",
     "black": "color: #000000",

@@ -34,6 +34,7 @@ class Checkpoint:
     source: str
     sha256_prefix: str | None = None  # torchvision encodes the first hex digits in the file name
     shapes: dict[str, str] = field(default_factory=dict)  # what is known of the file's tensors (checked on load)
+    size_mib: int | None = None  # float32 size of the architecture's tensors (tests check it); the file may hold more
 
 
 PNV_HF = "https://huggingface.co/TobiasRobotics/Patch-NetVLAD/resolve/main/"
@@ -44,42 +45,42 @@ PNV_SHAPES = {"pool.centroids": "(clusters, 512), clusters read from the file (1
 WEIGHTS: dict[str, Checkpoint] = {
     "alexnet": Checkpoint(
         "https://download.pytorch.org/models/alexnet-owt-7be5be79.pth", "alexnet-owt-7be5be79.pth", None,
-        "BSD-3-Clause (torchvision)", "torchvision AlexNet_Weights.IMAGENET1K_V1", sha256_prefix="7be5be79"),
+        "BSD-3-Clause (torchvision)", "torchvision AlexNet_Weights.IMAGENET1K_V1", sha256_prefix="7be5be79", size_mib=233),
     "cosplace": Checkpoint(
         "https://github.com/gmberton/CosPlace/releases/download/v1.0/ResNet50_2048_cosplace.pth",
-        "ResNet50_2048_cosplace.pth", None, "MIT (gmberton/CosPlace)", "CosPlace hubconf get_trained_model('ResNet50', 2048)"),
+        "ResNet50_2048_cosplace.pth", None, "MIT (gmberton/CosPlace)", "CosPlace hubconf get_trained_model('ResNet50', 2048)", size_mib=106),
     "eigenplaces": Checkpoint(
         "https://github.com/gmberton/EigenPlaces/releases/download/v1.0/ResNet50_2048_eigenplaces.pth",
-        "ResNet50_2048_eigenplaces.pth", None, "MIT (gmberton/EigenPlaces)", "EigenPlaces hubconf get_trained_model('ResNet50', 2048)"),
+        "ResNet50_2048_eigenplaces.pth", None, "MIT (gmberton/EigenPlaces)", "EigenPlaces hubconf get_trained_model('ResNet50', 2048)", size_mib=106),
     "patchnetvlad-mapillary-512": Checkpoint(
         PNV_HF + "mapillary_WPCA512.pth.tar", "mapillary_WPCA512.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
         "Patch-NetVLAD configs speed.ini and netvlad_extract.ini (resumePath mapillary_WPCA, num_pcs 512)",
-        shapes=PNV_SHAPES | {"WPCA.0.bias": "(512,)"}),
+        shapes=PNV_SHAPES | {"WPCA.0.bias": "(512,)"}, size_mib=72),
     "patchnetvlad-mapillary-4096": Checkpoint(
         PNV_HF + "mapillary_WPCA4096.pth.tar", "mapillary_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD performance configuration", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}),
+        "Patch-NetVLAD performance configuration", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}, size_mib=184),
     "patchnetvlad-pittsburgh-4096": Checkpoint(
         PNV_HF + "pitts_WPCA4096.pth.tar", "pittsburgh_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD Pittsburgh-30k model", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}),
+        "Patch-NetVLAD Pittsburgh-30k model", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}, size_mib=184),
     "megaloc": Checkpoint(
         "https://huggingface.co/gberton/MegaLoc/resolve/main/model.safetensors", "megaloc.safetensors", None,
         "MIT (gmberton/MegaLoc)", "MegaLoc hubconf get_trained_model (gberton/MegaLoc on Hugging Face)",
         shapes={"backbone.pos_embed": "(1, 1370, 768)", "aggregator.linear.weight": "(8448, 16640)",
-                "aggregator.agg.score.3.weight": "(64, 512, 1, 1)"}),
+                "aggregator.agg.score.3.weight": "(64, 512, 1, 1)"}, size_mib=872),
     "boq-dinov2": Checkpoint(
         "https://github.com/amaralibey/Bag-of-Queries/releases/download/v1.0/dinov2_12288.pth", "dinov2_12288.pth", None,
         "MIT (amaralibey/Bag-of-Queries)", "BoQ hubconf get_trained_boq('dinov2', 12288)",
         shapes={"backbone.dino.pos_embed": "(1, 1370, 768)", "aggregator.proj_c.weight": "(384, 768, 3, 3)",
-                "aggregator.fc.weight": "(32, 128)"}),
+                "aggregator.fc.weight": "(32, 128)"}, size_mib=363),
     "boq-resnet50": Checkpoint(
         "https://github.com/amaralibey/Bag-of-Queries/releases/download/v1.0/resnet50_16384.pth", "resnet50_16384.pth", None,
         "MIT (amaralibey/Bag-of-Queries)", "BoQ hubconf get_trained_boq('resnet50', 16384)",
-        shapes={"aggregator.proj_c.weight": "(512, 1024, 3, 3)", "aggregator.fc.weight": "(32, 128)"}),
+        shapes={"aggregator.proj_c.weight": "(512, 1024, 3, 3)", "aggregator.fc.weight": "(32, 128)"}, size_mib=91),
     "salad": Checkpoint(
         "https://github.com/serizba/salad/releases/download/v1.0.0/dino_salad.ckpt", "dino_salad.ckpt", None,
         "GPL-3.0 (serizba/salad)", "SALAD hubconf dinov2_salad",
         shapes={"backbone.model.pos_embed": "(1, 1370, 768)", "aggregator.score.3.weight": "(64, 512, 1, 1)",
-                "aggregator.cluster_features.3.weight": "(128, 512, 1, 1)"}),
+                "aggregator.cluster_features.3.weight": "(128, 512, 1, 1)"}, size_mib=336),
     "delf": Checkpoint(
         "https://tfhub.dev/google/delf/1", "delf_1", None, "Apache-2.0 (TensorFlow Hub)",
         "VPR_Tutorial feature_extractor_local.DELF (a SavedModel folder, not a file)"),

@@ -1,0 +1,36 @@
+"""The grid on a dask.distributed LocalCluster (2 worker processes) gives the serial table."""
+
+from __future__ import annotations
+
+import pytest
+
+from nvslib import datasets, descriptors, experiment, synthesis
+from nvslib.errors import ConfigError
+
+distributed = pytest.importorskip("distributed")
+
+
+def test_dask_grid_equals_the_serial_grid(fixture_root, tmp_path, monkeypatch):
+    from nvslib.paths import using_cache
+
+    ds = datasets.load("gardenspoint", root=fixture_root)
+    other = datasets.load("essex3in1", root=fixture_root)
+    kw = dict(targets=["query", "reference"], ks=[3, 6], levels=["small", "large"], seeds=[0, 1], progress=False)
+    descs = [descriptors.get("sad"), descriptors.get("hog")]
+    with using_cache(tmp_path / "serial"):
+        serial = experiment.run_grid([ds, other], descs, synthesis.get("warp"), **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        with using_cache(tmp_path / "dask"):  # the workers are told this folder, whatever their environment says
+            parallel = experiment.run_grid([ds, other], descs, synthesis.get("warp"), backend="dask", **kw)
+    columns = [c for c in serial.columns if c != "seconds"]
+    assert serial[columns].equals(parallel[columns])
+    assert len(serial) == 2 * 2 * 2 * 2 * 2 * 2
+    assert any((tmp_path / "dask" / "views").rglob("*.png"))  # written by the workers into the grid's cache
+
+
+def test_dask_backend_without_a_client_says_how_to_start_one(fixture_root):
+    ds = datasets.load("gardenspoint", root=fixture_root)
+    with pytest.raises(ConfigError, match="Client\\(LocalCluster\\(\\)\\)"):
+        experiment.run_grid([ds], [descriptors.get("sad")], synthesis.get("warp"), ks=[2], backend="dask", progress=False)
