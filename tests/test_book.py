@@ -152,3 +152,13 @@ def test_an_unchanged_chapter_is_not_re_executed(tmp_path, monkeypatch):
             record.unlink(missing_ok=True)
         else:
             record.write_text(saved)
+
+
+def test_book_chapters_draw_their_figures_whatever_the_shell_backend(tmp_path, monkeypatch):
+    pytest.importorskip("papermill")
+    monkeypatch.setenv("MPLBACKEND", "Agg")  # as CI and many headless shells set it
+    spec = tiny_spec(tmp_path, name="fidelity-test", notebook="11_fidelity",
+                     parameters={"descriptors_used": ["sad"], "positions": [0.0], "angles": [5], "datasets": []})
+    book.run_chapters(spec, jobs=1, force=True)
+    nb = json.loads((tmp_path / "results" / "11_fidelity.ipynb").read_text())
+    assert any("image/png" in o.get("data", {}) for c in nb["cells"] for o in c.get("outputs", []))

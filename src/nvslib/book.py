@@ -80,10 +80,13 @@ def setup_chapter() -> None:
         warnings.showwarning = to_build_log
         handler = logging.StreamHandler(build_log)
         handler.setFormatter(logging.Formatter("[%(name)s] %(message)s"))
-        for name in ("", "pooch", "nvslib", "transformers", "urllib3"):
-            logger = logging.getLogger(name)
+        import pooch
+
+        loggers = [logging.getLogger(name) for name in ("", "nvslib", "transformers", "urllib3")]
+        loggers.append(pooch.get_logger())  # pooch's own Logger, not in logging's registry
+        for logger in loggers:
             logger.handlers[:] = [handler]
-            logger.propagate = name == ""
+            logger.propagate = logger is loggers[0]
     pd.set_option("display.precision", 3)
     reproducible_output()
 
@@ -147,6 +150,17 @@ def _short_reason(name: str, why: str) -> str:
     return why
 
 
+def _synthesizer_detail(synthesizer) -> str:
+    from html import escape
+
+    c = synthesizer.config
+    if synthesizer.name != "warp":
+        return ""
+    depth = "each dataset's scene prior" if c["depth"] == "scene" else f"<code>{escape(str(c['depth']))}</code>"
+    frame = {"scene": "kept where the dataset's camera has one", "none": "none", "detect": "detected per image"}.get(c["frame"], "given")
+    return f" ({escape(c['renderer'])} renderer; depth: {depth}; frame: {frame})"
+
+
 def what_made_this(loaded, missing_datasets, used_descriptors, missing_descriptors, synthesizer=None, note: str = "",
                    missing_other: dict[str, str] | None = None):
     """The chapter's provenance as one compact admonition (the same on every chapter): what ran,
@@ -162,9 +176,7 @@ def what_made_this(loaded, missing_datasets, used_descriptors, missing_descripto
     if used_descriptors is not None:
         parts.append(f"<b>Descriptors:</b> {names(d.name for d in used_descriptors)}")
     if synthesizer is not None:
-        c = synthesizer.config
-        detail = ", ".join(f"{k} {v}" for k, v in c.items() if k in ("depth", "renderer", "frame") and v not in (None, ""))
-        parts.append(f"<b>Synthesizer:</b> <code>{escape(synthesizer.name)}</code>" + (f" ({escape(detail)})" if detail else ""))
+        parts.append(f"<b>Synthesizer:</b> <code>{escape(synthesizer.name)}</code>" + _synthesizer_detail(synthesizer))
     body = "; ".join(parts) + "."
     if note:
         body += f" {note}"
@@ -248,12 +260,13 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
 
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)  # chapters run side by side: no oversubscription
+    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"  # figures into the page, whatever the shell set
     log = Path(log_dir) / f"{chapter['name']}.log"
     log.write_text("")
     os.environ["NVSLIB_BUILD_LOG"] = str(log)
     source, output = REPO / chapter["notebook"], REPO / chapter["output"]
     output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = output.with_name(f".{output.name}.running")
+    tmp = output.with_name(f".{output.stem}.running.ipynb")
     start = time.perf_counter()
     try:
         papermill.execute_notebook(str(source), str(tmp), parameters=chapter.get("parameters", {}), kernel_name="python3",

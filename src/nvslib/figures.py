@@ -14,49 +14,51 @@ from .synthesis import Synthesizer, Viewpoint, sample_viewpoints
 
 def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: int = 0, seed: int = 0,
                      levels: Sequence[str] = ("small", "medium", "large"), preset: str = "paper"):
-    """The paper's Fig. 3 and what made it: query, its ground-truth reference and a novel view of
-    the query at each level (top row); the picture area of a framed camera and the depth map each
-    view used, in metres (bottom row).
+    """The paper's Fig. 3 and what made it, in three rows: the query, its ground-truth reference and
+    (for a framed camera) the picture area; a novel view of the query at each level; the depth
+    map each view used, in metres.
 
     The synthesizer is configured for ``dataset`` first (its depth prior and frame). Returns the figure.
     """
     synthesizer = synthesizer.for_dataset(dataset)
     query = dataset.query_image(query_index)
     matches = np.flatnonzero(dataset.gt_hard[:, query_index])
-    reference = dataset.reference_image(int(matches[0]) if matches.size else query_index)
+    ref_index = int(matches[0]) if matches.size else query_index
     rng = np.random.default_rng(seed)
     views = []
     for level in levels:
         vp: Viewpoint = sample_viewpoints(level, 1, rng, preset)[0]
         views.append((level, vp, synthesizer.synthesize(query, vp, seed=seed)))
-    n = 2 + len(views)
-    fig, axes = plt.subplots(2, n, figsize=(2.9 * n, 4.9), constrained_layout=True,
-                             gridspec_kw={"height_ratios": [1, 1]})
-    top = [(query, f"query {query_index}"), (reference, f"reference {int(matches[0]) if matches.size else query_index} (match)")]
-    top += [(v.image, f"{level}: az {vp.azimuth:g}°, el {vp.elevation:g}°, r {vp.radius:g}") for level, vp, v in views]
-    for ax, (img, title) in zip(axes[0], top):
-        ax.imshow(img)
-        ax.set_title(title, fontsize=8)
+    cols = max(3, len(views))
+    aspect = query.shape[0] / query.shape[1]
+    fig, axes = plt.subplots(3, cols, figsize=(3.3 * cols, 3.3 * cols * aspect + 1.2), constrained_layout=True, squeeze=False)
     frame = synthesizer.frame_mask
+    axes[0, 0].imshow(query)
+    axes[0, 0].set_title(f"query {query_index}", fontsize=10)
+    axes[0, 1].imshow(dataset.reference_image(ref_index))
+    axes[0, 1].set_title(f"reference {ref_index} (its match)", fontsize=10)
     if frame is not None:
-        axes[1, 0].imshow(frame, cmap="gray", vmin=0, vmax=1)
-        axes[1, 0].set_title("picture area (detected frame)", fontsize=8)
+        axes[0, 2].imshow(frame, cmap="gray", vmin=0, vmax=1)
+        axes[0, 2].set_title("picture area (detected frame)", fontsize=10)
     depths = [v.depth for _, _, v in views if v.depth is not None]
-    if depths:
-        vmax = float(np.percentile(np.concatenate([d.ravel() for d in depths]), 99))
-        for ax, (level, vp, v) in zip(axes[1, 2:], views):
-            if v.depth is None:
-                continue
+    vmax = float(np.percentile(np.concatenate([d.ravel() for d in depths]), 99)) if depths else 1.0
+    im = None
+    for col, (level, vp, v) in enumerate(views):
+        warped = v.mask[frame].mean() if frame is not None else v.mask.mean()
+        axes[1, col].imshow(v.image)
+        axes[1, col].set_title(f"{level}: az {vp.azimuth:g}°, el {vp.elevation:g}°, r {vp.radius:g}\n{warped:.0%} warped, rest filled",
+                               fontsize=10)
+        if v.depth is not None:
             shown = np.where(frame, v.depth, np.nan) if frame is not None else v.depth
-            im = ax.imshow(shown, cmap="magma_r", vmin=0, vmax=vmax)
-            warped = v.mask[frame].mean() if frame is not None else v.mask.mean()
-            ax.set_title(f"depth used (mean {np.nanmean(shown):.1f} m); {warped:.0%} warped", fontsize=8)
-        fig.colorbar(im, ax=axes[1, 2:].tolist(), shrink=0.8, label="depth (m)")
+            im = axes[2, col].imshow(shown, cmap="magma_r", vmin=0, vmax=vmax)
+            axes[2, col].set_title(f"depth used (mean {np.nanmean(shown):.1f} m)", fontsize=10)
+    if im is not None:
+        fig.colorbar(im, ax=axes[2, :].tolist(), shrink=0.9, label="depth (m)")
     for ax in axes.ravel():
         ax.axis("off")
     depth_name = synthesizer.config.get("depth", "")
     fig.suptitle(f"{dataset.name}: novel views by '{synthesizer.name}'" + (f", depth '{depth_name}'" if depth_name else ""),
-                 fontsize=10)
+                 fontsize=11)
     return fig
 
 

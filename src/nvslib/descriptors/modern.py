@@ -265,6 +265,21 @@ def boq_shape(state: dict, prefix: str) -> dict[str, int]:
             "row_dim": _dims(state, prefix + "fc.weight")}
 
 
+def vpr_model(backbone, aggregator):
+    """BoQ's and SALAD's ``VPRModel``: ``backbone`` then ``aggregator`` (their module names)."""
+    from torch import nn
+
+    class VPRModel(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.backbone, self.aggregator = backbone, aggregator
+
+        def forward(self, x):
+            return self.aggregator(self.backbone(x))
+
+    return VPRModel()
+
+
 # ------------------------------------------------------------------ the three methods
 
 
@@ -395,15 +410,7 @@ class BoQ(_ModernDescriptor):
                 def forward(self, x):
                     return self.net(x)
 
-        class VPRModel(nn.Module):
-            def __init__(self):
-                super().__init__()
-                self.backbone, self.aggregator = Backbone(), aggregator
-
-            def forward(self, x):
-                return self.aggregator(self.backbone(x))
-
-        return VPRModel()
+        return vpr_model(Backbone(), aggregator)
 
 
 @register
@@ -439,12 +446,4 @@ class SALAD(_ModernDescriptor):
                 tokens = self.model.norm(self.model.tokens(x))
                 return tokens[:, 1:].reshape(B, H // 14, W // 14, -1).permute(0, 3, 1, 2), tokens[:, 0]
 
-        class VPRModel(nn.Module):
-            def __init__(self):
-                super().__init__()
-                self.backbone, self.aggregator = Backbone(), aggregator
-
-            def forward(self, x):
-                return self.aggregator(self.backbone(x))
-
-        return VPRModel()
+        return vpr_model(Backbone(), aggregator)
