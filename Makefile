@@ -24,11 +24,14 @@ setup: $(STAMP)
 test: $(STAMP)
 	NVSLIB_OFFLINE=1 HF_HUB_OFFLINE=1 $(PY) -m pytest --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
 
+# BOOK_ARGS passes options to the build, e.g. make book BOOK_ARGS="--only grid --jobs 2"
 book: $(STAMP)
-	$(PY) -m nvslib.book
+	$(PY) -m nvslib.book $(BOOK_ARGS)
 
 benchmarks: $(STAMP)
 	$(PY) benchmarks/synthesis.py
+	$(PY) benchmarks/fidelity.py
+	$(PY) benchmarks/descriptors.py
 	$(PY) benchmarks/grid.py
 
 clean:

@@ -148,8 +148,9 @@ def test_diagnostic_figures_render(fixture_root):
     S = experiment.similarity_matrix(injected, d, progress=False)
     report = diagnostics.view_report(injected, S)
     assert len(report) == 4 and set(report.best_match) <= {"true", "tolerated", "false"}
-    for fig in (figures.match_examples(injected, S), figures.view_matches(injected, report)):
+    for fig in (figures.match_examples(injected, S, threshold=float(S.min())), figures.view_matches(injected, report)):
         assert fig.axes
+    assert figures.match_examples(injected, S, threshold=float(S.max()) + 1) is None  # nothing to draw
     figures.similarity_image(S, injected)
     figures.rank_curves({"base": (experiment.similarity_matrix(ds, d, progress=False), ds), "injected": (S, injected)})
     framed = figures.framed(np.zeros((10, 20, 3), np.uint8), (1, 2, 3))

@@ -150,3 +150,12 @@ def test_inclusion_percentages_match_paper_table_ii():
     t = tables.inclusion_percentages({"gardenspoint": 200, "sfu": 385, "corridor": 111, "essex3in1": 210})
     assert t.loc["SFU", "+50 (%)"] == 12.99 and t.loc["Corridor", "+100 (%)"] == 90.09
     assert t.loc["ESSEX3IN1", "+10 (%)"] == 4.76
+
+
+def test_side_by_side_keeps_descriptors_both_report():
+    paper = tables.paper_table("IV", "query", 10, "medium")
+    ours = pd.DataFrame({"sad": [0.28], "hog": [0.29], "netvlad": [float("nan")]}, index=["corridor"])
+    joined = tables.side_by_side(ours, paper)
+    assert list(joined.columns) == [("SAD", "this build"), ("SAD", "paper")]  # HOG: not in the paper; Net: not computed
+    assert joined.loc["Corridor", ("SAD", "this build")] == 0.28
+    assert joined.loc["Corridor", ("SAD", "paper")] == paper.loc["corridor", "sad"]

@@ -264,6 +264,8 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     log = Path(log_dir) / f"{chapter['name']}.log"
     log.write_text("")
     os.environ["NVSLIB_BUILD_LOG"] = str(log)
+    with open(log, "a") as stream:  # the kernel's own stderr chatter goes to the chapter's log, not the console
+        os.dup2(stream.fileno(), 2)
     source, output = REPO / chapter["notebook"], REPO / chapter["output"]
     output.parent.mkdir(parents=True, exist_ok=True)
     tmp = output.with_name(f".{output.stem}.running.ipynb")
@@ -305,7 +307,9 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
         try:
             datasets_module.load(name)
         except NvslibError as exc:
-            print(f"[book] dataset {name}: not available ({str(exc).split(';')[0]})", flush=True)
+            reason = str(exc).split(";")[0]
+            reason = reason if len(reason) <= 140 else reason[:137] + "..."
+            print(f"[book] dataset {name}: not available, its chapters say so ({reason})", flush=True)
     code, data = source_fingerprint(), data_fingerprint(names)
     weights = {k: is_present(k) for k in WEIGHTS}
     pending, done = [], []

@@ -49,7 +49,7 @@ def true_and_false_positives(S: np.ndarray, dataset: Dataset, threshold: float |
     return np.argwhere(M & dataset.gt_hard), np.argwhere(M & ~dataset.gt_soft)
 
 
-def _new_mask(dataset: Dataset) -> np.ndarray:
+def new_pair_mask(dataset: Dataset) -> np.ndarray:
     """Bool mask of the pairs that involve an injected view."""
     n = len(dataset.injected_sources)
     if not dataset.injected_target or n == 0:
@@ -72,7 +72,7 @@ def view_report(dataset: Dataset, S: np.ndarray) -> pd.DataFrame:
     n = len(dataset.injected_sources)
     if S.shape != dataset.gt_hard.shape:
         raise ConfigError(f"S has shape {S.shape}, the dataset's ground truth {dataset.gt_hard.shape}")
-    _new_mask(dataset)
+    new_pair_mask(dataset)
     query_side = dataset.injected_target == "query"
     scores = S[:, -n:].T if query_side else S[-n:, :]  # (views, candidates)
     hard = dataset.gt_hard[:, -n:].T if query_side else dataset.gt_hard[-n:, :]
@@ -111,7 +111,7 @@ def decompose_auc(S: np.ndarray, dataset: Dataset, S_base: np.ndarray, base: Dat
     ``S``, ``dataset``: the injected matrix and dataset; ``S_base``, ``base``: the unaltered ones
     (its top-left block for query injection, the first rows for reference injection).
     """
-    new = _new_mask(dataset)
+    new = new_pair_mask(dataset)
     prepared, gt = metrics.prepared(S, dataset.gt_hard, dataset.gt_soft)
     thresholds = np.linspace(prepared.max(), prepared.min(), n_thresh)
     values, labels = prepared.ravel(), gt.ravel()
@@ -126,7 +126,7 @@ def decompose_auc(S: np.ndarray, dataset: Dataset, S_base: np.ndarray, base: Dat
 
 def fp_share(S: np.ndarray, dataset: Dataset, n_thresh: int = 100) -> pd.DataFrame:
     """Per threshold of the sweep: false positives in all pairs, in the new pairs, and the share from new pairs."""
-    new = _new_mask(dataset).ravel()
+    new = new_pair_mask(dataset).ravel()
     prepared, gt = metrics.prepared(S, dataset.gt_hard, dataset.gt_soft)
     thresholds = np.linspace(prepared.max(), prepared.min(), n_thresh)
     values, labels = prepared.ravel(), gt.ravel()

@@ -100,7 +100,10 @@ def _side_by_side(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, threshold: float | None = None, title: str = ""):
     """True (green) and false (red) positives of ``S >= threshold`` (VPR_Tutorial's automatic
-    threshold by default), ``n`` of each drawn with ``seed``: reference left, query right."""
+    threshold by default), ``n`` of each drawn with ``seed``: reference left, query right.
+
+    Returns ``None`` (and draws nothing) when no pair reaches the threshold.
+    """
     from .diagnostics import auto_threshold, true_and_false_positives
 
     t = auto_threshold(S) if threshold is None else threshold
@@ -109,19 +112,17 @@ def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, t
     picks = [("true", p) for p in (tp[rng.choice(len(tp), min(n, len(tp)), replace=False)] if len(tp) else [])]
     picks += [("false", p) for p in (fp[rng.choice(len(fp), min(n, len(fp)), replace=False)] if len(fp) else [])]
     if not picks:
-        fig, ax = plt.subplots(figsize=(4, 1))
-        ax.text(0.5, 0.5, f"no pair has S >= {t:.3g}", ha="center")
-        ax.axis("off")
-        return fig
-    cols = 3
+        return None
+    cols = min(2, len(picks))
     rows = -(-len(picks) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 1.55 * rows + 0.5), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.5 * cols, 1.75 * rows + 0.4), constrained_layout=True, squeeze=False)
     for ax, (kind, (r, q)) in zip(axes.ravel(), picks):
         ax.imshow(framed(_side_by_side(dataset.reference_image(int(r)), dataset.query_image(int(q))), MATCH_COLOURS[kind]))
-        ax.set_title(f"{kind} positive: ref {r}, query {q}, S {S[r, q]:.3f}", fontsize=7)
+        ax.set_title(f"{kind} positive: ref {r}, query {q}, S {S[r, q]:.3f}", fontsize=7.5)
     for ax in axes.ravel():
         ax.axis("off")
-    fig.suptitle(title or f"matches with S >= {t:.3g}: {len(tp)} true, {len(fp)} false positives", fontsize=9)
+    counts = f"{len(tp)} true, {len(fp)} false positives with S >= {t:.3g}"
+    fig.suptitle(f"{title}: {counts}" if title else counts, fontsize=9)
     return fig
 
 
@@ -130,16 +131,16 @@ def view_matches(dataset: Dataset, report, n: int = 6, title: str = ""):
     (green: true, amber: tolerated, red: false). ``report`` is :func:`nvslib.diagnostics.view_report`."""
     query_side = dataset.injected_target == "query"
     rows = report.iloc[np.linspace(0, len(report) - 1, min(n, len(report))).round().astype(int)] if len(report) else report
-    cols = 3
+    cols = 2
     r = max(1, -(-len(rows) // cols))
-    fig, axes = plt.subplots(r, cols, figsize=(3.4 * cols, 1.6 * r + 0.5), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(r, cols, figsize=(3.5 * cols, 1.75 * r + 0.4), constrained_layout=True, squeeze=False)
     best_col = "best_reference" if query_side else "best_query"
     for ax, (_, row) in zip(axes.ravel(), rows.iterrows()):
         view = dataset.query_image(int(row.view)) if query_side else dataset.reference_image(int(row.view))
         match = dataset.reference_image(int(row[best_col])) if query_side else dataset.query_image(int(row[best_col]))
         ax.imshow(framed(_side_by_side(view, match), MATCH_COLOURS[row.best_match]))
         ax.set_title(f"view of {'query' if query_side else 'ref'} {row.source} (az {row.azimuth:g}, el {row.elevation:g}) -> "
-                     f"{best_col.split('_')[1]} {row[best_col]}: {row.best_match}", fontsize=6.5)
+                     f"{best_col.split('_')[1]} {row[best_col]}: {row.best_match}", fontsize=7.5)
     for ax in axes.ravel():
         ax.axis("off")
     counts = report.best_match.value_counts()

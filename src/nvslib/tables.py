@@ -106,12 +106,13 @@ def paper_table(table: str, target: str = "none", k: int = 0, level: str = "none
 
 
 def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
-    """Columns ``(descriptor, 'this build' | 'paper')`` for the descriptors this build computed.
+    """Columns ``(descriptor, 'this build' | 'paper')`` for the descriptors both report.
 
-    Descriptors with no value in ``ours`` (weights missing) are left out; a
-    dataset that was not present keeps its row, with ``NaN`` for this build.
+    Descriptors with no value in ``ours`` (weights missing) or none in the
+    paper (the descriptors beyond the paper's seven) are left out; a dataset
+    that was not present keeps its row, with ``NaN`` for this build.
     """
-    cols = [c for c in ours.columns if ours[c].notna().any()]
+    cols = [c for c in ours.columns if ours[c].notna().any() and c in paper.columns and paper[c].notna().any()]
     paper = paper.reindex(index=ours.index, columns=cols)
     joined = pd.concat({"this build": ours[cols], "paper": paper}, axis=1).swaplevel(axis=1)
     joined = joined.reindex(columns=pd.MultiIndex.from_product([cols, ["this build", "paper"]]))
