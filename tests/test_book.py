@@ -33,10 +33,14 @@ def test_spec_parameters_exist_in_their_notebook(chapter):
     assert chapter["output"].removesuffix(".ipynb") in toc
 
 
-def test_notebook_sources_are_stripped():
+def test_notebook_sources_are_stripped_and_valid():
+    import nbformat
+
     for path in sorted((REPO / "notebooks").glob("*.ipynb")):
         nb = json.loads(path.read_text())
         assert not any(c.get("outputs") for c in nb["cells"]), path.name
+        assert all("id" in c for c in nb["cells"]), f"{path.name}: a cell without an id (nbformat 4.5)"
+        nbformat.validate(nbformat.reads(path.read_text(), as_version=4))
 
 
 def test_tagging_hides_injected_parameters(tmp_path):

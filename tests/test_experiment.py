@@ -152,10 +152,14 @@ def test_inclusion_percentages_match_paper_table_ii():
     assert t.loc["ESSEX3IN1", "+10 (%)"] == 4.76
 
 
-def test_side_by_side_keeps_descriptors_both_report():
+def test_side_by_side_shows_every_paper_column_and_ours_where_computed():
     paper = tables.paper_table("IV", "query", 10, "medium")
     ours = pd.DataFrame({"sad": [0.28], "hog": [0.29], "netvlad": [float("nan")]}, index=["corridor"])
     joined = tables.side_by_side(ours, paper)
-    assert list(joined.columns) == [("SAD", "this build"), ("SAD", "paper")]  # HOG: not in the paper; Net: not computed
+    assert ("SAD", "this build") in joined.columns and ("SAD", "paper") in joined.columns
+    assert ("Net", "paper") in joined.columns and ("Net", "this build") not in joined.columns  # not computed here
+    assert "HOG" not in joined.columns.get_level_values(0)  # not in the paper: nothing to compare against
+    assert len(joined.columns) == 7 + 1  # the paper's seven, plus this build's SAD
     assert joined.loc["Corridor", ("SAD", "this build")] == 0.28
     assert joined.loc["Corridor", ("SAD", "paper")] == paper.loc["corridor", "sad"]
+    assert joined.loc["Corridor", ("Patch", "paper")] == paper.loc["corridor", "patchnetvlad"]

@@ -106,16 +106,23 @@ def paper_table(table: str, target: str = "none", k: int = 0, level: str = "none
 
 
 def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
-    """Columns ``(descriptor, 'this build' | 'paper')`` for the descriptors both report.
+    """Columns ``(descriptor, 'this build' | 'paper')``, one group per descriptor the paper reports.
 
-    Descriptors with no value in ``ours`` (weights missing) or none in the
-    paper (the descriptors beyond the paper's seven) are left out; a dataset
-    that was not present keeps its row, with ``NaN`` for this build.
+    A descriptor this build computed has both columns; one it did not (weights
+    missing) has the paper's column alone, so the paper's numbers are always all
+    there. Descriptors beyond the paper's seven are left out (nothing to compare
+    against); a dataset that was not present keeps its row, ``NaN`` for this build.
     """
-    cols = [c for c in ours.columns if ours[c].notna().any() and c in paper.columns and paper[c].notna().any()]
-    paper = paper.reindex(index=ours.index, columns=cols)
-    joined = pd.concat({"this build": ours[cols], "paper": paper}, axis=1).swaplevel(axis=1)
-    joined = joined.reindex(columns=pd.MultiIndex.from_product([cols, ["this build", "paper"]]))
+    reported = [c for c in DESCRIPTOR_LABELS if c in paper.columns and paper[c].notna().any()]
+    computed = {c for c in ours.columns if ours[c].notna().any()}
+    paper = paper.reindex(index=ours.index)
+    columns = {}
+    for c in reported:
+        if c in computed:
+            columns[(c, "this build")] = ours[c]
+        columns[(c, "paper")] = paper[c]
+    joined = pd.DataFrame(columns, index=ours.index)
+    joined.columns = pd.MultiIndex.from_tuples(joined.columns)
     return joined.rename(index=DATASET_LABELS, columns=DESCRIPTOR_LABELS, level=None)
 
 
