@@ -22,7 +22,7 @@ setup: $(STAMP)
 
 # The tests never touch the network (notebooks run in their own kernels, hence the variables here too).
 test: $(STAMP)
-	NVSLIB_OFFLINE=1 HF_HUB_OFFLINE=1 $(PY) -m pytest --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
+	NVSLIB_OFFLINE=1 HF_HUB_OFFLINE=1 $(PY) -m pytest -rs --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
 
 # BOOK_ARGS passes options to the build, e.g. make book BOOK_ARGS="--only grid --jobs 2"
 book: $(STAMP)

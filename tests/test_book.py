@@ -76,8 +76,13 @@ def test_names_are_checked_before_anything_loads(tmp_path, monkeypatch):
         book.load_descriptors(["sad", "vlad"])
 
 
-@pytest.mark.parametrize("name", ["04_grid", "08_uncertainty"])
+DATASET_CHAPTERS = sorted(p.stem for p in (REPO / "notebooks").glob("*.ipynb")
+                          if parameter_names(p) & {"datasets", "dataset"})
+
+
+@pytest.mark.parametrize("name", DATASET_CHAPTERS)
 def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
+    """Every chapter that reads datasets runs to the end on a machine that has none, and says so."""
     papermill = pytest.importorskip("papermill")
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
     monkeypatch.setenv("NVSLIB_OFFLINE", "1")
@@ -85,7 +90,9 @@ def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
     papermill.execute_notebook(str(REPO / "notebooks" / f"{name}.ipynb"), str(out), kernel_name="python3",
                                progress_bar=False, cwd=str(REPO))
     text = out.read_text()
-    assert "(shown as n/a)" in text and "nvslib-provenance" in text
+    assert "nvslib-provenance" in text and "Not in this build" in text
+    if name in ("04_grid", "08_uncertainty"):
+        assert "(shown as n/a)" in text
 
 
 def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor):
