@@ -91,15 +91,17 @@ def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
                                progress_bar=False, cwd=str(REPO))
     text = out.read_text()
     assert "nvslib-provenance" in text and "Not in this build" in text
+    assert "Warning" not in text, "a chapter with no data must not print warnings"
     if name in ("04_grid", "08_uncertainty"):
         assert "(shown as n/a)" in text
 
 
-def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor):
+def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor, monkeypatch):
     """Same parameters and seeds: the same bytes in every output (tables, figures), cold then warm cache."""
     papermill = pytest.importorskip("papermill")
     from conftest import SHARED_DATA
 
+    monkeypatch.setenv("NVSLIB_DATA", str(SHARED_DATA))  # the chapter's kernel reads the mirror too
     outputs = []
     for run in ("cold", "warm"):
         out = tmp_path / f"{run}.ipynb"
@@ -109,7 +111,7 @@ def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor):
         outputs.append([o.get("data", o.get("text")) for c in nb["cells"] if c["cell_type"] == "code" for o in c["outputs"]])
     assert outputs[0] == outputs[1]
     assert any("text/html" in (o or {}) for o in outputs[0] if isinstance(o, dict))
-    del SHARED_DATA
+    assert "corridor (111x111)" in json.dumps(outputs[0])  # it ran on the data, not on an empty root
 
 
 def test_first_page_states_every_dataset_scene_prior():

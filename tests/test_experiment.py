@@ -163,3 +163,5 @@ def test_side_by_side_shows_every_paper_column_and_ours_where_computed():
     assert joined.loc["Corridor", ("SAD", "this build")] == 0.28
     assert joined.loc["Corridor", ("SAD", "paper")] == paper.loc["corridor", "sad"]
     assert joined.loc["Corridor", ("Patch", "paper")] == paper.loc["corridor", "patchnetvlad"]
+    nowhere = tables.side_by_side(ours, tables.paper_table("IV", "query", 20, "medium"))  # the paper has no k = 20
+    assert nowhere.empty and nowhere.columns.nlevels == 2 and list(nowhere.index) == ["Corridor"]

@@ -188,7 +188,7 @@ class FileListSource:
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
         import pooch
 
-        from tqdm.auto import tqdm
+        from .progress import tqdm
 
         tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=".download-"))
         try:

@@ -12,7 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 from joblib import Parallel, delayed, parallel_config
-from tqdm.auto import tqdm
+from .progress import tqdm
 
 from . import metrics
 from .cache import ArrayCache, file_hash, stable_hash

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from tqdm.auto import tqdm
+from .progress import tqdm
 
 from .cache import ArrayCache, file_hash
 from .datasets import load_image

@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
-from tqdm.auto import tqdm
+from .progress import tqdm
 
 from . import datasets, scenes
 from .descriptors.base import Descriptor

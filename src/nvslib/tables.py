@@ -122,7 +122,7 @@ def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
             columns[(c, "this build")] = ours[c]
         columns[(c, "paper")] = paper[c]
     joined = pd.DataFrame(columns, index=ours.index)
-    joined.columns = pd.MultiIndex.from_tuples(joined.columns)
+    joined.columns = pd.MultiIndex.from_tuples(list(columns), names=[None, None])  # empty when the paper has no such table
     return joined.rename(index=DATASET_LABELS, columns=DESCRIPTOR_LABELS, level=None)
 
 
