@@ -293,6 +293,7 @@ def test_netvlad_equals_the_official_package(patchnetvlad, tmp_path, uint8_image
     assert_features_equal(ours, reference)
 
 
+@pytest.mark.filterwarnings("ignore:torch.meshgrid")  # raised inside the patchnetvlad package, not by nvslib
 def test_patchnetvlad_features_and_similarity_equal_the_official_package(patchnetvlad, tmp_path, uint8_images):
     state = random_pnv_state(16, 512, seed=3)
     path = save_checkpoint(state, tmp_path / "pnv.pth.tar")
