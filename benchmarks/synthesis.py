@@ -2,21 +2,29 @@
 
 The image is a view of the rendered street canyon with its true depth (walls, ground, backdrop:
 magnified, minified and disoccluded regions in one view). Every time below is the best of
-several runs, measured in this one run, and reported as a ratio to the remap.
+several runs, measured in this one run, and reported as a ratio to the remap. The first line per
+viewpoint compares the library's compiled rasteriser with nvslib 0.2's whole-array numpy renderer
+(``tests/mesh_reference.py``), which the test suite checks gives the same pixels.
 
 Run: .venv/bin/python benchmarks/synthesis.py
 """
 
 from __future__ import annotations
 
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import cv2
 import numpy as np
 
 from nvslib import scenes, synthesis
-from nvslib.synthesis import Viewpoint, intrinsics
+from nvslib.synthesis import Viewpoint, intrinsics, relative_pose
+from nvslib.synthesis.warp import forward_warp
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import mesh_reference  # noqa: E402  (nvslib 0.2's whole-array numpy renderer, the tests' reference)
 
 
 def best_of(fn, repeats=7):
@@ -43,8 +51,15 @@ def main():
         ("0.1 splat renderer, pull-push filling", synthesis.get("warp", renderer="splat"), depth),
         ("mesh renderer, Telea inpainting", synthesis.get("warp", inpaint="telea"), depth),
     ]
+    K = intrinsics(w, h)
     for vp in (Viewpoint(5, 5, 0.1), Viewpoint(15, 15, 0.25)):
         print(f"\nviewpoint {vp.azimuth:g} deg azimuth, {vp.elevation:g} deg elevation, radius {vp.radius:g}")
+        pose = relative_pose(vp, float(depth.mean()))
+        compiled = best_of(lambda: forward_warp(image, depth, K, pose))
+        vectorised = best_of(lambda: mesh_reference.forward_warp(image, depth, K, pose))
+        print(f"  mesh rendering alone: compiled loops (nvslib.synthesis.raster) {compiled * 1e3:.1f} ms = "
+              f"{compiled / base:.0f}x remap; nvslib 0.2's numpy arrays {vectorised * 1e3:.1f} ms = {vectorised / base:.0f}x "
+              f"(speed-up {vectorised / compiled:.1f}x, same pixels)")
         for label, synth, d in cases:
             t = best_of(lambda: synth.synthesize(image, vp, depth=d))
             tracemalloc.start()

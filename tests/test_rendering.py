@@ -76,6 +76,42 @@ def test_depth_edge_becomes_a_hole_not_a_rubber_sheet():
     assert set(np.unique(covered)) <= set(range(0, 1)) | set(range(190, 201))  # no grey smear across the edge
 
 
+def reference_scenes():
+    """Scenes that exercise every branch of the rasteriser: magnified and minified ground, walls
+    seen from behind, depth edges, degenerate quads (noisy float32 depth), a framed camera."""
+    rng = np.random.default_rng(11)
+    image, depth, _ = scenes.ground_scene((90, 120), 60.0)
+    yield "ground", image, depth, intrinsics(120, 90, 60.0), None
+    K = intrinsics(160, 120)
+    canyon, canyon_depth = scenes.render(scenes.traverse_pose(3.0), K, (120, 160), supersample=1)
+    yield "canyon", canyon, canyon_depth, K, None
+    noisy = (canyon_depth[:60, :80] * np.exp(rng.normal(0, 0.3, (60, 80)))).astype(np.float32)
+    yield "noisy", canyon[:60, :80], noisy, intrinsics(80, 60), None
+    framed = canyon.copy()
+    v, u = np.mgrid[0:120, 0:160]
+    valid = (u - 80) ** 2 + (v - 60) ** 2 < 55**2
+    framed[~valid] = 0
+    yield "framed", framed, box_depth(framed, K, width=2.0, height=2.5, camera_height=1.2, far=25.0), K, valid
+
+
+@pytest.mark.parametrize("vp", [Viewpoint(5, 5, 0.1), Viewpoint(-20, 15, 0.3), Viewpoint(0, 45, 0.3),
+                                Viewpoint(30, -10, 0.5), Viewpoint(0, 0, -3.0)], ids=str)
+def test_compiled_rasteriser_equals_the_vectorised_reference(vp):
+    """The library's numba loops against nvslib 0.2's whole-array numpy renderer (tests/mesh_reference.py):
+    the same views, masks and depth edges, bit for bit."""
+    import mesh_reference
+
+    from nvslib.synthesis import raster
+
+    for name, image, depth, K, valid in reference_scenes():
+        assert np.array_equal(raster.depth_edges(np.ascontiguousarray(depth)), mesh_reference.depth_edges(depth)), name
+        pose = relative_pose(vp, float(depth[valid].mean() if valid is not None else depth.mean()))
+        ours, our_mask = forward_warp(image, depth, K, pose, valid)
+        ref, ref_mask = mesh_reference.forward_warp(image, depth, K, pose, valid)
+        assert np.array_equal(our_mask, ref_mask) and ours.tobytes() == ref.tobytes(), (name, (ours != ref).sum())
+        assert 0 < our_mask.mean() < 1 or name == "ground", (name, our_mask.mean())
+
+
 def test_renderer_is_deterministic_and_threads_do_not_matter():
     image, depth, _ = scenes.ground_scene((60, 80), 60.0)
     vp = Viewpoint(7, 9, 0.2)

@@ -4,20 +4,22 @@
 VPR-Bench's score matrices (element 3: query x reference). Both are scored here with this
 project's metric and ground truth. Measured (this machine):
 
-* HOG: nvslib 0.3161, VPR-Bench 0.3095. nvslib runs VPR-Bench's HOG_VPR code path exactly (same
-  OpenCV HOG parameters, colour image, default bilinear resize); the same numbers come out under
-  OpenCV 3.4.3 on Python 2.7 and under OpenCV 4.5.5. The rest of the gap is the JPEG decoder:
-  VPR-Bench ran Anaconda's OpenCV of 2020 (IJG libjpeg 9), pip's wheels decode with
-  libjpeg-turbo, and HOG on these 160x120 images upsampled to 512x512 is that sensitive: one
-  grey level of difference on 10-30 % of the pixels moves S by 0.018-0.029 and the AUC by up
-  to 0.01. Bound: 0.01.
-* CoHOG: nvslib 0.2535, VPR-Bench 0.2531 (bound 0.002, the issue's).
+* HOG: nvslib runs VPR-Bench's HOG_VPR code path exactly (same OpenCV HOG parameters, colour
+  image, default bilinear resize). On images decoded as VPR-Bench decoded them (IJG libjpeg 9,
+  the decoder of Anaconda's OpenCV of 2020; see ``ijg_jpeg.py``) S equals the benchmark's matrix
+  to 4e-7 and the AUC is 0.3093 against its 0.3095. On images decoded as pip's OpenCV and Pillow
+  decode them (libjpeg-turbo: a grey level or so off on a third of the pixels) it is 0.3161: HOG
+  on these 160x120 images upsampled to 512x512 is that sensitive. Bounds: 0.002 with the
+  benchmark's decoder, 0.01 with pip's.
+* CoHOG: with IJG decoding 0.2532 (S to 8e-5), with pip's decoder 0.2535; VPR-Bench 0.2531.
 * DenseVLAD: nvslib 0.823 (a 128-word vocabulary learned from Corridor's own references, no PCA
   whitening), VPR-Bench 0.755 (the authors' MATLAB code and vocabulary). A vocabulary of the
   evaluated dataset is an advantage the benchmark's did not have; the test bounds the gap from below.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 import pytest
@@ -41,6 +43,44 @@ def compare(corridor, name: str, method: str):
     S = experiment.similarity_matrix(corridor, descriptors.get(name), progress=False)
     return (metrics.auc(S, corridor.gt_hard, corridor.gt_soft), metrics.auc(S_bench, corridor.gt_hard, corridor.gt_soft),
             np.abs(S - S_bench))
+
+
+@functools.cache
+def decode_with_ijg(paths: tuple) -> list[np.ndarray]:
+    import ijg_jpeg
+
+    return [ijg_jpeg.decode(p, ijg_jpeg.program()) for p in paths]
+
+
+@pytest.fixture
+def corridor_as_vprbench_decoded(corridor):
+    """Corridor's reference and query images decoded by IJG libjpeg 9 (VPR-Bench's decoder)."""
+    import ijg_jpeg
+
+    if ijg_jpeg.program() is None:
+        pytest.skip(f"the reference IJG libjpeg decoder is not built under {ijg_jpeg.DEFAULT_HOME} "
+                    "(make setup builds it; it needs a C compiler)")
+    return decode_with_ijg(tuple(corridor.reference_paths)), decode_with_ijg(tuple(corridor.query_paths))
+
+
+@pytest.mark.parametrize("name, method, s_bound", [("hog", "HOG", 1e-5), ("cohog", "CoHOG", 2e-4)])
+def test_equals_vprbench_on_images_decoded_as_vprbench_decoded_them(corridor, corridor_as_vprbench_decoded,
+                                                                     name, method, s_bound):
+    references, queries = corridor_as_vprbench_decoded
+    d = descriptors.get(name)
+    S = np.asarray(d.finalize_similarity(d.similarity(d.describe(references), d.describe(queries))), np.float64)
+    S_bench = benchmark_matrix(method)
+    assert np.abs(S - S_bench).max() <= s_bound, np.abs(S - S_bench).max()
+    ours, bench = (metrics.auc(M, corridor.gt_hard, corridor.gt_soft) for M in (S, S_bench))
+    assert abs(ours - bench) <= 0.002, (ours, bench)
+
+
+def test_the_reference_decoder_differs_from_pips(corridor, corridor_as_vprbench_decoded):
+    """What the decoder-exact test guards against: the two libraries' pixels really differ."""
+    from nvslib.datasets import load_image
+
+    ijg, pip = corridor_as_vprbench_decoded[1][0].astype(int), load_image(corridor.query_paths[0]).astype(int)
+    assert ijg.shape == pip.shape and 0.05 < (ijg != pip).mean() < 0.9 and np.abs(ijg - pip).mean() < 1.0
 
 
 def test_hog_equals_vprbench_up_to_the_jpeg_decoder(corridor):

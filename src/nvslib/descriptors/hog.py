@@ -8,7 +8,10 @@ image with 16x16 blocks, 8x8 block stride, 16x16 cells and 9 orientation bins
 (a colour image contributes, at each pixel, the gradient of its strongest
 channel, the first in OpenCV's BGR order where channels tie, so the image is
 given in the BGR order VPR-Bench reads), compared by cosine similarity. Those
-are the defaults here.
+are the defaults here. On Corridor images decoded by IJG libjpeg 9 (VPR-Bench's
+decoder) this gives the benchmark's precomputed score matrix to 1e-5
+(``tests/test_vprbench.py``); pip's OpenCV and Pillow decode with libjpeg-turbo,
+whose slightly different pixels move Corridor's AUC from 0.309 to 0.316.
 """
 
 from __future__ import annotations
