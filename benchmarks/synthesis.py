@@ -41,8 +41,14 @@ def main():
     h, w = 480, 640
     image, depth = scenes.render(scenes.traverse_pose(3.0), intrinsics(w, h), (h, w), supersample=1)
     mx, my = np.meshgrid(np.arange(w, dtype=np.float32) + 0.3, np.arange(h, dtype=np.float32) + 0.2)
-    base = best_of(lambda: cv2.remap(image, mx, my, cv2.INTER_LINEAR), repeats=50)
-    print(f"cv2.remap 640x480: {base * 1e3:.2f} ms (the unit)")
+    remaps = []
+
+    def unit():
+        """One remap, measured again next to every case (on a small machine it drifts by up to 1.7x)."""
+        remaps.append(best_of(lambda: cv2.remap(image, mx, my, cv2.INTER_LINEAR), repeats=50))
+        return min(remaps[-2:])
+
+    unit()
     cases = [
         ("mesh renderer, no hole filling", synthesis.get("warp", inpaint="none"), depth),
         ("mesh renderer, pull-push filling (default)", synthesis.get("warp"), depth),
@@ -57,17 +63,25 @@ def main():
         pose = relative_pose(vp, float(depth.mean()))
         compiled = best_of(lambda: forward_warp(image, depth, K, pose))
         vectorised = best_of(lambda: mesh_reference.forward_warp(image, depth, K, pose))
+        base = unit()
         print(f"  mesh rendering alone: compiled loops (nvslib.synthesis.raster) {compiled * 1e3:.1f} ms = "
               f"{compiled / base:.0f}x remap; nvslib 0.2's numpy arrays {vectorised * 1e3:.1f} ms = {vectorised / base:.0f}x "
               f"(speed-up {vectorised / compiled:.1f}x, same pixels)")
         for label, synth, d in cases:
             t = best_of(lambda: synth.synthesize(image, vp, depth=d))
+            base = unit()
             tracemalloc.start()
             view = synth.synthesize(image, vp, depth=d)
             _, peak = tracemalloc.get_traced_memory()
             tracemalloc.stop()
             print(f"  {label}: {t * 1e3:.1f} ms = {t / base:.0f}x remap; holes {1 - view.mask.mean():.0%}; "
                   f"peak memory {peak / 2**20:.0f} MiB")
+    report_unit(remaps)
+
+
+def report_unit(remaps):
+    print(f"\ncv2.remap 640x480 (the unit, min of the two measurements around each case): "
+          f"{min(remaps) * 1e3:.2f}-{max(remaps) * 1e3:.2f} ms over the run")
 
 
 if __name__ == "__main__":

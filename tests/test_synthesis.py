@@ -121,6 +121,20 @@ def test_mask_marks_warped_pixels_and_inpainting_fills_holes():
     assert filled.image[~raw.mask].mean() > 20  # holes were filled with image content
 
 
+def test_premultiplied_pyramid_base_is_colour_times_mask():
+    """The pull-push base built in uint8 by OpenCV equals the float32 product it replaces, bit for bit,
+    also where the image has colour outside the mask (a framed view)."""
+    from nvslib.synthesis.warp import premultiplied
+
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    mask = rng.random((37, 53)) < 0.6
+    expected = np.dstack([image.astype(np.float32) * mask[..., None].astype(np.float32), mask.astype(np.float32)])
+    got = premultiplied(image, mask)
+    assert got.dtype == np.float32 and got.tobytes() == expected.tobytes()
+    assert premultiplied(image[:, ::2], mask[:, ::2]).tobytes() == expected[:, ::2].tobytes()  # strided input
+
+
 def test_positive_azimuth_moves_camera_right():
     """Moving right and looking back at the pivot: the far wall beyond the pivot shifts right."""
     c = synthesis.camera_center(Viewpoint(10, 0, 0), 5.0)

@@ -90,27 +90,27 @@ def quad_boxes(x, y, ok, edges, max_stretch: float) -> np.ndarray:
     more than :data:`MAX_QUAD_PIXELS` pixels.
     """
     h, w = x.shape
-    width, height, minus_one = np.float32(w), np.float32(h), np.float32(-1.0)
+    width, height, minus_one, zero = np.float32(w), np.float32(h), np.float32(-1.0), np.float32(0.0)
     stretch = np.float32(max_stretch)
-    box = np.zeros((4, h - 1, w - 1), np.int32)
+    box = np.empty((4, h - 1, w - 1), np.int32)
     for i in range(h - 1):
-        for j in range(w - 1):
-            if not (ok[i, j] and ok[i, j + 1] and ok[i + 1, j] and ok[i + 1, j + 1]):
-                continue
+        for j in range(w - 1):  # branch-free, so the compiler can vectorise it
             x00, x01, x10, x11 = x[i, j], x[i, j + 1], x[i + 1, j], x[i + 1, j + 1]
             y00, y01, y10, y11 = y[i, j], y[i, j + 1], y[i + 1, j], y[i + 1, j + 1]
             x_min, x_max = min(min(x00, x01), min(x10, x11)), max(max(x00, x01), max(x10, x11))
             y_min, y_max = min(min(y00, y01), min(y10, y11)), max(max(y00, y01), max(y10, y11))
-            if edges[i, j] and not max(x_max - x_min, y_max - y_min) <= stretch:
-                continue
+            good = ok[i, j] & ok[i, j + 1] & ok[i + 1, j] & ok[i + 1, j + 1]
+            good &= ~edges[i, j] | (max(x_max - x_min, y_max - y_min) <= stretch)
+            if not good:  # a corner that is not ok may be inf or NaN: keep the conversions defined
+                x_min = x_max = y_min = y_max = zero
             x_lo = max(np.int32(np.ceil(min(max(x_min, minus_one), width))), 0)
             x_hi = min(np.int32(np.floor(min(max(x_max, minus_one), width))), w - 1)
             y_lo = max(np.int32(np.ceil(min(max(y_min, minus_one), height))), 0)
             y_hi = min(np.int32(np.floor(min(max(y_max, minus_one), height))), h - 1)
             nx, ny = x_hi - x_lo + 1, y_hi - y_lo + 1
-            if nx <= 0 or ny <= 0 or nx * ny > MAX_QUAD_PIXELS:
-                continue
-            box[0, i, j], box[1, i, j], box[2, i, j], box[3, i, j] = x_lo, y_lo, nx, nx * ny
+            good &= (nx > 0) & (ny > 0) & (nx * ny <= MAX_QUAD_PIXELS)
+            box[0, i, j], box[1, i, j], box[2, i, j] = x_lo, y_lo, nx
+            box[3, i, j] = nx * ny if good else 0
     return box
 
 
