@@ -49,7 +49,8 @@ def compare(corridor, name: str, method: str):
 def decode_with_ijg(paths: tuple) -> list[np.ndarray]:
     import ijg_jpeg
 
-    return [ijg_jpeg.decode(p, ijg_jpeg.program()) for p in paths]
+    decoder = ijg_jpeg.program()
+    return [ijg_jpeg.decode(p, decoder) for p in paths]
 
 
 @pytest.fixture
