@@ -12,11 +12,11 @@ STAMP  := $(VENV)/.installed
 # requirements (opencv-python and faiss would clash with opencv-python-headless).
 # tests/ijg_jpeg.py builds the tests' reference JPEG decoder (IJG libjpeg 9, as VPR-Bench's
 # OpenCV); without a C compiler it says so and the tests that need it skip.
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml constraints.txt Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[torch,depth,dask,book,test]"
-	$(PY) -m pip install -q --no-deps "patchnetvlad==0.1.8"
+	$(PY) -m pip install -q -c constraints.txt -e ".[torch,depth,dask,book,test]"
+	$(PY) -m pip install -q -c constraints.txt --no-deps "patchnetvlad==0.1.8"
 	$(PY) tests/ijg_jpeg.py $(VENV)/opt/ijg-libjpeg9
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)

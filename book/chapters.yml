@@ -1,7 +1,7 @@
 # One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters.
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
 defaults: &defaults
-  datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+  datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
   # the paper's seven, VPR-Bench's baselines, nvslib's HDC-SIFT, today's learned descriptors (n/a without weights)
   descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, cohog, densevlad, hdc-sift,
                      megaloc, boq, salad]
@@ -19,7 +19,7 @@ chapters:
     notebook: notebooks/02_inclusion.ipynb
     output: book/results/02_inclusion.ipynb
     parameters:
-      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       ks: [10, 50, 100]
   - name: query_vs_reference
     notebook: notebooks/03_query_vs_reference.ipynb
@@ -58,7 +58,7 @@ chapters:
     notebook: notebooks/05_novel_views.ipynb
     output: book/results/05_novel_views.ipynb
     parameters:
-      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       query_index: 40

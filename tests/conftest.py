@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from PIL import Image
 
-SHARED_DATA = Path(os.environ.get("NVSLIB_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 
 
 @pytest.fixture(autouse=True)
@@ -118,11 +117,7 @@ def zip_tree(folder: Path, archive: Path, top: str) -> Path:
 
 @pytest.fixture
 def corridor():
-    """The real Corridor dataset from the local mirror (CI has it; fail loudly there)."""
+    """The real Corridor dataset, as the library finds it: ``$NVSLIB_DATA``'s copy, else the one bundled with nvslib."""
     from nvslib import datasets
 
-    if not (SHARED_DATA / "Corridor").is_dir():
-        if os.environ.get("CI"):
-            pytest.fail(f"CI must provide Corridor under NVSLIB_DATA={SHARED_DATA}")
-        pytest.skip(f"the Corridor mirror is not at {SHARED_DATA / 'Corridor'} (set NVSLIB_DATA to the folder holding it)")
-    return datasets.load("corridor", root=SHARED_DATA, download=False)
+    return datasets.load("corridor", download=False)

@@ -88,8 +88,8 @@ def test_rendered_scene_is_consistent_with_the_camera_model():
     assert fidelity.masked_psnr_ssim(wrong.image, truth, wrong.mask)[0] < psnr
 
 
-def test_rendered_corridor_dataset(tmp_path):
-    ds = scenes.corridor_dataset(tmp_path, n=6)
+def test_rendered_canyon_dataset(tmp_path):
+    ds = scenes.write_canyon_dataset(tmp_path, n=6)
     assert ds.n_reference == ds.n_query == 6
     r = experiment.evaluate(ds, descriptors.get("sad"), progress=False)
     assert r["recall@1"] >= 0.5  # the offset traverse is recognisable

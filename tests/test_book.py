@@ -57,8 +57,8 @@ def test_tagging_hides_injected_parameters(tmp_path):
 
 def test_missing_dataset_is_a_marked_gap_in_one_compact_box(tmp_path, monkeypatch):
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
-    loaded, missing = book.load_datasets(["corridor", "sfu"])
-    assert not loaded and set(missing) == {"corridor", "sfu"}
+    loaded, missing = book.load_datasets(["essex3in1", "sfu"])
+    assert not loaded and set(missing) == {"essex3in1", "sfu"}
     html = book.what_made_this(loaded, missing, [], {"patchnetvlad": "weights not on disk"}).data
     assert html.count('class="admonition note nvslib-provenance"') == 1
     assert "<details><summary>Not in this build: 2 datasets, 1 descriptors" in html
@@ -82,15 +82,19 @@ DATASET_CHAPTERS = sorted(p.stem for p in (REPO / "notebooks").glob("*.ipynb")
 
 @pytest.mark.parametrize("name", DATASET_CHAPTERS)
 def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
-    """Every chapter that reads datasets runs to the end on a machine that has none, and says so."""
+    """Every chapter that reads datasets runs to the end on a machine with no data folder and no network:
+    it computes the bundled Corridor and says plainly which dataset it lacks."""
     papermill = pytest.importorskip("papermill")
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
     monkeypatch.setenv("NVSLIB_OFFLINE", "1")
     out = tmp_path / f"{name}.ipynb"
+    several = "datasets" in parameter_names(REPO / "notebooks" / f"{name}.ipynb")
     papermill.execute_notebook(str(REPO / "notebooks" / f"{name}.ipynb"), str(out), kernel_name="python3",
-                               progress_bar=False, cwd=str(REPO))
+                               progress_bar=False, cwd=str(REPO), parameters={"datasets": ["corridor", "sfu"]} if several else {})
     text = out.read_text()
-    assert "nvslib-provenance" in text and "Not in this build" in text
+    assert "nvslib-provenance" in text and "corridor (111x111)" in text
+    if several:
+        assert "Not in this build" in text and "dataset <code>sfu</code>" in text
     assert "Warning" not in text, "a chapter with no data must not print warnings"
     if name in ("04_grid", "08_uncertainty"):
         assert "(shown as n/a)" in text
@@ -99,9 +103,7 @@ def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
 def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor, monkeypatch):
     """Same parameters and seeds: the same bytes in every output (tables, figures), cold then warm cache."""
     papermill = pytest.importorskip("papermill")
-    from conftest import SHARED_DATA
-
-    monkeypatch.setenv("NVSLIB_DATA", str(SHARED_DATA))  # the chapter's kernel reads the mirror too
+    monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))  # no data root: the chapter's kernel reads the bundled Corridor
     outputs = []
     for run in ("cold", "warm"):
         out = tmp_path / f"{run}.ipynb"

@@ -8,7 +8,6 @@ import sys
 
 import pytest
 
-from conftest import SHARED_DATA
 from nvslib import cli
 
 
@@ -17,7 +16,7 @@ def run(*args, env_root=None):
 
 
 def test_evaluate_json_last_line(corridor):
-    out = run("evaluate", "--dataset", "corridor", "--descriptor", "sad", "--json", "--root", str(SHARED_DATA))
+    out = run("evaluate", "--dataset", "corridor", "--descriptor", "sad", "--json")
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["dataset"] == "corridor" and result["descriptor"] == "sad"
@@ -25,7 +24,7 @@ def test_evaluate_json_last_line(corridor):
 
 
 def test_evaluate_table(corridor, capsys):
-    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--root", str(SHARED_DATA)]) == 0
+    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog"]) == 0
     out = capsys.readouterr().out
     assert "recall@1" in out and "corridor" in out
 

@@ -68,7 +68,15 @@ def test_available(fixture_root, tmp_path):
     present = datasets.available(fixture_root)
     assert all(present[name] for name in ("gardenspoint", "sfu", "stlucia", "corridor", "essex3in1"))
     assert not present["rendered"]  # generated on first load, not part of the fixture tree
-    assert not any(datasets.available(tmp_path / "empty").values())
+    empty = datasets.available(tmp_path / "empty")
+    assert empty["corridor"]  # bundled with the package
+    assert not any(v for k, v in empty.items() if k != "corridor")
+
+
+def test_data_root_copy_wins_over_the_bundled_one(fixture_root):
+    ds = datasets.load("corridor", root=fixture_root)
+    assert ds.n_query == 12 and ds.reference_paths[0].is_relative_to(fixture_root)
+    assert not datasets.DATASETS["corridor"].is_bundled_copy(fixture_root)
 
 
 def test_unknown_dataset_name():
@@ -84,7 +92,7 @@ def test_missing_dataset_without_download(tmp_path):
 def test_offline_environment_blocks_download(tmp_path, monkeypatch):
     monkeypatch.setenv("NVSLIB_OFFLINE", "1")
     with pytest.raises(DatasetError, match="not present"):
-        datasets.load("corridor", root=tmp_path)
+        datasets.load("essex3in1", root=tmp_path)
 
 
 def test_non_image_file_is_named(fixture_root):
@@ -185,18 +193,19 @@ def test_file_list_download_verifies_each_file(tmp_path, http_server, monkeypatc
     registry = tmp_path / "registry.txt"
     lines = [f"{p.relative_to(tree)} {hashlib.sha256(p.read_bytes()).hexdigest()}" for p in sorted(tree.rglob("*")) if p.is_file()]
     registry.write_text("# test registry\n" + "\n".join(lines) + "\n")
-    _register(monkeypatch, "corridor", source=datasets.FileListSource(f"{url}/Corridor/", str(registry)))
+    _register(monkeypatch, "corridor", bundled=None, source=datasets.FileListSource(f"{url}/Corridor/", str(registry)))
     ds = datasets.load("corridor", root=tmp_path / "data")
     assert ds.gt_hard.shape == (6, 6)
 
 
-def test_shipped_corridor_registry_matches_mirror():
-    """The SHA-256 list shipped in the package is the one of the local mirror."""
-    from conftest import SHARED_DATA
-
-    folder = SHARED_DATA / "Corridor"
-    if not folder.is_dir():
-        pytest.skip("Corridor mirror not available")
+def test_bundled_corridor_matches_the_shipped_sha256_list(monkeypatch, tmp_path):
+    """Corridor ships with the package, every file as its SHA-256 list says, and loads with no data root."""
+    monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
+    spec = datasets.DATASETS["corridor"]
+    folder = spec.bundled_path()
+    assert folder is not None and spec.path() == folder and spec.is_bundled_copy()
+    assert (folder / "LICENSE").read_text().startswith("MIT License") and "Milford" in (folder / "README.md").read_text()
+    assert datasets.load("corridor").gt_hard.shape == (111, 111)
     registry = datasets.DATASETS["corridor"].source.registry()
     assert len(registry) == 223
     for name, digest in registry.items():
@@ -208,3 +217,23 @@ def test_real_corridor_shape_and_rule(corridor):
     assert corridor.gt_hard[:, 0].nonzero()[0].tolist() == [0, 1, 2]
     assert corridor.gt_soft[:, 0].nonzero()[0].tolist() == list(range(11))
     assert [p.name for p in corridor.reference_paths[:2]] == ["0000000.jpg", "0000001.jpg"]
+
+
+def test_sfu_soft_ground_truth_follows_the_papers_loader(fixture_root):
+    """SFU: GThard from GT.npz, GTsoft recomputed as GThard dilated by +/-8 rows (the paper's SFUDataset.load),
+    although the file's GTsoft (+/-1 row in the fixture) differs; StLucia keeps its file's GTsoft."""
+    with np.load(fixture_root / "SFU" / "GT.npz") as data:
+        file_soft = data["GTsoft"].astype(bool)
+    sfu = datasets.load("sfu", root=fixture_root)
+    assert not np.array_equal(file_soft, sfu.gt_soft)
+    assert np.array_equal(sfu.gt_soft, datasets.dilate_rows(sfu.gt_hard))
+    assert sfu.gt_soft[:, 0].nonzero()[0].tolist() == list(range(9))  # rows 0..8 for query 0
+    stlucia = datasets.load("stlucia", root=fixture_root)
+    with np.load(fixture_root / "StLucia_small" / "GT.npz") as data:
+        assert np.array_equal(stlucia.gt_soft, data["GTsoft"].astype(bool))
+
+
+def test_every_dataset_states_its_ground_truth_rule_and_source():
+    for spec in datasets.DATASETS.values():
+        assert spec.ground_truth_rule and spec.label and spec.url, spec.name
+    assert "SFUDataset.load" in datasets.DATASETS["sfu"].ground_truth_rule

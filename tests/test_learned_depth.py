@@ -18,6 +18,8 @@ from __future__ import annotations
 import builtins
 import textwrap
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -194,3 +196,35 @@ def test_injection_gives_every_genwarp_view_its_slot_seed(genwarp_checkout, tmp_
     assert genwarp_checkout.calls == []  # cached by (source, viewpoint, seed): the second run renders nothing
     experiment.inject(ds, "query", 3, "small", seed=8, synthesizer=synth, progress=False)
     assert [c["seed"] for c in genwarp_checkout.calls] == [experiment.view_seed(8, slot) for slot in range(3)]
+
+
+def test_genwarp_falls_back_to_transformers_zoedepth_when_the_checkouts_does_not_load(genwarp_checkout, tmp_path):
+    """A checkout whose extern/ZoeDepth fails as it does under a timm other than 0.6.7: one warning, then the
+    transformers ZoeDepth (the adapter's import and model-loading path on a stand-in checkout tree)."""
+    import os
+    import warnings
+
+    zoe_dir = Path(os.environ["NVSLIB_GENWARP"]) / "extern" / "ZoeDepth"
+    zoe_dir.mkdir(parents=True)
+    (zoe_dir / "hubconf.py").write_text(
+        "def ZoeD_N(pretrained=False, **kwargs):\n"
+        "    raise RuntimeError('Error(s) in loading state_dict for ZoeDepth: Unexpected key(s) in state_dict: '\n"
+        "                       '\"core.core.pretrained.model.blocks.0.attn.relative_position_index\"')\n")
+    zoe = tiny_zoedepth(tmp_path / "zoe")
+    synth = synthesis.get("genwarp", device="cpu", half_precision=False, resolution=64, depth_model=zoe)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        view = synth.synthesize(scene_image((60, 80)), Viewpoint(5, 8, 0.15), seed=1)
+        synth.synthesize(scene_image((60, 80)), Viewpoint(5, 8, 0.15), seed=2)
+    said = [str(w.message) for w in caught if "ZoeDepth" in str(w.message)]
+    assert len(said) == 1 and "relative_position_index" in said[0] and "timm==0.6.7" in said[0]
+    assert view.depth.min() > 0 and len(genwarp_checkout.calls) == 2
+
+
+def test_genwarp_set_up_keeps_nvslibs_torch():
+    """The set-up steps never install GenWarp's requirements.txt (torch 2.0.1, opencv-python) and add timm 0.6.7."""
+    from nvslib.synthesis import genwarp
+
+    assert "torch" not in " ".join(genwarp.GENWARP_REQUIREMENTS).replace("torchvision", "")
+    assert not any(r.startswith(("torch", "opencv-python")) for r in genwarp.GENWARP_REQUIREMENTS)
+    assert "timm==0.6.7" in genwarp.GENWARP_REQUIREMENTS and "do not run `pip install -r requirements.txt`" in genwarp.SETUP_STEPS

@@ -235,7 +235,8 @@ def test_weights_table_sizes_are_the_architectures():
 
     built = {"alexnet": lambda: torchvision.models.alexnet(weights=None), "cosplace": lambda: learned.geolocalization_net(2048),
              "patchnetvlad-mapillary-512": lambda: learned.patchnetvlad_net(512, 16),  # 16 clusters, as the release is expected to have
-             "patchnetvlad-mapillary-4096": lambda: learned.patchnetvlad_net(4096, 16), "megaloc": megaloc,
+             "patchnetvlad-mapillary-4096": lambda: learned.patchnetvlad_net(4096, 16),
+             "patchnetvlad-pittsburgh-4096": lambda: learned.patchnetvlad_net(4096, 64), "megaloc": megaloc,
              "boq-dinov2": lambda: boq("dinov2"), "boq-resnet50": lambda: boq("resnet50"), "salad": salad}
     for key, build in built.items():
         assert mib(build()) == WEIGHTS[key].size_mib, key

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import SHARED_DATA, place_image
+from conftest import place_image
 from nvslib import descriptors
 from nvslib.descriptors import learned
 from nvslib.descriptors.weights import WEIGHTS
@@ -47,14 +47,11 @@ COS, ABS = 0.99999, 1e-4
 
 @pytest.fixture(scope="module")
 def uint8_images():
-    """Five uint8 images: Corridor's first references when the mirror is present, else synthetic photos."""
-    from nvslib.datasets import list_images, load_image
+    """Five uint8 images: Corridor's first references (bundled with nvslib)."""
+    from nvslib import datasets
 
-    folder = SHARED_DATA / "Corridor" / "ref"
-    if folder.is_dir():
-        return [load_image(p) for p in list_images(folder)[:5]]
-    rng = np.random.default_rng(0)
-    return [place_image(rng, (120, 160)) for _ in range(5)]
+    corridor = datasets.load("corridor", download=False)
+    return [corridor.reference_image(i) for i in range(5)]
 
 
 def assert_features_equal(ours: np.ndarray, upstream: np.ndarray):

@@ -1,6 +1,6 @@
 """VPR-Bench's classical baselines (HOG, CoHOG, DenseVLAD) against the benchmark's own Corridor output.
 
-``../shared/data/vprbench_precomputed/corridor/<method>/precomputed_data_corrected.npy`` holds
+``nvslib/data/vprbench_precomputed/corridor/<method>/precomputed_data_corrected.npy`` (bundled) holds
 VPR-Bench's score matrices (element 3: query x reference). Both are scored here with this
 project's metric and ground truth. Measured (this machine):
 
@@ -24,18 +24,13 @@ import functools
 import numpy as np
 import pytest
 
-from conftest import SHARED_DATA, place_image
+from conftest import place_image
 from nvslib import descriptors, experiment, metrics
-
-PRECOMPUTED = SHARED_DATA / "vprbench_precomputed" / "corridor"
-
 
 def benchmark_matrix(method: str) -> np.ndarray:
     from nvslib.datasets import vprbench_matrix
 
-    if not (PRECOMPUTED / method / "precomputed_data_corrected.npy").is_file():
-        pytest.skip(f"VPR-Bench's precomputed {method} matrix is not available under {PRECOMPUTED}")
-    return vprbench_matrix(method, root=SHARED_DATA)  # reference x query
+    return vprbench_matrix(method)  # reference x query: the data root's copy, else the one bundled with nvslib
 
 
 def compare(corridor, name: str, method: str):

@@ -91,16 +91,30 @@ def setup_chapter() -> None:
     reproducible_output()
 
 
+UNAVAILABLE_ENV = "NVSLIB_BOOK_UNAVAILABLE"  # a JSON file: {dataset or checkpoint: why}, written once per book build
+
+
+def _unavailable() -> dict[str, str]:
+    """What the book build already tried to fetch and could not (so a chapter does not try again)."""
+    path = os.environ.get(UNAVAILABLE_ENV)
+    return json.loads(Path(path).read_text()) if path and Path(path).is_file() else {}
+
+
 def load_datasets(names, download: bool = True):
-    """Load the named datasets that can be had; returns ``(loaded, {name: reason})``."""
+    """Load the named datasets that can be had; returns ``(loaded, {name: reason})``.
+
+    In a book build a dataset whose download already failed once is not tried again.
+    """
     for name in names:
         datasets_module.spec(name)  # every name is checked before anything is loaded or downloaded
     loaded, missing = [], {}
+    failed = _unavailable()
     for name in names:
+        key = f"dataset:{datasets_module.spec(name).name}"
         try:
-            loaded.append(datasets_module.load(name, download=download))
+            loaded.append(datasets_module.load(name, download=download and key not in failed))
         except NvslibError as exc:
-            missing[name] = str(exc)
+            missing[name] = failed.get(key, str(exc))
     return loaded, missing
 
 
@@ -108,15 +122,51 @@ def load_descriptors(names):
     """Build the named descriptors whose weights are present; returns ``(usable, {name: reason})``."""
     usable, missing = [], {}
     built = [descriptors_module.get(name) for name in names]  # unknown names fail here, before any work
+    failed = _unavailable()
     for d in built:
         if d.weights and not d.weights_present():
             from .descriptors.weights import WEIGHTS, path_of
 
+            reasons = [failed[f"weights:{k}"] for k in d.weights if f"weights:{k}" in failed]
             files = ", ".join(f"{WEIGHTS[k].filename} ({WEIGHTS[k].url})" for k in d.weights)
-            missing[d.name] = f"weights not on disk: {files}; put them in {path_of(d.weights[0]).parent} (or set NVSLIB_WEIGHTS)"
+            missing[d.name] = reasons[0] if reasons else (
+                f"weights not on disk: {files}; put them in {path_of(d.weights[0]).parent} (or set NVSLIB_WEIGHTS)")
             continue
         usable.append(d)
     return usable, missing
+
+
+def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str]:
+    """Fetch each missing dataset and checkpoint once, before chapters run side by side.
+
+    Prints one line per thing that could not be had and writes ``{what: why}`` to
+    ``record``, which the chapters read (:data:`UNAVAILABLE_ENV`) instead of trying again.
+    """
+    from .descriptors.weights import fetch
+    from .paths import offline
+
+    failed: dict[str, str] = {}
+    for name in dataset_names:
+        try:
+            datasets_module.load(name)
+        except NvslibError as exc:
+            failed[f"dataset:{name}"] = str(exc)
+            reason = str(exc).split(";")[0]
+            print(f"[book] dataset {name}: not available, its chapters say so ({reason[:137] + '...' if len(reason) > 140 else reason})",
+                  flush=True)
+    keys = dict.fromkeys(k for n in descriptor_names for k in descriptors_module.REGISTRY[n].weights)
+    for key in keys:
+        try:
+            fetch(key)
+        except NvslibError as exc:
+            failed[f"weights:{key}"] = str(exc)
+    weights_missing = [k.split(":", 1)[1] for k in failed if k.startswith("weights:")]
+    if weights_missing:
+        why = "offline (NVSLIB_OFFLINE is set)" if offline() else "download failed; see the chapters' provenance boxes"
+        print(f"[book] weights not available ({why}): {', '.join(weights_missing)}; those descriptors are n/a", flush=True)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    record.write_text(json.dumps(failed, indent=1, sort_keys=True))
+    return failed
 
 
 def scene_of(name: str):
@@ -303,13 +353,11 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
     record = json.loads(record_path.read_text()) if record_path.is_file() else {}
     names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
                    {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
-    for name in names:  # fetch what can be fetched once, here, before chapters run side by side
-        try:
-            datasets_module.load(name)
-        except NvslibError as exc:
-            reason = str(exc).split(";")[0]
-            reason = reason if len(reason) <= 140 else reason[:137] + "..."
-            print(f"[book] dataset {name}: not available, its chapters say so ({reason})", flush=True)
+    descriptor_names = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
+                              {c["parameters"]["descriptor_name"] for c in chapters if "descriptor_name" in c.get("parameters", {})})
+    unavailable = REPO / "_build" / "logs" / "unavailable.json"
+    fetch_inputs(names, descriptor_names, unavailable)
+    os.environ[UNAVAILABLE_ENV] = str(unavailable)  # the chapters' kernels inherit it: nothing is tried twice
     code, data = source_fingerprint(), data_fingerprint(names)
     weights = {k: is_present(k) for k in WEIGHTS}
     pending, done = [], []
@@ -352,6 +400,40 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
     return done
 
 
+def write_build_summary(spec: Path, out: Path) -> None:
+    """``book/results/build.md``, included by the first page: which datasets and descriptors this build computed."""
+    from .descriptors.weights import is_present
+
+    chapters = yaml.safe_load(spec.read_text())["chapters"]
+    names = {n for c in chapters for n in c.get("parameters", {}).get("datasets", [])}
+    used = {n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])}
+    rows = []
+    for name, ds in datasets_module.DATASETS.items():
+        if name not in names:
+            continue
+        if not ds.is_present():
+            where = "**not on this machine**: `n/a` in every table (downloaded on first use with network access)"
+        elif ds.is_bundled_copy():
+            where = "bundled with nvslib"
+        elif isinstance(ds.source, datasets_module.RenderedSource):
+            where = f"rendered by nvslib ({ds.source.n} places), not in the paper"
+        else:
+            where = f"from `{ds.path()}`"
+        rows.append(f"| {ds.title} | {where} |")
+    order = [n for n in descriptors_module.available() if n in used]
+    computed = [n for n in order if all(is_present(k) for k in descriptors_module.REGISTRY[n].weights)]
+    absent = [n for n in order if n not in computed]
+    text = ["Datasets in this build:", "", "| dataset | this build |", "|---|---|", *rows, "",
+            f"Descriptors computed: {', '.join(f'`{n}`' for n in computed) or 'none'}."]
+    if absent:
+        text.append(f"Descriptors not computed (their published weights are not on this machine; `n/a` cells): "
+                    f"{', '.join(f'`{n}`' for n in absent)}.")
+    text += ["", "Whether Corridor with SAD reproduced the paper's 0.293 is stated at the top of "
+             "[Table I](results/01_baseline.ipynb)."]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(text) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Execute the chapters and build the HTML book")
     parser.add_argument("--spec", default=str(REPO / "book" / "chapters.yml"))
@@ -375,6 +457,7 @@ def main(argv: list[str] | None = None) -> int:
         total = sum(t["seconds"] for t in executed)
         print(f"[book] {len(executed)} chapters executed: {total:.1f} s of chapter time in {chapters_time:.1f} s "
               f"({total / max(chapters_time, 1e-9):.2f}x)")
+    write_build_summary(Path(args.spec), REPO / "book" / "results" / "build.md")
     if not args.no_html:
         jb = Path(sys.executable).parent / "jupyter-book"
         t0 = time.perf_counter()

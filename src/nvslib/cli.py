@@ -28,6 +28,9 @@ def command(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Nam
 def cmd_datasets(args: argparse.Namespace) -> int:
     from . import datasets
 
+    for name in args.download or []:
+        folder = datasets.download(name, root=args.root)
+        print(f"downloaded {name} into {folder} (verified)")
     rows = [
         {"name": s.name, "title": s.title, "present": s.is_present(args.root), "path": str(s.path(args.root))}
         for s in datasets.DATASETS.values()
@@ -60,7 +63,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     descriptor = descriptors.get(args.descriptor)  # every name is checked before anything is loaded or downloaded
     datasets.spec(args.dataset)
     dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download)
-    result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=not args.json)
+    result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=_progress(args))
     if args.json:
         print(json.dumps(result))
     else:
@@ -77,18 +80,26 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
     if not Path(args.image).is_file():
         raise DatasetError(f"image file not found: {args.image}")
+    image = load_image(args.image, hint="Give a JPEG, PNG or other image file Pillow reads.")
     options = {"depth": args.depth, "fovy_deg": args.fovy, "frame": args.frame}
+    if args.depth_model:
+        options["depth_options"] = {"model": args.depth_model}
     if args.scene:  # a registry dataset's depth prior, without loading its images
         scene = spec(args.scene).scene
         options["depth"] = scene.depth if args.depth in (None, "scene") else args.depth
-        options["depth_options"] = dict(scene.depth_options) if options["depth"] == scene.depth else {}
+        options["depth_options"] = dict(scene.depth_options) if options["depth"] == scene.depth else options.get("depth_options", {})
     accepted = synthesis.SYNTHESIZERS.classes.get(args.synthesizer, synthesis.Synthesizer).defaults
     synth = synthesis.get(args.synthesizer, **{k: v for k, v in options.items() if k in accepted and v is not None})
     viewpoint = synthesis.Viewpoint(args.azimuth, args.elevation, args.radius)
-    view = synth.synthesize(load_image(args.image), viewpoint, seed=args.seed)
+    view = synth.synthesize(image, viewpoint, seed=args.seed)
     synthesis.save_view(view, args.output)
     print(f"wrote {args.output} ({view.mask.mean():.1%} of pixels warped from the source)")
     return 0
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Progress bars only on a terminal, and never with --json: errors stay one line on stderr."""
+    return not getattr(args, "json", False) and sys.stderr.isatty()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -96,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("datasets", help="list the datasets and whether each is present")
     p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
+    p.add_argument("--download", nargs="+", metavar="NAME",
+                   help="download these datasets into the data root (verified), even where a bundled copy exists")
     sub.add_parser("descriptors", help="list the descriptors and whether their weights are present")
     p = sub.add_parser("evaluate", help="AUC, recall@K and R@100P of one descriptor on one dataset")
     p.add_argument("--dataset", required=True)
@@ -109,14 +122,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--azimuth", type=float, default=0.0, help="degrees, positive = camera moves right")
     p.add_argument("--elevation", type=float, default=0.0, help="degrees, positive = camera rises, looks down")
     p.add_argument("--radius", type=float, default=0.0, help="offset from the pivot distance, depth units")
-    p.add_argument("--depth", default=None,
-                   help="depth source of the warp synthesizer: scene (default), ground, box, plane, zoedepth, depth-anything")
+    from .synthesis.depth import DEPTH_SOURCES
+
+    p.add_argument("--depth", default=None, choices=["scene", *DEPTH_SOURCES],
+                   help="depth source of the warp synthesizer (default: scene, the --scene dataset's prior)")
+    p.add_argument("--depth-model", help="a learned depth source's model: a Hugging Face id or a local folder "
+                                         "(save_pretrained), e.g. for offline machines")
     p.add_argument("--scene", help="use this registry dataset's scene prior (e.g. corridor: a 2 m wide box)")
     p.add_argument("--frame", choices=["none", "detect"], default=None, help="detect and keep a camera frame (vignette)")
     p.add_argument("--seed", type=int, default=0, help="seed of a stochastic synthesizer (genwarp)")
     p.add_argument("--fovy", type=float, default=None, help="vertical field of view in degrees")
     p.add_argument("--synthesizer", default="warp")
-    p.add_argument("-o", "--output", required=True, help="output PNG")
+    p.add_argument("-o", "--output", required=True, help="output image; the suffix picks the format (.png, .jpg, ...)")
     return parser
 
 

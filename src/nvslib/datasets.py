@@ -19,6 +19,7 @@ import re
 import shutil
 import tempfile
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
@@ -28,7 +29,7 @@ from PIL import Image, UnidentifiedImageError
 from scipy.signal import convolve2d
 
 from .errors import ConfigError, DatasetError
-from .paths import cache_dir, data_root
+from .paths import cache_dir, data_root, offline
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm")
 SOFT_TOLERANCE_ROWS = 8  # gt_soft = gt_hard convolved with ones(17, 1): +/- 8 rows
@@ -49,10 +50,11 @@ def list_images(folder: Path) -> list[Path]:
     return sorted(files, key=natural_key)
 
 
-def load_image(path: str | os.PathLike) -> np.ndarray:
+def load_image(path: str | os.PathLike, hint: str = "Re-download the dataset or replace this file.") -> np.ndarray:
     """Decode an image file to an ``(H, W, 3)`` uint8 RGB array.
 
     Decoding uses Pillow, as VPR_Tutorial does, so pixel values match upstream.
+    ``hint`` ends the error message for a file that cannot be read.
 
     Raises
     ------
@@ -67,9 +69,7 @@ def load_image(path: str | os.PathLike) -> np.ndarray:
     except FileNotFoundError:
         raise DatasetError(f"image file not found: {path}") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-        raise DatasetError(
-            f"cannot read image {path}: {exc}. Re-download the dataset or replace this file."
-        ) from None
+        raise DatasetError(f"cannot read image {path}: {exc}. {hint}".rstrip()) from None
 
 
 # --------------------------------------------------------------------- ground truth
@@ -105,6 +105,16 @@ def gt_npz(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarray, np
     except (OSError, ValueError) as exc:
         raise DatasetError(f"cannot read ground truth {path}: {exc}") from None
     return hard, soft
+
+
+def gt_npz_hard(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarray, np.ndarray]:
+    """``GThard`` from ``GT.npz``; ``GTsoft`` recomputed as ``GThard`` dilated by +/-8 rows.
+
+    The paper's own SFU loader (zawadsadat/nvs-vpr-eval ``datasets/load_dataset.py``,
+    ``SFUDataset.load``) ignores the file's ``GTsoft`` and rebuilds it this way.
+    """
+    hard, _ = gt_npz(folder, n_reference, n_query)
+    return hard, dilate_rows(hard)
 
 
 def gt_vprbench(folder: Path, n_reference: int, n_query: int) -> tuple[np.ndarray, np.ndarray]:
@@ -150,18 +160,16 @@ class ArchiveSource:
     sha256: str | None = None
 
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
-        import pooch
+        from .download import retrieve
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".download-") as tmp:
-            archive = pooch.retrieve(
-                self.url,
-                known_hash=f"sha256:{self.sha256}" if self.sha256 else None,
-                path=tmp,
-                progressbar=True,
-                downloader=pooch.HTTPDownloader(timeout=60),
-            )
+            archive = retrieve(self.url, Path(tmp) / Path(self.url).name, self.sha256, progress=True)
             unpacked = Path(tmp) / "unpacked"
-            shutil.unpack_archive(archive, unpacked)
+            try:
+                shutil.unpack_archive(archive, unpacked, format="zip")
+            except Exception as exc:  # truncated or not a zip archive
+                raise DatasetError(f"{self.url}: the downloaded archive cannot be unpacked ({type(exc).__name__}: {exc}); "
+                                   f"nothing was kept; try again, or {spec.manual_instructions()}") from None
             found = spec.locate(unpacked)
             if found is None:
                 raise DatasetError(
@@ -186,17 +194,13 @@ class FileListSource:
         return {name: digest for name, digest in pairs}
 
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
-        import pooch
-
+        from .download import retrieve
         from .progress import tqdm
 
         tmp = Path(tempfile.mkdtemp(dir=target.parent, prefix=".download-"))
         try:
-            fetcher = pooch.create(path=tmp, base_url=self.base_url,
-                                   registry={k: f"sha256:{v}" for k, v in self.registry().items()})
-            downloader = pooch.HTTPDownloader(timeout=60, progressbar=False)
-            for name in tqdm(sorted(fetcher.registry), desc=f"download {spec.name}", unit="file"):
-                fetcher.fetch(name, downloader=downloader)
+            for name, digest in tqdm(sorted(self.registry().items()), desc=f"download {spec.name}", unit="file"):
+                retrieve(self.base_url + name, tmp / name, digest)
             _move_into_place(tmp, target, spec)  # all files verified: move the folder into place at once
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -204,16 +208,22 @@ class FileListSource:
 
 @dataclass(frozen=True)
 class RenderedSource:
-    """No download: the dataset is rendered by :mod:`nvslib.scenes` (deterministic)."""
+    """No download: the dataset is rendered by :mod:`nvslib.scenes` (deterministic), once, into the cache.
 
-    n: int = 120  # as many as the paper's largest injection (k = 100) needs
+    ``n = 200`` places, as GardensPoint and StLucia have, so that k = 10/50/100
+    injected views are 5/25/50% of a set, as on the paper's datasets (Corridor's
+    111 would make k = 100 nearly the whole set).
+    """
+
+    n: int = 200
+    version: int = 2  # bump when the rendered images change: a new cache folder is rendered
     url: str = "rendered locally by nvslib.scenes (no download)"
 
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
-        from .scenes import corridor_dataset
+        from .scenes import write_canyon_dataset
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
-            corridor_dataset(Path(tmp) / "tree", n=self.n)
+            write_canyon_dataset(Path(tmp) / "tree", n=self.n)
             _move_into_place(Path(tmp) / "tree", target, spec)
 
 
@@ -260,17 +270,37 @@ class DatasetSpec:
     ground_truth: Callable[[Path, int, int], tuple[np.ndarray, np.ndarray]]
     source: ArchiveSource | FileListSource | RenderedSource
     layout: str
+    ground_truth_rule: str
+    label: str
     citation: str = ""
     scene: Scene = Scene()
+    in_paper: bool = True
+    bundled: str | None = None  # folder under the package's data/ that ships a copy
+
+    def _holds(self, folder: Path) -> bool:
+        return (folder / self.reference_dir).is_dir() and (folder / self.query_dir).is_dir()
+
+    def bundled_path(self) -> Path | None:
+        """The copy shipped inside the package, when this dataset has one and it is installed."""
+        if self.bundled is None:
+            return None
+        folder = Path(str(resources.files("nvslib").joinpath("data", self.bundled)))
+        return folder if self._holds(folder) else None
 
     def path(self, root: str | os.PathLike | None = None) -> Path:
-        if isinstance(self.source, RenderedSource) and root is None:
-            return cache_dir() / "datasets" / self.folder  # generated data: lives with the cache, not in a (read-only) mirror
-        return data_root(root) / self.folder
+        """Where the dataset is read from: the data root's copy, else the bundled one, else where it will be fetched."""
+        if isinstance(self.source, RenderedSource) and root is None:  # generated data: with the cache, not in a (read-only) mirror
+            return cache_dir() / "datasets" / f"{self.folder}-v{self.source.version}-{self.source.n}"
+        folder = data_root(root) / self.folder
+        if not self._holds(folder) and self.bundled_path() is not None:
+            return self.bundled_path()
+        return folder
 
     def is_present(self, root: str | os.PathLike | None = None) -> bool:
-        folder = self.path(root)
-        return (folder / self.reference_dir).is_dir() and (folder / self.query_dir).is_dir()
+        return self._holds(self.path(root))
+
+    def is_bundled_copy(self, root: str | os.PathLike | None = None) -> bool:
+        return self.bundled_path() is not None and self.path(root) == self.bundled_path()
 
     def locate(self, tree: Path) -> Path | None:
         """Folder at or up to three levels below ``tree`` that holds both image folders."""
@@ -280,8 +310,12 @@ class DatasetSpec:
                     return candidate
         return None
 
+    @property
+    def url(self) -> str:
+        return getattr(self.source, "url", None) or self.source.base_url
+
     def manual_instructions(self, root: str | os.PathLike | None = None) -> str:
-        url = getattr(self.source, "url", None) or self.source.base_url
+        url = self.url
         return (
             f"put the {self.title} dataset in {self.path(root)} with the layout {self.layout} "
             f"(official source: {url}), or set NVSLIB_DATA to the folder that holds "
@@ -301,6 +335,9 @@ DATASETS: dict[str, DatasetSpec] = {
             ground_truth=gt_identity,
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/GardensPoint_Walking.zip"),
             layout="day_left/, day_right/ (reference), night_right/ (query), Image000.jpg ...",
+            ground_truth_rule="frame-for-frame: gt_hard = eye(200), gt_soft = gt_hard dilated by +/-8 rows "
+                              "(the paper's code and VPR_Tutorial's demo.py)",
+            label="GardensPoint",
             citation="Glover, Gardens Point Walking dataset (QUT), via VPR_Tutorial",
             scene=Scene("ground", {"camera_height": 1.6, "far": 30.0},
                         note="hand-held walk on campus paths: open ground, buildings and trees some 10-40 m away"),
@@ -311,9 +348,12 @@ DATASETS: dict[str, DatasetSpec] = {
             folder="SFU",
             reference_dir="dry",
             query_dir="jan",
-            ground_truth=gt_npz,
+            ground_truth=gt_npz_hard,
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/SFU.zip"),
             layout="dry/ (reference), jan/ (query), GT.npz",
+            ground_truth_rule="gt_hard = GT.npz's GThard; gt_soft = gt_hard dilated by +/-8 rows, not the file's GTsoft "
+                              "(the paper's SFUDataset.load, zawadsadat/nvs-vpr-eval datasets/load_dataset.py)",
+            label="SFU",
             citation="Bruce et al., SFU Mountain dataset, via VPR_Tutorial",
             scene=Scene("box", {"width": 8.0, "height": None, "camera_height": 1.0, "far": 40.0, "wall_height": 15.0},
                         note="a robot on forest trails: a path some 8 m wide between trees, open sky, camera about 1 m high"),
@@ -327,6 +367,8 @@ DATASETS: dict[str, DatasetSpec] = {
             ground_truth=gt_npz,
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/StLucia_small.zip"),
             layout="100909_0845/ (reference), 180809_1545/ (query), GT.npz",
+            ground_truth_rule="GT.npz as published: GThard and GTsoft (the paper's StLuciaDataset.load and VPR_Tutorial)",
+            label="StLucia",
             citation="Glover et al., St Lucia multiple times of day, via VPR_Tutorial",
             scene=Scene("box", {"width": 20.0, "height": None, "camera_height": 1.5, "far": 50.0, "lateral": -2.0,
                                 "wall_height": 8.0},
@@ -345,6 +387,10 @@ DATASETS: dict[str, DatasetSpec] = {
                 "corridor_sha256.txt",
             ),
             layout="ref/, query/, ground_truth_new.npy (VPR-Bench)",
+            ground_truth_rule="gt_hard = the matches listed in VPR-Bench's ground_truth_new.npy (+/-2 frames); "
+                              "gt_soft = gt_hard dilated by +/-8 rows (the paper's evaluation code)",
+            label="Corridor",
+            bundled="corridor",
             citation="Milford, Vision-based place recognition: how low can you go?, IJRR 2013",
             scene=Scene("box", {"width": 2.0, "height": 2.6, "camera_height": 1.2, "far": 25.0}, frame=True,
                         note="an office corridor about 2 m wide and 2.6 m high, seen through a fisheye lens (dark circular frame)"),
@@ -357,9 +403,12 @@ DATASETS: dict[str, DatasetSpec] = {
             query_dir="query_combined",
             ground_truth=gt_identity,
             source=ArchiveSource(
-                "https://github.com/MubarizZaffar/ESSEX3IN1-Dataset/archive/refs/heads/master.zip"
+                "https://github.com/MubarizZaffar/ESSEX3IN1-Dataset/archive/HEAD.zip"
             ),
             layout="reference_combined/0..209.jpg, query_combined/0..209.jpg (frame-for-frame)",
+            ground_truth_rule="frame-for-frame: gt_hard = eye(210) (VPR-Bench's ground truth), gt_soft = gt_hard dilated "
+                              "by +/-8 rows (the rule the paper's code applies; its own GT.npz is not published)",
+            label="ESSEX3IN1",
             citation="Zaffar et al., ESSEX3IN1, 2020",
             scene=Scene("box", {"width": 4.0, "height": 3.0, "camera_height": 1.5, "far": 15.0},
                         note="indoor and campus scenes at close range (treated as indoor): a 4 m wide, 3 m high room or passage"),
@@ -373,6 +422,10 @@ DATASETS: dict[str, DatasetSpec] = {
             ground_truth=gt_identity,
             source=RenderedSource(),
             layout="reference/0000.png.., query/0000.png.. (frame-for-frame, rendered by nvslib.scenes)",
+            ground_truth_rule="frame-for-frame by construction (query i is taken at reference i's position along the "
+                              "street): gt_hard = eye, gt_soft = gt_hard dilated by +/-8 rows",
+            label="Rendered canyon (not in the paper)",
+            in_paper=False,
             citation="this project: a textured street canyon, reference on the centre line, query 0.25 m right, turned 2 deg",
             scene=Scene("box", {"width": 6.0, "height": None, "camera_height": 1.6, "far": 60.0, "wall_height": 4.6},
                         note="the rendered canyon's own geometry: walls 6 m apart and 3 m above the camera, backdrop at 60 m"),
@@ -537,10 +590,18 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
     s = spec(name)
     folder = s.path(root)
     if not s.is_present(root):
-        offline = os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0") and not isinstance(s.source, RenderedSource)
-        if not download or offline:
+        rendered = isinstance(s.source, RenderedSource)
+        if not download or (offline() and not rendered):
             raise DatasetError(f"dataset {s.name!r} is not present: {s.manual_instructions(root)}")
-        _download(s, folder, root)
+        if not rendered and s.name in _FAILED_DOWNLOADS:  # one try per process: chapters and cells do not retry
+            raise DatasetError(_FAILED_DOWNLOADS[s.name])
+        try:
+            _download(s, folder, root)
+        except DatasetError as exc:
+            _FAILED_DOWNLOADS[s.name] = str(exc)
+            raise
+    if s.is_bundled_copy(root):
+        verify_bundled(s)
     reference = list_images(folder / s.reference_dir)
     query = list_images(folder / s.query_dir)
     for side, files in (("reference", reference), ("query", query)):
@@ -549,6 +610,40 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
     _check_headers(reference + query)
     gt_hard, gt_soft = s.ground_truth(folder, len(reference), len(query))
     return Dataset(s.name, reference, query, gt_hard, gt_soft, scene=s.scene)
+
+
+_FAILED_DOWNLOADS: dict[str, str] = {}
+
+
+def download(name: str, root: str | os.PathLike | None = None) -> Path:
+    """Download a registered dataset into the data root from its official source (or ``$NVSLIB_MIRROR``),
+    verified, even when a bundled copy exists; returns its folder. Nothing is done when it is already there."""
+    s = spec(name)
+    if isinstance(s.source, RenderedSource):
+        return load(name, root).reference_paths[0].parent.parent
+    folder = data_root(root) / s.folder
+    if not s._holds(folder):
+        if offline():
+            raise DatasetError(f"cannot download {s.name!r}: NVSLIB_OFFLINE is set; {s.manual_instructions(root)}")
+        _download(s, folder, root)
+    return folder
+
+
+@lru_cache(maxsize=None)
+def _verified_bundle(name: str, folder: str) -> None:
+    s = DATASETS[name]
+    from .download import sha256_of
+
+    for relative, digest in s.source.registry().items():
+        path = Path(folder) / relative
+        if not path.is_file() or sha256_of(path) != digest:
+            raise DatasetError(f"the {s.title} copy bundled with nvslib is damaged ({path} is missing or differs from its "
+                               f"SHA-256 in corridor_sha256.txt); reinstall nvslib, or {s.manual_instructions()}")
+
+
+def verify_bundled(s: DatasetSpec) -> None:
+    """Check every file of the bundled copy against the package's SHA-256 list (once per process)."""
+    _verified_bundle(s.name, str(s.bundled_path()))
 
 
 def _download(s: DatasetSpec, folder: Path, root: str | os.PathLike | None) -> None:
@@ -580,10 +675,15 @@ VPRBENCH_PRECOMPUTED = ("https://github.com/MubarizZaffar/VPR-Bench/tree/77ad30f
 def vprbench_matrix(method: str, root: str | os.PathLike | None = None) -> np.ndarray:
     """VPR-Bench's own Corridor score matrix for ``method`` (``HOG``, ``CoHOG``, ``denseVLAD``), as reference x query.
 
-    Read from ``<data root>/vprbench_precomputed/corridor/<method>/precomputed_data_corrected.npy``,
-    the benchmark's file (element 3 holds one score row per query, written by Python 2).
+    Read from ``<data root>/vprbench_precomputed/corridor/<method>/precomputed_data_corrected.npy`` when there,
+    else from the copy bundled with nvslib (the benchmark's files at the pinned commit, MIT licence; see
+    ``nvslib/data/vprbench_precomputed/corridor/README.md``). Element 3 holds one score row per query
+    (written by Python 2).
     """
-    path = data_root(root) / "vprbench_precomputed" / "corridor" / method / "precomputed_data_corrected.npy"
+    relative = Path("vprbench_precomputed") / "corridor" / method / "precomputed_data_corrected.npy"
+    path = data_root(root) / relative
+    if not path.is_file() and root is None:
+        path = Path(str(resources.files("nvslib").joinpath("data"))) / relative
     if not path.is_file():
         raise DatasetError(f"VPR-Bench's precomputed {method} matrix is not at {path}; download "
                            f"{VPRBENCH_PRECOMPUTED}{method}/precomputed_data_corrected.npy into that folder")

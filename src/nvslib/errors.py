@@ -23,3 +23,7 @@ class ConfigError(NvslibError, ValueError):
 
 class CacheError(NvslibError):
     """The cache folder cannot be written (permissions, a file in the way, a full disk)."""
+
+
+class DownloadError(NvslibError):
+    """A download failed or delivered something other than the published file."""

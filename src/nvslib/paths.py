@@ -78,3 +78,28 @@ def using_cache(folder: str | os.PathLike):
         yield
     finally:
         _CACHE_OVERRIDE.reset(token)
+
+
+def offline() -> bool:
+    """True when ``$NVSLIB_OFFLINE`` forbids downloads (datasets, checkpoints, depth models)."""
+    return os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0")
+
+
+def mirrored(url: str) -> str:
+    """``url`` as served by ``$NVSLIB_MIRROR``, when that is set.
+
+    ``$NVSLIB_MIRROR`` is a base URL (``http://proxy.example/nvslib``) or a folder
+    (``/srv/mirror``, or ``file:///srv/mirror``) that stands in for every dataset
+    and weights host: ``https://host/a/b.zip`` is read from ``$NVSLIB_MIRROR/host/a/b.zip``
+    (the host as the first folder, the layout ``wget --mirror`` writes).
+    """
+    base = os.environ.get("NVSLIB_MIRROR", "").strip()
+    if not base:
+        return url
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    tail = f"{parts.netloc}{parts.path}"
+    if "://" not in base:
+        base = Path(base).expanduser().resolve().as_uri()
+    return f"{base.rstrip('/')}/{tail}"

@@ -17,6 +17,7 @@ class Configurable:
     """Base of registered components: ``name``, ``defaults`` and a stable hash."""
 
     name: ClassVar[str] = ""
+    label: ClassVar[str] = ""  # short display name (table columns); the name when empty
     kind: ClassVar[str] = "component"
     defaults: ClassVar[dict[str, Any]] = {}
     version: ClassVar[int] = 1  # bump when results change, to invalidate caches
@@ -65,3 +66,8 @@ class Registry(Generic[T]):
 
     def available(self) -> list[str]:
         return list(self.classes)
+
+    def label(self, name: str) -> str:
+        """The display label of a registered component (its ``label``, else its name); ``name`` when unregistered."""
+        cls = self.classes.get(name)
+        return (cls.label or cls.name) if cls is not None else name

@@ -4,7 +4,7 @@
   camera's frame (OpenCV axes), so raised or orbiting cameras still see a
   closed world. :func:`render` ray-casts it for any camera pose, so a
   synthesised novel view can be compared with the exact view from the same
-  pose (chapter "Fidelity"). :func:`corridor_dataset` writes a small
+  pose (chapter "Fidelity"). :func:`write_canyon_dataset` writes a
   two-traverse dataset of it (reference path and a laterally offset query path)
   that needs no download.
 * The ground plane: a textured flat ground below a level camera and a
@@ -100,9 +100,9 @@ def traverse_pose(z: float, x: float = 0.0, yaw_deg: float = 0.0) -> np.ndarray:
     return T
 
 
-def corridor_dataset(folder: str | Path, n: int = 120, step: float = 0.3, lateral: float = 0.25,
+def write_canyon_dataset(folder: str | Path, n: int = 200, step: float = 0.3, lateral: float = 0.25,
                      yaw_deg: float = 2.0, shape: tuple[int, int] = (120, 160), fovy_deg: float = 64.6) -> Dataset:
-    """Write and load a two-traverse dataset of the rendered corridor.
+    """Write and load a two-traverse dataset of the rendered street canyon.
 
     Reference image ``i`` is taken at ``z = i * step`` on the centre line; query
     ``i`` at the same ``z``, ``lateral`` metres to the right and turned by ``yaw_deg``.

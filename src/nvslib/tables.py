@@ -11,15 +11,14 @@ compared with the base case (Table I):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from importlib import resources
 
 import pandas as pd
 
-DATASET_LABELS = {"gardenspoint": "GardensPoint", "sfu": "SFU", "stlucia": "StLucia", "corridor": "Corridor",
-                  "essex3in1": "ESSEX3IN1", "rendered": "Rendered canyon"}
-DESCRIPTOR_LABELS = {"netvlad": "Net", "hdc-delf": "HDC", "patchnetvlad": "Patch", "cosplace": "Cos", "eigenplaces": "Eigen",
-                     "alexnet": "Alex", "sad": "SAD", "hog": "HOG", "cohog": "CoHOG", "densevlad": "DenseVLAD",
-                     "hdc-sift": "HDC-SIFT", "megaloc": "MegaLoc", "boq": "BoQ", "salad": "SALAD"}
+# The paper's column order (its Table I); every other registered descriptor follows in registry order, and any
+# other column (a descriptor of the user's that is not registered) after those. Labels come from the registries.
+PAPER_DESCRIPTORS = ("netvlad", "hdc-delf", "patchnetvlad", "cosplace", "eigenplaces", "alexnet", "sad")
 CSS = {
     "green": "color: #1a7f37",
     "black": "color: #000000",
@@ -43,21 +42,71 @@ def change_class(value: float, base: float) -> str:
     return "red"
 
 
+def dataset_label(name: str) -> str:
+    """A registered dataset's display label (its name otherwise, e.g. ``Avg``)."""
+    from .datasets import DATASETS
+
+    return DATASETS[name].label if name in DATASETS else name
+
+
+def descriptor_label(name: str) -> str:
+    """A registered descriptor's display label (its name otherwise)."""
+    from .descriptors import DESCRIPTORS
+
+    return DESCRIPTORS.label(name)
+
+
+def in_paper(dataset: str) -> bool:
+    """True for the paper's five datasets; False for the others (the rendered canyon, a user's own)."""
+    from .datasets import DATASETS
+
+    return dataset in DATASETS and DATASETS[dataset].in_paper
+
+
+def dataset_order(names) -> list[str]:
+    """``names`` in registry order, unregistered ones after, in their own order."""
+    from .datasets import DATASETS
+
+    names = list(dict.fromkeys(names))
+    return [d for d in DATASETS if d in names] + [d for d in names if d not in DATASETS]
+
+
+def descriptor_order(names) -> list[str]:
+    """``names`` in the paper's order, then the other registered ones, then the rest as given."""
+    from .descriptors import DESCRIPTORS
+
+    names = list(dict.fromkeys(names))
+    known = [*PAPER_DESCRIPTORS, *(d for d in DESCRIPTORS.available() if d not in PAPER_DESCRIPTORS)]
+    return [d for d in known if d in names] + [d for d in names if d not in known]
+
+
 def pivot(results: pd.DataFrame, value: str = "auc", datasets=None, descriptors=None) -> pd.DataFrame:
-    """Datasets x descriptors table of ``value`` (rows and columns in the paper's order)."""
+    """Datasets x descriptors table of ``value``.
+
+    Rows and columns are the given ``datasets`` and ``descriptors``; by default
+    every dataset and descriptor in ``results`` (none is dropped), in the paper's order.
+    """
     if results.empty:
         table = pd.DataFrame(dtype=float)
     else:
         table = results.pivot_table(index="dataset", columns="descriptor", values=value, aggfunc="mean")
-    rows = list(datasets) if datasets is not None else [d for d in DATASET_LABELS if d in table.index]
-    cols = list(descriptors) if descriptors is not None else [d for d in DESCRIPTOR_LABELS if d in table.columns]
+    rows = list(datasets) if datasets is not None else dataset_order(table.index)
+    cols = list(descriptors) if descriptors is not None else descriptor_order(table.columns)
     return table.reindex(index=rows, columns=cols)
 
 
 def with_summary(table: pd.DataFrame, base: pd.DataFrame | None = None) -> pd.DataFrame:
-    """Append the paper's ``Avg`` row (over the datasets present) and, given the base table, ``Change``."""
+    """Append the paper's ``Avg`` row and, given the base table, ``Change``.
+
+    ``Avg`` averages the paper's datasets that are present (a dataset that is not
+    in the paper, such as the rendered canyon, keeps its row but stays out of
+    the average, which compares with the paper's); no row when none is present.
+    """
     out = table.copy()
     present = table.dropna(how="all")
+    present = present[[in_paper(d) for d in present.index]]
+    if present.empty:
+        return out
     out.loc["Avg"] = present.mean(axis=0, skipna=False)
     if base is not None:
         base_avg = base.reindex(index=present.index, columns=table.columns).mean(axis=0, skipna=False)
@@ -81,7 +130,7 @@ def style(table: pd.DataFrame, base: pd.DataFrame | None = None, caption: str = 
                 css.loc[r, c] = CSS["missing"]
             elif base is not None and r in base.index and c in base.columns:
                 css.loc[r, c] = CSS[change_class(table.loc[r, c], base.loc[r, c])]
-    rename = {"index": DATASET_LABELS, "columns": DESCRIPTOR_LABELS}
+    rename = {"index": dataset_label, "columns": descriptor_label}
     shown, css = table.rename(**rename), css.rename(**rename)
     styler = (
         shown.style.format("{:.3f}", na_rep="n/a")
@@ -101,8 +150,8 @@ def paper_table(table: str, target: str = "none", k: int = 0, level: str = "none
     """One of the paper's tables as datasets x descriptors (``summary`` keeps its Avg/Change rows)."""
     rows = paper_auc().query("table == @table and target == @target and k == @k and level == @level")
     out = rows.pivot_table(index="dataset", columns="descriptor", values="auc")
-    order = [d for d in [*DATASET_LABELS, *(("Avg", "Change") if summary else ())] if d in out.index]
-    return out.reindex(index=order, columns=[d for d in DESCRIPTOR_LABELS if d in out.columns])
+    order = dataset_order([d for d in out.index if d not in ("Avg", "Change")]) + [d for d in ("Avg", "Change") if summary and d in out.index]
+    return out.reindex(index=order, columns=descriptor_order(out.columns))
 
 
 def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
@@ -112,8 +161,10 @@ def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
     missing) has the paper's column alone, so the paper's numbers are always all
     there. Descriptors beyond the paper's seven are left out (nothing to compare
     against); a dataset that was not present keeps its row, ``NaN`` for this build.
+    Rows of datasets that are not in the paper (the rendered canyon) are left out.
     """
-    reported = [c for c in DESCRIPTOR_LABELS if c in paper.columns and paper[c].notna().any()]
+    ours = ours[[in_paper(d) or d in ("Avg", "Change") for d in ours.index]]
+    reported = [c for c in PAPER_DESCRIPTORS if c in paper.columns and paper[c].notna().any()]
     computed = {c for c in ours.columns if ours[c].notna().any()}
     paper = paper.reindex(index=ours.index)
     columns = {}
@@ -123,12 +174,42 @@ def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
         columns[(c, "paper")] = paper[c]
     joined = pd.DataFrame(columns, index=ours.index)
     joined.columns = pd.MultiIndex.from_tuples(list(columns), names=[None, None])  # empty when the paper has no such table
-    return joined.rename(index=DATASET_LABELS, columns=DESCRIPTOR_LABELS, level=None)
+    return joined.rename(index=dataset_label, columns=descriptor_label, level=None)
+
+
+@dataclass(frozen=True)
+class ReproductionCheck:
+    """Whether Corridor with SAD reproduced the paper's Table I value (the one number the paper's setup fixes exactly)."""
+
+    ran: bool
+    passed: bool
+    message: str
+
+    def raise_if_failed(self) -> None:
+        if self.ran and not self.passed:
+            raise AssertionError(self.message)
+
+
+def reproduction_check(base: pd.DataFrame, dataset: str = "corridor", descriptor: str = "sad",
+                       tolerance: float = 0.001) -> ReproductionCheck:
+    """Compare this build's Table I cell with the paper's (``tolerance`` on the value rounded to three decimals)."""
+    paper = paper_table("I")
+    expected = float(paper.loc[dataset, descriptor])
+    where = f"{dataset_label(dataset)} / {descriptor_label(descriptor)}"
+    if dataset not in base.index or descriptor not in base.columns or pd.isna(base.loc[dataset, descriptor]):
+        return ReproductionCheck(False, False, f"**Reproduction check not run**: {where} is not in this build "
+                                              f"(the paper's AUC is {expected:.3f}).")
+    value = float(base.loc[dataset, descriptor])
+    passed = abs(round(value, 3) - expected) <= tolerance + 1e-12
+    verdict = "**reproduced**" if passed else "**NOT reproduced**"
+    return ReproductionCheck(True, passed, f"Reproduction check: {where} AUC = {value:.4f} in this build, "
+                                           f"{expected:.3f} in the paper: {verdict} (tolerance {tolerance:.3f}, "
+                                           "the paper's ground-truth rule).")
 
 
 def inclusion_percentages(sizes: dict[str, int], ks=(10, 50, 100)) -> pd.DataFrame:
     """Table II: the share of a set that ``k`` injected views represent, in percent."""
-    rows = {DATASET_LABELS.get(n, n): {"Q/R": f"{s}/{s}", **{f"+{k} (%)": round(100 * k / s, 2) for k in ks}} for n, s in sizes.items()}
+    rows = {dataset_label(n): {"Q/R": f"{s}/{s}", **{f"+{k} (%)": round(100 * k / s, 2) for k in ks}} for n, s in sizes.items()}
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
@@ -143,5 +224,6 @@ def count_colours(table: pd.DataFrame, base: pd.DataFrame) -> dict[str, int]:
     return counts
 
 
-__all__ = ["CSS", "change_class", "count_colours", "inclusion_percentages", "paper_auc", "paper_table", "pivot",
-           "side_by_side", "style", "with_summary"]
+__all__ = ["CSS", "PAPER_DESCRIPTORS", "ReproductionCheck", "reproduction_check", "change_class", "count_colours", "dataset_label", "dataset_order", "descriptor_label",
+           "descriptor_order", "in_paper", "inclusion_percentages", "paper_auc", "paper_table", "pivot", "side_by_side",
+           "style", "with_summary"]

@@ -13,6 +13,6 @@ today's ``megaloc``, ``boq``, ``salad``.
 """
 
 from . import sad, hog, cohog, densevlad, hdc, learned, modern  # noqa: F401,I001  (registration order = listing order)
-from .base import REGISTRY, Descriptor, available, get, l2_normalize, register
+from .base import DESCRIPTORS, REGISTRY, Descriptor, available, get, l2_normalize, register
 
-__all__ = ["Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]
+__all__ = ["DESCRIPTORS", "Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]

@@ -70,6 +70,7 @@ def cohog_regions(image: np.ndarray, size: int = 512, cell: int = 16, bins: int 
 @register
 class CoHOG(Descriptor):
     name = "cohog"
+    label = "CoHOG"
     summary = "CoHOG: entropy-selected HOG regions, best region-to-region matches (VPR-Bench), training-free"
     reference = "Zaffar et al., CoHOG, IEEE RA-L 2020; VPR-Bench CoHOG_Python"
     defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 16}

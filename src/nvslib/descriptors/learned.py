@@ -187,6 +187,7 @@ def gaussian_projection(in_dims: int, out_dims: int, seed: int = 0) -> np.ndarra
 @register
 class AlexNetConv3(TorchDescriptor):
     name = "alexnet"
+    label = "Alex"
     summary = "ImageNet AlexNet conv3, 4096-D Gaussian random projection, cosine"
     reference = "Krizhevsky et al., NeurIPS 2012; conv3 place descriptor of Sunderhauf et al., IROS 2015"
     checkpoint = "alexnet"
@@ -257,6 +258,7 @@ def geolocalization_net(fc_output_dim: int = 2048):
 @register
 class CosPlace(TorchDescriptor):
     name = "cosplace"
+    label = "Cos"
     summary = "CosPlace ResNet-50 + GeM, 2048-D, cosine"
     reference = "Berton et al., Rethinking visual geo-localization for large-scale applications, CVPR 2022"
     checkpoint = "cosplace"
@@ -269,6 +271,7 @@ class CosPlace(TorchDescriptor):
 @register
 class EigenPlaces(CosPlace):
     name = "eigenplaces"
+    label = "Eigen"
     summary = "EigenPlaces ResNet-50 + GeM, 2048-D, cosine"
     reference = "Berton et al., EigenPlaces: training viewpoint robust models for VPR, ICCV 2023"
     checkpoint = "eigenplaces"
@@ -389,6 +392,7 @@ class _PatchNetVLADBase(TorchDescriptor):
 @register
 class NetVLAD(_PatchNetVLADBase):
     name = "netvlad"
+    label = "Net"
     summary = "NetVLAD (VGG-16, clusters as in the checkpoint) + whitening PCA, Patch-NetVLAD release, cosine"
 
     def forward(self, x):
@@ -399,6 +403,7 @@ class NetVLAD(_PatchNetVLADBase):
 @register
 class PatchNetVLAD(_PatchNetVLADBase):
     name = "patchnetvlad"
+    label = "Patch"
     summary = "Patch-NetVLAD patch descriptors (size 5, stride 1), rapid spatial scoring"
     defaults = {**_PatchNetVLADBase.defaults, "batch_size": 1, "reference_chunk": 32}
     cache_irrelevant = (*TorchDescriptor.cache_irrelevant, "reference_chunk")
@@ -470,6 +475,7 @@ class PatchNetVLAD(_PatchNetVLADBase):
 @register
 class HDCDELF(Descriptor):
     name = "hdc-delf"
+    label = "HDC"
     summary = "DELF local features (<= 200) aggregated by HDC (4096-D), cosine"
     reference = "Neubert & Schubert, CVPR 2021 (HDC); Noh et al., DELF, ICCV 2017"
     weights = ("delf",)

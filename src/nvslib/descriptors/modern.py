@@ -308,6 +308,7 @@ class _ModernDescriptor(TorchDescriptor):
 @register
 class MegaLoc(_ModernDescriptor):
     name = "megaloc"
+    label = "MegaLoc"
     summary = "MegaLoc: DINOv2 ViT-B/14 + optimal-transport aggregation, 8448-D, cosine"
     reference = "Berton & Masone, MegaLoc: one retrieval to place them all, CVPRW 2025"
     checkpoint = "megaloc"
@@ -358,6 +359,7 @@ BOQ_BACKBONES = {"dinov2": ("boq-dinov2", 322), "resnet50": ("boq-resnet50", 384
 @register
 class BoQ(_ModernDescriptor):
     name = "boq"
+    label = "BoQ"
     summary = "Bag-of-Queries: learned queries cross-attending DINOv2 (12288-D) or ResNet-50 (16384-D) features, cosine"
     reference = "Ali-bey et al., BoQ: a place is worth a bag of learnable queries, CVPR 2024"
     defaults = {**TorchDescriptor.defaults, "backbone": "dinov2"}
@@ -416,6 +418,7 @@ class BoQ(_ModernDescriptor):
 @register
 class SALAD(_ModernDescriptor):
     name = "salad"
+    label = "SALAD"
     summary = "SALAD: DINOv2 ViT-B/14 + Sinkhorn-assigned local aggregation, 8448-D, cosine"
     reference = "Izquierdo & Civera, Optimal transport aggregation for visual place recognition, CVPR 2024"
     checkpoint = "salad"

@@ -19,8 +19,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import WeightsError
-from ..paths import weights_dir
+from ..errors import NvslibError, WeightsError
+from ..paths import offline, weights_dir
 
 
 @dataclass(frozen=True)
@@ -35,13 +35,15 @@ class Checkpoint:
     sha256_prefix: str | None = None  # torchvision encodes the first hex digits in the file name
     shapes: dict[str, str] = field(default_factory=dict)  # what is known of the file's tensors (checked on load)
     size_mib: int | None = None  # float32 size of the architecture's tensors (tests check it); the file may hold more
+    size_bytes: int | None = None  # the published file's size, where its host states it
+    tfhub: bool = False  # a TensorFlow Hub SavedModel (a folder), not a file
 
 
 PNV_HF = "https://huggingface.co/TobiasRobotics/Patch-NetVLAD/resolve/main/"
-# The release files' cluster count is not published; Patch-NetVLAD's train.ini (num_clusters = 16) and the
-# files' sizes point to 16. It is read from the file (pool.centroids), as VPR_Tutorial does, not assumed.
-PNV_SHAPES = {"pool.centroids": "(clusters, 512), clusters read from the file (16 expected, not verified here)"}
-
+# SHA-256 and sizes: the Git LFS pointers of the Hugging Face repository. Cluster counts: what the files' sizes
+# fit (VGG16 conv layers + centroids + WPCA; the files hold about twice the float32 weights, optimiser state beside
+# them): 16 for the Mapillary pair (Patch-NetVLAD's train.ini), 64 for Pittsburgh. The count is read from the file
+# (pool.centroids), as VPR_Tutorial does, not assumed.
 WEIGHTS: dict[str, Checkpoint] = {
     "alexnet": Checkpoint(
         "https://download.pytorch.org/models/alexnet-owt-7be5be79.pth", "alexnet-owt-7be5be79.pth", None,
@@ -53,15 +55,20 @@ WEIGHTS: dict[str, Checkpoint] = {
         "https://github.com/gmberton/EigenPlaces/releases/download/v1.0/ResNet50_2048_eigenplaces.pth",
         "ResNet50_2048_eigenplaces.pth", None, "MIT (gmberton/EigenPlaces)", "EigenPlaces hubconf get_trained_model('ResNet50', 2048)", size_mib=106),
     "patchnetvlad-mapillary-512": Checkpoint(
-        PNV_HF + "mapillary_WPCA512.pth.tar", "mapillary_WPCA512.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
+        PNV_HF + "mapillary_WPCA512.pth.tar", "mapillary_WPCA512.pth.tar",
+        "acbe2597c1c23c95482883c05969006a74bf7e68c4151dbb4ab5d67b69e8e346", "MIT (QVPR/Patch-NetVLAD)",
         "Patch-NetVLAD configs speed.ini and netvlad_extract.ini (resumePath mapillary_WPCA, num_pcs 512)",
-        shapes=PNV_SHAPES | {"WPCA.0.bias": "(512,)"}, size_mib=72),
+        shapes={"pool.centroids": "(16, 512)", "WPCA.0.bias": "(512,)"}, size_mib=72, size_bytes=92_488_008),
     "patchnetvlad-mapillary-4096": Checkpoint(
-        PNV_HF + "mapillary_WPCA4096.pth.tar", "mapillary_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD performance configuration", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}, size_mib=184),
+        PNV_HF + "mapillary_WPCA4096.pth.tar", "mapillary_WPCA4096.pth.tar",
+        "4b22ad1619bb7f085a5229d35f0f865740f2cdad2bced2ddbc7b28791c5b1542", "MIT (QVPR/Patch-NetVLAD)",
+        "Patch-NetVLAD performance configuration", shapes={"pool.centroids": "(16, 512)", "WPCA.0.bias": "(4096,)"},
+        size_mib=184, size_bytes=327_398_210),
     "patchnetvlad-pittsburgh-4096": Checkpoint(
-        PNV_HF + "pitts_WPCA4096.pth.tar", "pittsburgh_WPCA4096.pth.tar", None, "MIT (QVPR/Patch-NetVLAD)",
-        "Patch-NetVLAD Pittsburgh-30k model", shapes=PNV_SHAPES | {"WPCA.0.bias": "(4096,)"}, size_mib=184),
+        PNV_HF + "pitts_WPCA4096.pth.tar", "pittsburgh_WPCA4096.pth.tar",
+        "2c3cf17de91974156cb6aee40a6f7a229825095273d7de87c0792084ae1bf4aa", "MIT (QVPR/Patch-NetVLAD)",
+        "Patch-NetVLAD Pittsburgh-30k model", shapes={"pool.centroids": "(64, 512)", "WPCA.0.bias": "(4096,)"},
+        size_mib=568, size_bytes=1_132_901_186),
     "megaloc": Checkpoint(
         "https://huggingface.co/gberton/MegaLoc/resolve/main/model.safetensors", "megaloc.safetensors", None,
         "MIT (gmberton/MegaLoc)", "MegaLoc hubconf get_trained_model (gberton/MegaLoc on Hugging Face)",
@@ -83,7 +90,7 @@ WEIGHTS: dict[str, Checkpoint] = {
                 "aggregator.cluster_features.3.weight": "(128, 512, 1, 1)"}, size_mib=336),
     "delf": Checkpoint(
         "https://tfhub.dev/google/delf/1", "delf_1", None, "Apache-2.0 (TensorFlow Hub)",
-        "VPR_Tutorial feature_extractor_local.DELF (a SavedModel folder, not a file)"),
+        "VPR_Tutorial feature_extractor_local.DELF (hub.load of this URL; a SavedModel folder, not a file)", tfhub=True),
 }
 
 
@@ -106,21 +113,55 @@ def missing_message(key: str, reason: str = "") -> str:
 
 
 def fetch(key: str) -> Path:
-    """Path of checkpoint ``key``, downloading it on first use."""
+    """Path of checkpoint ``key``, downloading it on first use (through ``$NVSLIB_MIRROR`` when set).
+
+    A TensorFlow Hub model (``delf``) is fetched as TF Hub's compressed SavedModel
+    (``<url>?tf-hub-format=compressed``, what ``tensorflow_hub.resolve`` downloads)
+    and unpacked into a folder of that name, which ``tensorflow_hub.load`` reads offline.
+    """
     path = path_of(key)
     if path.exists():
         return path
     entry = WEIGHTS[key]
-    if os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0") or entry.url.startswith("https://tfhub.dev"):
-        raise WeightsError(missing_message(key, "offline" if "tfhub" not in entry.url else "a TensorFlow Hub model"))
-    try:
-        import pooch
+    if offline():
+        raise WeightsError(missing_message(key, "offline: NVSLIB_OFFLINE is set"))
+    from ..download import retrieve
 
-        pooch.retrieve(entry.url, known_hash=f"sha256:{entry.sha256}" if entry.sha256 else None,
-                       fname=entry.filename, path=path.parent, progressbar=True)
-    except Exception as exc:  # network, checksum, permissions
-        raise WeightsError(missing_message(key, f"{type(exc).__name__}: {exc}")) from None
+    try:
+        if entry.tfhub:
+            _fetch_tfhub(entry, path)
+        else:
+            retrieve(entry.url, path, entry.sha256, progress=True)
+    except NvslibError as exc:
+        raise WeightsError(missing_message(key, str(exc))) from None
     return path
+
+
+def _fetch_tfhub(entry: "Checkpoint", folder: Path) -> None:
+    """Download TF Hub's ``.tar.gz`` of a SavedModel and unpack it into ``folder`` (atomically)."""
+    import shutil
+    import tarfile
+    import tempfile
+
+    from ..download import retrieve
+
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder.parent, prefix=f".{folder.name}.") as tmp:
+        archive = retrieve(entry.url + "?tf-hub-format=compressed", Path(tmp) / "model.tar.gz", entry.sha256)
+        unpacked = Path(tmp) / "model"
+        try:
+            with tarfile.open(archive, "r:gz") as tar:
+                tar.extractall(unpacked, filter="data")
+        except (tarfile.TarError, OSError, EOFError) as exc:
+            raise WeightsError(f"{entry.url}: the TF Hub archive cannot be unpacked ({exc})") from None
+        if not (unpacked / "saved_model.pb").is_file():
+            raise WeightsError(f"{entry.url}: the TF Hub archive holds no saved_model.pb")
+        try:
+            os.replace(unpacked, folder)
+        except OSError:
+            if not (folder / "saved_model.pb").is_file():
+                raise
+            shutil.rmtree(unpacked, ignore_errors=True)  # another process got there first
 
 
 def strip_data_parallel(key: str) -> str:

@@ -88,9 +88,13 @@ class Synthesizer(Configurable):
 
 
 def save_view(view: View, path: str | Path) -> Path:
-    """Write ``view.image`` as a PNG (lossless, fast compression), atomically."""
+    """Write ``view.image`` atomically, in the format the suffix names (PNG, lossless and fast, unless it says
+    ``.jpg``/``.jpeg`` (quality 95), ``.bmp``, ``.tif`` or ``.webp``)."""
     path = Path(path)
-    return atomic_write(path, lambda tmp: Image.fromarray(view.image).save(tmp, format="PNG", compress_level=1))
+    formats = {".png": ("PNG", {"compress_level": 1}), ".jpg": ("JPEG", {"quality": 95}), ".jpeg": ("JPEG", {"quality": 95}),
+               ".bmp": ("BMP", {}), ".tif": ("TIFF", {}), ".tiff": ("TIFF", {}), ".webp": ("WEBP", {"lossless": True})}
+    fmt, options = formats.get(path.suffix.lower(), formats[".png"])
+    return atomic_write(path, lambda tmp: Image.fromarray(view.image).save(tmp, format=fmt, **options))
 
 
 @SYNTHESIZERS.register

@@ -35,6 +35,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..paths import offline
+
 from ..errors import ConfigError, WeightsError
 
 Estimator = Callable[..., np.ndarray]
@@ -99,7 +101,8 @@ DEPTH_ANYTHING_DEFAULT = "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-h
 
 
 def _offline() -> bool:
-    return os.environ.get("NVSLIB_OFFLINE", "") not in ("", "0") or os.environ.get("HF_HUB_OFFLINE") == "1"
+    """No downloads for the depth models: nvslib's own switch, or Hugging Face's."""
+    return offline() or os.environ.get("HF_HUB_OFFLINE", "") not in ("", "0")
 
 
 def default_model(source: str) -> str:

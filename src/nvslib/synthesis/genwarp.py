@@ -41,11 +41,19 @@ from .base import SYNTHESIZERS, Synthesizer, View, check_depth, check_image
 from .camera import DEFAULT_FOVY_DEG, Viewpoint, opengl_projection, opengl_relative_view
 from .depth import ZOEDEPTH_DEFAULT
 
-INSTALL_HINT = (
-    "GenWarp is not installed: clone https://github.com/sony/genwarp, run its scripts/download_models.sh "
-    "(checkpoints) and `pip install -r requirements.txt` on a CUDA machine, then set NVSLIB_GENWARP=/path/to/genwarp "
-    "or pass root=..."
+# GenWarp's requirements.txt (sony/genwarp) less what would break nvslib's environment: its torch==2.0.1 and
+# torchvision==0.15.2 (older than nvslib's torch, which needs torch.serialization.safe_globals) and opencv-python
+# (clashes with opencv-python-headless); plus requirements_dev.txt's timm==0.6.7, without which the checkout's
+# ZoeDepth cannot load ZoeD_N ("Unexpected key(s) ... relative_position_index": sony/genwarp#2, isl-org/ZoeDepth#72).
+GENWARP_REQUIREMENTS = ("diffusers", "accelerate", "transformers", "scipy", "omegaconf", "einops", "roma", "jaxtyping",
+                        "git+https://github.com/pesser/splatting", "timm==0.6.7")
+SETUP_STEPS = (
+    "git clone https://github.com/sony/genwarp && cd genwarp && bash scripts/download_models.sh; "
+    "then, in nvslib's own environment (do not run `pip install -r requirements.txt`: it would replace nvslib's torch "
+    "with torch 2.0.1 and add opencv-python): pip install " + " ".join(f"'{r}'" for r in GENWARP_REQUIREMENTS)
+    + "; then export NVSLIB_GENWARP=$PWD (a CUDA machine)"
 )
+INSTALL_HINT = "GenWarp is not installed: " + SETUP_STEPS + ", or pass root=..."
 
 
 def genwarp_inputs(viewpoint: Viewpoint, mean_depth: float, width: int, height: int,
@@ -66,6 +74,31 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(int(seed))
     if torch.cuda.is_available():
         torch.cuda.manual_seed_all(int(seed))
+
+
+def load_checkout_zoedepth(root: Path, device: str):
+    """The checkout's ``extern/ZoeDepth`` ZoeD_N (what GenWarp's examples load), or ``None``.
+
+    ``None`` when the folder is absent, or when the model does not load (most often
+    a timm other than 0.6.7: "Unexpected key(s) ... relative_position_index"); then
+    ZoeDepth comes from ``transformers`` (:func:`nvslib.synthesis.depth.zoedepth_depth`)
+    and one warning says why.
+    """
+    zoe = Path(root) / "extern" / "ZoeDepth"
+    if not zoe.is_dir():
+        return None
+    import torch
+
+    try:
+        return torch.hub.load(str(zoe), "ZoeD_N", source="local", pretrained=True, trust_repo=True).to(device)
+    except Exception as exc:  # the checkout's own code: any failure means "use the other ZoeDepth"
+        import warnings
+
+        reason = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+        warnings.warn(f"GenWarp checkout's ZoeDepth ({zoe}) did not load ({type(exc).__name__}: {reason}); using "
+                      f"ZoeDepth from transformers ({ZOEDEPTH_DEFAULT}) instead. For the checkout's own, "
+                      "pip install 'timm==0.6.7'.", RuntimeWarning, stacklevel=2)
+        return None
 
 
 @SYNTHESIZERS.register
@@ -119,10 +152,7 @@ class GenWarpSynthesizer(Synthesizer):
         self._model = GenWarp(cfg=dict(pretrained_model_path=str(root / "checkpoints"),
                                        checkpoint_name=self.config["checkpoint"],
                                        half_precision_weights=self.config["half_precision"]))
-        zoe = root / "extern" / "ZoeDepth"
-        if zoe.is_dir():  # what GenWarp's own examples load
-            self._depth_model = torch.hub.load(str(zoe), "ZoeD_N", source="local", pretrained=True,
-                                               trust_repo=True).to(self.config["device"])
+        self._depth_model = load_checkout_zoedepth(root, self.config["device"])
 
     def source_depth(self, image: np.ndarray, src):
         """Metric depth of the (resized) source: the checkout's ZoeDepth, else ZoeDepth from transformers."""

@@ -1,0 +1,150 @@
+"""The ``nvslib`` command line.
+
+``nvslib datasets``, ``nvslib descriptors``, ``nvslib evaluate`` and
+``nvslib synthesize``. User errors print one line to stderr and exit with 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Callable
+
+import pandas as pd
+
+from .errors import DatasetError, NvslibError
+
+COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
+
+
+def command(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    COMMANDS[func.__name__.removeprefix("cmd_")] = func
+    return func
+
+
+@command
+def cmd_datasets(args: argparse.Namespace) -> int:
+    from . import datasets
+
+    for name in args.download or []:
+        folder = datasets.download(name, root=args.root)
+        print(f"downloaded {name} into {folder} (verified)")
+    rows = [
+        {"name": s.name, "title": s.title, "present": s.is_present(args.root), "path": str(s.path(args.root))}
+        for s in datasets.DATASETS.values()
+    ]
+    print(pd.DataFrame(rows).to_string(index=False))
+    return 0
+
+
+@command
+def cmd_descriptors(args: argparse.Namespace) -> int:
+    from . import descriptors
+
+    rows = []
+    for name in descriptors.available():
+        d = descriptors.get(name)
+        rows.append({
+            "name": name,
+            "weights": "none needed" if not d.weights else ("present" if d.weights_present() else "missing"),
+            "summary": d.summary,
+        })
+    with pd.option_context("display.max_colwidth", 90):
+        print(pd.DataFrame(rows).to_string(index=False))
+    return 0
+
+
+@command
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from . import datasets, descriptors, experiment
+
+    descriptor = descriptors.get(args.descriptor)  # every name is checked before anything is loaded or downloaded
+    datasets.spec(args.dataset)
+    dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download)
+    result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=_progress(args))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        table = pd.DataFrame([result]).drop(columns=["seconds"])
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        print(f"({result['seconds']:.2f} s)")
+    return 0
+
+
+@command
+def cmd_synthesize(args: argparse.Namespace) -> int:
+    from . import synthesis
+    from .datasets import load_image, spec
+
+    if not Path(args.image).is_file():
+        raise DatasetError(f"image file not found: {args.image}")
+    image = load_image(args.image, hint="Give a JPEG, PNG or other image file Pillow reads.")
+    options = {"depth": args.depth, "fovy_deg": args.fovy, "frame": args.frame}
+    if args.depth_model:
+        options["depth_options"] = {"model": args.depth_model}
+    if args.scene:  # a registry dataset's depth prior, without loading its images
+        scene = spec(args.scene).scene
+        options["depth"] = scene.depth if args.depth in (None, "scene") else args.depth
+        options["depth_options"] = dict(scene.depth_options) if options["depth"] == scene.depth else options.get("depth_options", {})
+    accepted = synthesis.SYNTHESIZERS.classes.get(args.synthesizer, synthesis.Synthesizer).defaults
+    synth = synthesis.get(args.synthesizer, **{k: v for k, v in options.items() if k in accepted and v is not None})
+    viewpoint = synthesis.Viewpoint(args.azimuth, args.elevation, args.radius)
+    view = synth.synthesize(image, viewpoint, seed=args.seed)
+    synthesis.save_view(view, args.output)
+    print(f"wrote {args.output} ({view.mask.mean():.1%} of pixels warped from the source)")
+    return 0
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    """Progress bars only on a terminal, and never with --json: errors stay one line on stderr."""
+    return not getattr(args, "json", False) and sys.stderr.isatty()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="nvslib", description="Novel view synthesis for visual place recognition")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("datasets", help="list the datasets and whether each is present")
+    p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
+    p.add_argument("--download", nargs="+", metavar="NAME",
+                   help="download these datasets into the data root (verified), even where a bundled copy exists")
+    sub.add_parser("descriptors", help="list the descriptors and whether their weights are present")
+    p = sub.add_parser("evaluate", help="AUC, recall@K and R@100P of one descriptor on one dataset")
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--descriptor", required=True)
+    p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write the descriptor cache")
+    p.add_argument("--no-download", action="store_true", help="fail instead of downloading a missing dataset")
+    p = sub.add_parser("synthesize", help="render a novel view of one image")
+    p.add_argument("image")
+    p.add_argument("--azimuth", type=float, default=0.0, help="degrees, positive = camera moves right")
+    p.add_argument("--elevation", type=float, default=0.0, help="degrees, positive = camera rises, looks down")
+    p.add_argument("--radius", type=float, default=0.0, help="offset from the pivot distance, depth units")
+    from .synthesis.depth import DEPTH_SOURCES
+
+    p.add_argument("--depth", default=None, choices=["scene", *DEPTH_SOURCES],
+                   help="depth source of the warp synthesizer (default: scene, the --scene dataset's prior)")
+    p.add_argument("--depth-model", help="a learned depth source's model: a Hugging Face id or a local folder "
+                                         "(save_pretrained), e.g. for offline machines")
+    p.add_argument("--scene", help="use this registry dataset's scene prior (e.g. corridor: a 2 m wide box)")
+    p.add_argument("--frame", choices=["none", "detect"], default=None, help="detect and keep a camera frame (vignette)")
+    p.add_argument("--seed", type=int, default=0, help="seed of a stochastic synthesizer (genwarp)")
+    p.add_argument("--fovy", type=float, default=None, help="vertical field of view in degrees")
+    p.add_argument("--synthesizer", default="warp")
+    p.add_argument("-o", "--output", required=True, help="output image; the suffix picks the format (.png, .jpg, ...)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except NvslibError as exc:
+        print(f"nvslib: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

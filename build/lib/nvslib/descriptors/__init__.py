@@ -1,0 +1,18 @@
+"""Image descriptors behind one registry.
+
+>>> from nvslib import descriptors
+>>> descriptors.available()[:3]
+['sad', 'hog', 'hdc-sift']
+>>> sad = descriptors.get("sad")
+
+Weight-free: ``sad``, ``hog``, ``cohog``, ``densevlad`` (its vocabulary is learned
+from the dataset's reference images), ``hdc-sift``. Learned (need PyTorch and
+published weights, downloaded on first use): the paper's ``alexnet``, ``netvlad``,
+``patchnetvlad``, ``cosplace``, ``eigenplaces``, ``hdc-delf`` (TensorFlow), and
+today's ``megaloc``, ``boq``, ``salad``.
+"""
+
+from . import sad, hog, cohog, densevlad, hdc, learned, modern  # noqa: F401,I001  (registration order = listing order)
+from .base import DESCRIPTORS, REGISTRY, Descriptor, available, get, l2_normalize, register
+
+__all__ = ["DESCRIPTORS", "Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]

@@ -1,0 +1,411 @@
+"""Run the protocol: similarity matrices, evaluation, injection, grids."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from contextlib import nullcontext
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+from joblib import Parallel, delayed, parallel_config
+from .progress import tqdm
+
+from . import metrics
+from .cache import ArrayCache, file_hash, stable_hash
+from .datasets import Dataset, load_image
+from .descriptors.base import Descriptor
+from .errors import ConfigError
+from .determinism import fixed_threads
+from .features import describe_paths
+from .paths import cache_dir
+from .synthesis import LEVELS, Synthesizer, Viewpoint, save_view, viewpoint_for
+from .synthesis.base import FarPlace
+
+METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
+
+
+def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
+                    progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(S_pairwise, reference_features, query_features)``; :func:`similarity_matrix` finalises S.
+
+    ``descriptor`` should already be configured for ``dataset`` (:meth:`Descriptor.for_dataset`)."""
+    ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
+    qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
+    with fixed_threads():
+        S = np.asarray(descriptor.pairwise_similarity(ref, qry), dtype=np.float64)
+    return S, ref, qry
+
+
+def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
+    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor``."""
+    descriptor = descriptor.for_dataset(dataset)
+    raw = base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
+    return np.asarray(descriptor.finalize_similarity(raw), dtype=np.float64)
+
+
+def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
+    """The five metrics of :data:`METRIC_KEYS` for a similarity matrix."""
+    return metrics.summary(S, dataset.gt_hard, dataset.gt_soft, ks=(1, 5, 10))
+
+
+def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> dict[str, Any]:
+    """Describe, match and score one dataset.
+
+    Returns
+    -------
+    dict
+        ``dataset``, ``descriptor``, ``n_reference``, ``n_query``, the metrics of
+        :data:`METRIC_KEYS` and ``seconds`` (wall time, descriptors included).
+    """
+    start = time.perf_counter()
+    S = similarity_matrix(dataset, descriptor, use_cache=use_cache, progress=progress)
+    result: dict[str, Any] = {
+        "dataset": dataset.name,
+        "descriptor": descriptor.name,
+        "n_reference": dataset.n_reference,
+        "n_query": dataset.n_query,
+    }
+    result.update(scores(S, dataset))
+    result["seconds"] = time.perf_counter() - start
+    return result
+
+
+# ------------------------------------------------------------------ injection
+
+TARGETS = ("query", "reference")
+
+
+def view_seed(seed: int, slot: int) -> int:
+    """The seed of injection slot ``slot``: a 32-bit integer drawn from ``(seed, slot)`` alone."""
+    return int(np.random.SeedSequence([int(seed), int(slot)]).generate_state(1)[0])
+
+
+def view_path(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint, seed: int | None = None) -> Path:
+    """Cache location of one synthesised view (PNG, keyed by synthesizer, image content, pose and,
+    for a stochastic synthesizer, the view's seed)."""
+    fields = {"source": file_hash(source), "viewpoint": viewpoint.as_dict()}
+    if synthesizer.stochastic:
+        fields["seed"] = seed
+    key = stable_hash(fields, length=24)
+    return cache_dir() / "views" / f"{synthesizer.name}-{synthesizer.config_hash}" / key[:2] / f"{key}.png"
+
+
+def synthesize_cached(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint, seed: int | None = None) -> Path:
+    """Path of the synthesised view, rendering and caching it on first use (atomic write)."""
+    path = view_path(synthesizer, source, viewpoint, seed)
+    if not path.is_file():
+        save_view(synthesizer.synthesize(load_image(source), viewpoint, seed=seed), path)
+    return path
+
+
+def level_label(level: str | Viewpoint) -> str:
+    """``"medium"`` for a level name, ``"az0_el30_r0"`` for one fixed viewpoint."""
+    if isinstance(level, Viewpoint):
+        return f"az{level.azimuth:g}_el{level.elevation:g}_r{level.radius:g}"
+    return level
+
+
+def _check_level(level: str | Viewpoint) -> None:
+    if not isinstance(level, Viewpoint) and level not in LEVELS:
+        raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)} or pass a Viewpoint")
+
+
+def injection_plan(n_images: int, k: int, level: str | Viewpoint, seed: int,
+                   preset: str = "paper") -> tuple[np.ndarray, list[Viewpoint]]:
+    """Source indices and viewpoints of a ``k``-view injection.
+
+    ``level`` is a level name (viewpoints drawn per :data:`~nvslib.synthesis.PRESETS`)
+    or one :class:`~nvslib.synthesis.Viewpoint` used for every view (sweeps).
+    Nested by construction: the sources are the first ``k`` of one seeded
+    permutation and slot ``i`` draws its viewpoint from its own generator, so
+    the plan for ``k=10`` is the first 10 entries of the plan for ``k=50``.
+    """
+    _check_level(level)
+    if not 0 <= k <= n_images:
+        raise ConfigError(f"cannot inject k={k} views: the set has {n_images} images (choose 0 <= k <= {n_images})")
+    order = np.random.default_rng(seed).permutation(n_images)[:k]
+    if isinstance(level, Viewpoint):
+        return order, [level] * k
+    return order, [viewpoint_for(level, seed, i, preset) for i in range(k)]
+
+
+def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthesizer: Synthesizer,
+           preset: str = "paper", progress: bool = True) -> Dataset:
+    """Append ``k`` synthetic views of randomly chosen ``target`` images to that set.
+
+    A new query copies its source query's ground-truth column; a new reference
+    copies its source reference's row. The originals are unchanged.
+
+    Parameters
+    ----------
+    dataset
+        The dataset to extend.
+    target
+        ``"query"`` or ``"reference"``.
+    k
+        Number of views; at most the size of the target set.
+    level
+        ``"small"``, ``"medium"`` or ``"large"`` (:data:`nvslib.synthesis.LEVELS`),
+        or one :class:`~nvslib.synthesis.Viewpoint` for every view.
+    seed
+        Seeds both the choice of sources and the viewpoints.
+    synthesizer
+        Any :class:`~nvslib.synthesis.Synthesizer`, configured for this dataset
+        by its ``for_dataset`` (depth prior, frame); views are cached on disk.
+        A stochastic one gets the seed :func:`view_seed` ``(seed, slot)`` for
+        the view of slot ``slot``, so a plan always gives the same views.
+    preset
+        How viewpoints are drawn (:data:`nvslib.synthesis.PRESETS`).
+    """
+    if target not in TARGETS:
+        raise ConfigError(f"target must be 'query' or 'reference', got {target!r}")
+    paths = dataset.paths(target)
+    sources, viewpoints = injection_plan(len(paths), k, level, seed, preset)
+    if isinstance(synthesizer, FarPlace):  # a control made of real images, not a view synthesizer
+        new_paths = [paths[synthesizer.pick(len(paths), int(s))] for s in sources]
+    else:
+        bound = synthesizer.for_dataset(dataset) if k else synthesizer
+        new_paths = [
+            synthesize_cached(bound, paths[s], vp, view_seed(seed, slot))
+            for slot, (s, vp) in enumerate(tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
+                                                unit="view", disable=not progress or k == 0))
+        ]
+    if target == "query":
+        ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
+        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[:, sources]], axis=1)
+        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[:, sources]], axis=1)
+    else:
+        ref, qry = dataset.reference_paths + new_paths, dataset.query_paths
+        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[sources, :]], axis=0)
+        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[sources, :]], axis=0)
+    return Dataset(dataset.name, ref, qry, hard, soft, injected_target=target,
+                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints),
+                   scene=dataset.scene)
+
+
+# ------------------------------------------------------------------ the grid
+
+
+def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Descriptor, progress: bool) -> np.ndarray:
+    """Pairwise S of an injected dataset: the base matrix plus only the new rows or columns."""
+    ref_features, qry_features = base_features
+    n = len(injected.injected_sources)
+    if n == 0:
+        return S_base
+    if injected.injected_target == "query":
+        new = describe_paths(descriptor, injected.query_paths[-n:], progress=progress, label="injected")
+        with fixed_threads():
+            return np.concatenate([S_base, descriptor.pairwise_similarity(ref_features, new)], axis=1)
+    new = describe_paths(descriptor, injected.reference_paths[-n:], progress=progress, label="injected")
+    with fixed_threads():
+        return np.concatenate([S_base, descriptor.pairwise_similarity(new, qry_features)], axis=0)
+
+
+def dataset_fingerprint(dataset: Dataset) -> str:
+    """Hash of every image's content and of the ground truth."""
+    files = [file_hash(p) for p in [*dataset.reference_paths, *dataset.query_paths]]
+    gt = hashlib.sha256(np.packbits(dataset.gt_hard).tobytes() + np.packbits(dataset.gt_soft).tobytes()).hexdigest()
+    return stable_hash({"name": dataset.name, "files": files, "gt": gt})
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One group of grid configurations that share their synthesised views."""
+
+    dataset: str
+    descriptor: str
+    target: str
+    level: str | Viewpoint
+    seed: int
+
+
+def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, ks: Sequence[int],
+              preset: str, fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
+    results = ArrayCache("grid")  # one small array per configuration row
+    rows, todo = [], []
+    resolved = synthesizer if isinstance(synthesizer, FarPlace) else synthesizer.for_dataset(dataset)
+    for k in ks:
+        key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
+                           "synth_name": synthesizer.name, "target": cell.target, "k": k,
+                           "level": level_label(cell.level), "seed": cell.seed, "preset": preset})
+        cached = results.get(key)
+        if cached is None:
+            todo.append((k, key))
+        else:
+            rows.append((k, cached))
+    if todo:
+        S_base, ref, qry = base if base is not None else base_similarity(dataset, descriptor, progress=False)
+        for k, key in todo:  # largest k first renders every view once, smaller k reuse them
+            start = time.perf_counter()
+            injected = inject(dataset, cell.target, k, cell.level, cell.seed, synthesizer, preset, progress=progress)
+            S = _extend_similarity(S_base, (ref, qry), injected, descriptor, progress)
+            values = scores(descriptor.finalize_similarity(S), injected)
+            row = np.array([values[m] for m in METRIC_KEYS] + [time.perf_counter() - start])
+            results.put(key, row)
+            rows.append((k, row))
+    out = []  # run_grid sorts the rows of all cells
+    for k, row in rows:
+        record = {"dataset": cell.dataset, "descriptor": cell.descriptor, "synthesizer": synthesizer.name,
+                  "target": cell.target, "k": k, "level": level_label(cell.level), "seed": cell.seed, "preset": preset}
+        record.update({m: float(v) for m, v in zip(METRIC_KEYS, row[:-1])})
+        record["seconds"] = float(row[-1])
+        out.append(record)
+    return out
+
+
+def _run_cell_in(cache_root: str, *args) -> list[dict[str, Any]]:
+    """:func:`_run_cell` under the grid's cache folder (a task on another process or machine)."""
+    from .paths import using_cache
+
+    with using_cache(cache_root):
+        return _run_cell(*args)
+
+
+def _as_int_list(name: str, values, minimum: int = 0) -> list[int]:
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise ConfigError(f"{name} must be a list of integers, got {values!r}")
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+            raise ConfigError(f"{name} must be a list of integers >= {minimum}, got {list(values)!r}")
+        out.append(int(v))
+    if not out:
+        raise ConfigError(f"{name} is empty; give at least one value")
+    return out
+
+
+BACKENDS = ("loky", "threading", "multiprocessing", "dask")
+
+
+def check_grid(datasets, descriptors, synthesizer, targets, ks, levels, seeds, preset, n_jobs, backend) -> tuple[list, list]:
+    """Every option of :func:`run_grid` checked at once, before any image is read; returns ``(ks, seeds)``."""
+    from .synthesis import PRESETS
+
+    if not all(isinstance(d, Dataset) for d in datasets):
+        raise ConfigError("datasets must be nvslib Dataset objects (nvslib.datasets.load(name))")
+    if not all(isinstance(d, Descriptor) for d in descriptors):
+        raise ConfigError("descriptors must be nvslib Descriptor objects (nvslib.descriptors.get(name))")
+    if not isinstance(synthesizer, Synthesizer):
+        raise ConfigError(f"synthesizer must be an nvslib Synthesizer (nvslib.synthesis.get(name)), got {synthesizer!r}")
+    if isinstance(targets, str) or not targets:
+        raise ConfigError(f"targets must be a list of 'query' and/or 'reference', got {targets!r}")
+    for t in targets:
+        if t not in TARGETS:
+            raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
+    if isinstance(levels, str) or not levels:
+        raise ConfigError(f"levels must be a list of level names or Viewpoints, got {levels!r}")
+    for level in levels:
+        _check_level(level)
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    ks, seeds = _as_int_list("ks", ks), _as_int_list("seeds", seeds)
+    for ds in datasets:
+        for t in targets:
+            if max(ks) > len(ds.paths(t)):
+                raise ConfigError(f"cannot inject k={max(ks)} views into the {t} set of {ds.name}: it has {len(ds.paths(t))} "
+                                  f"images (choose ks <= {len(ds.paths(t))})")
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs == 0:
+        raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {n_jobs!r}")
+    if backend is not None and backend not in BACKENDS:
+        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)} or None, got {backend!r}")
+    return sorted(set(ks), reverse=True), seeds
+
+
+def _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fingerprints, bases, cache_root, progress):
+    """The cells as tasks of the current ``dask.distributed`` client: datasets, descriptors, the
+    synthesizer and the base matrices are scattered once to every worker, not shipped with each task."""
+    try:
+        from distributed import get_client
+    except ImportError:
+        raise ConfigError("backend='dask' needs dask.distributed: pip install 'nvslib[dask]'") from None
+    try:
+        client = get_client()
+    except ValueError:
+        raise ConfigError("backend='dask' runs on the current dask client: create one first, e.g. "
+                          "distributed.Client(LocalCluster()) or Client('scheduler-address:8786')") from None
+    names = sorted(by_name)
+    dataset_futures = dict(zip(names, client.scatter([by_name[n] for n in names], broadcast=True)))
+    pairs = sorted(configured)
+    descriptor_futures = dict(zip(pairs, client.scatter([configured[p] for p in pairs], broadcast=True)))
+    base_pairs = sorted(bases)
+    base_futures = dict(zip(base_pairs, client.scatter([bases[p] for p in base_pairs], broadcast=True))) if bases else {}
+    [synth_future] = client.scatter([synthesizer], broadcast=True)
+    futures = [client.submit(_run_cell_in, cache_root, c, dataset_futures[c.dataset], descriptor_futures[c.dataset, c.descriptor],
+                             synth_future, ks, preset, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
+                             pure=False)
+               for c in cells]
+    from distributed import as_completed
+
+    done = {}
+    for future in tqdm(as_completed(futures), total=len(futures), desc="grid", unit="cell", disable=not progress):
+        done[future.key] = future.result()
+    return [done[f.key] for f in futures]
+
+
+def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], synthesizer: Synthesizer,
+             targets: Sequence[str] = ("query",), ks: Sequence[int] = (10, 50, 100),
+             levels: Sequence[str] = ("medium", "large"), seeds: Sequence[int] = (0,), preset: str = "paper",
+             n_jobs: int = 1, backend: str | None = None, progress: bool = True) -> pd.DataFrame:
+    """Evaluate every (dataset, descriptor, target, k, level, seed) configuration.
+
+    Views and descriptors are cached on disk, so each view is synthesised once
+    and each image described once per descriptor; an injected dataset only adds
+    the new rows or columns to the base similarity matrix. Every finished
+    configuration is cached, so a grid killed half-way resumes where it stopped
+    and gives the same table as an uninterrupted run. Every option is checked
+    before any work starts.
+
+    Parameters
+    ----------
+    n_jobs, backend
+        Cells run in parallel: ``backend`` ``None``/``"loky"`` (processes),
+        ``"threading"`` or ``"multiprocessing"`` through :class:`joblib.Parallel`
+        with ``n_jobs`` workers, or ``"dask"``: the cells become tasks of the
+        current ``dask.distributed`` client (a ``LocalCluster`` or a cluster of
+        machines; ``n_jobs`` is then ignored), with the datasets, descriptors and
+        synthesizer scattered once to every worker. Workers on other machines need
+        the image files and the cache folder at the same paths: a shared file
+        system (the tasks use this process's cache folder, see :mod:`nvslib.paths`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per configuration with the metrics of :data:`METRIC_KEYS`, the
+        base-case values (``base_auc``, ...), ``delta_auc`` and ``seconds``.
+    """
+    ks, seeds = check_grid(datasets, descriptors, synthesizer, targets, ks, levels, seeds, preset, n_jobs, backend)
+    base_rows, bases = [], {}
+    fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
+    results_cache = ArrayCache("grid")
+    configured = {(ds.name, d.name): d.for_dataset(ds) for ds in datasets for d in descriptors}  # e.g. a learned vocabulary
+    for ds in datasets:
+        for d in (configured[ds.name, d.name] for d in descriptors):
+            key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True})
+            base = results_cache.get(key)
+            if base is None:  # a warm grid needs neither the base features nor S
+                bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
+                values = scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds)
+                base = np.array([values[m] for m in METRIC_KEYS])
+                results_cache.put(key, base)
+            base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": float(v) for m, v in zip(METRIC_KEYS, base)}})
+    by_name = {ds.name: ds for ds in datasets}
+    cells = [Cell(ds.name, d.name, t, lv, int(s)) for ds in datasets for d in descriptors for t in targets for lv in levels for s in seeds]
+    cache_root = str(cache_dir())
+    if backend == "dask":
+        results = _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fingerprints, bases, cache_root, progress)
+    else:
+        jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, ks,
+                                      preset, fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
+                for c in cells)
+        with parallel_config(backend=backend) if backend else nullcontext():
+            results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
+    columns = ["dataset", "descriptor", "synthesizer", "target", "k", "level", "seed", "preset", *METRIC_KEYS, "seconds"]
+    table = pd.DataFrame([row for rows in results for row in rows], columns=columns)
+    base_columns = ["dataset", "descriptor", *(f"base_{m}" for m in METRIC_KEYS)]
+    table = table.merge(pd.DataFrame(base_rows, columns=base_columns), on=["dataset", "descriptor"], how="left")
+    table["delta_auc"] = table["auc"] - table["base_auc"]
+    return table.sort_values(["dataset", "descriptor", "target", "level", "seed", "k"], kind="stable").reset_index(drop=True)

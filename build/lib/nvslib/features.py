@@ -1,0 +1,74 @@
+"""Describe image files with a descriptor, through the on-disk cache.
+
+Features are cached one file per image, keyed by the descriptor's configuration
+hash and the SHA-256 of the image file, so a warm rerun decodes and describes
+nothing, and an image shared by two experiments is described once.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from .progress import tqdm
+
+from .cache import ArrayCache, file_hash
+from .datasets import load_image
+from .descriptors.base import Descriptor
+from .determinism import fixed_threads
+
+log = logging.getLogger(__name__)
+
+
+def feature_cache(descriptor: Descriptor) -> ArrayCache:
+    """The cache folder of one descriptor configuration."""
+    return ArrayCache(f"descriptors/{descriptor.name}-{descriptor.config_hash}")
+
+
+def describe_paths(
+    descriptor: Descriptor,
+    paths: Sequence[str | os.PathLike],
+    batch_size: int = 16,
+    use_cache: bool = True,
+    progress: bool = True,
+    label: str = "",
+) -> np.ndarray:
+    """Features of the images at ``paths``, stacked on axis 0.
+
+    Parameters
+    ----------
+    descriptor
+        Any registered or user :class:`~nvslib.descriptors.Descriptor`.
+    paths
+        Image files.
+    batch_size
+        Images decoded and described at once (bounds memory).
+    use_cache
+        Read and write the feature cache (see :mod:`nvslib.paths` for where).
+    progress
+        Show a tqdm bar while describing images that are not cached.
+    """
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise ValueError("describe_paths needs at least one image path")
+    store = feature_cache(descriptor) if use_cache else None
+    keys = [file_hash(p) for p in paths] if use_cache else [None] * len(paths)
+    found = [store.get(k) if store else None for k in keys]
+    missing = [i for i, f in enumerate(found) if f is None]
+    if missing:
+        log.info("%s: describing %d of %d images", descriptor.name, len(missing), len(paths))
+        bar = tqdm(total=len(missing), desc=f"{descriptor.name} {label}".strip(), unit="img", disable=not progress)
+        for start in range(0, len(missing), batch_size):
+            batch = missing[start : start + batch_size]
+            with fixed_threads():
+                feats = descriptor.describe([load_image(paths[i]) for i in batch])
+            for i, feat in zip(batch, feats):
+                found[i] = feat
+                if store:
+                    store.put(keys[i], feat)
+            bar.update(len(batch))
+        bar.close()
+    return np.stack(found)

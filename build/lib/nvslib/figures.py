@@ -1,0 +1,183 @@
+"""Figures for the book: example novel views (the paper's Fig. 3) and PR curves."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from . import metrics
+from .datasets import Dataset
+from .synthesis import Synthesizer, Viewpoint, sample_viewpoints
+
+
+def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: int = 0, seed: int = 0,
+                     levels: Sequence[str] = ("small", "medium", "large"), preset: str = "paper"):
+    """The paper's Fig. 3 and what made it, in three rows: the query, its ground-truth reference and
+    (for a framed camera) the picture area; a novel view of the query at each level; the depth
+    map each view used, in metres.
+
+    The synthesizer is configured for ``dataset`` first (its depth prior and frame). Returns the figure.
+    """
+    synthesizer = synthesizer.for_dataset(dataset)
+    query = dataset.query_image(query_index)
+    matches = np.flatnonzero(dataset.gt_hard[:, query_index])
+    ref_index = int(matches[0]) if matches.size else query_index
+    rng = np.random.default_rng(seed)
+    views = []
+    for level in levels:
+        vp: Viewpoint = sample_viewpoints(level, 1, rng, preset)[0]
+        views.append((level, vp, synthesizer.synthesize(query, vp, seed=seed)))
+    cols = max(3, len(views))
+    aspect = query.shape[0] / query.shape[1]
+    fig, axes = plt.subplots(3, cols, figsize=(3.3 * cols, 3.3 * cols * aspect + 1.2), constrained_layout=True, squeeze=False)
+    frame = synthesizer.frame_mask
+    axes[0, 0].imshow(query)
+    axes[0, 0].set_title(f"query {query_index}", fontsize=10)
+    axes[0, 1].imshow(dataset.reference_image(ref_index))
+    axes[0, 1].set_title(f"reference {ref_index} (its match)", fontsize=10)
+    if frame is not None:
+        axes[0, 2].imshow(frame, cmap="gray", vmin=0, vmax=1)
+        axes[0, 2].set_title("picture area (detected frame)", fontsize=10)
+    depths = [v.depth for _, _, v in views if v.depth is not None]
+    vmax = float(np.percentile(np.concatenate([d.ravel() for d in depths]), 99)) if depths else 1.0
+    im = None
+    for col, (level, vp, v) in enumerate(views):
+        warped = v.mask[frame].mean() if frame is not None else v.mask.mean()
+        axes[1, col].imshow(v.image)
+        axes[1, col].set_title(f"{level}: az {vp.azimuth:g}°, el {vp.elevation:g}°, r {vp.radius:g}\n{warped:.0%} warped, rest filled",
+                               fontsize=10)
+        if v.depth is not None:
+            shown = np.where(frame, v.depth, np.nan) if frame is not None else v.depth
+            im = axes[2, col].imshow(shown, cmap="magma_r", vmin=0, vmax=vmax)
+            axes[2, col].set_title(f"depth used (mean {np.nanmean(shown):.1f} m)", fontsize=10)
+    if im is not None:
+        fig.colorbar(im, ax=axes[2, :].tolist(), shrink=0.9, label="depth (m)")
+    for ax in axes.ravel():
+        ax.axis("off")
+    depth_name = synthesizer.config.get("depth", "")
+    fig.suptitle(f"{dataset.name}: novel views by '{synthesizer.name}'" + (f", depth '{depth_name}'" if depth_name else ""),
+                 fontsize=11)
+    return fig
+
+
+def pr_curves(curves: dict[str, tuple[np.ndarray, Dataset]], title: str = "", ax=None):
+    """Precision-recall curves, one line per label: ``{label: (S, dataset)}`` -> axis."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.5, 4.0), constrained_layout=True)
+    for label, (S, dataset) in curves.items():
+        precision, recall = metrics.pr_curve(S, dataset.gt_hard, dataset.gt_soft)
+        ax.plot(recall, precision, label=f"{label} (AUC {np.trapezoid(precision, recall):.3f})")
+    ax.set(xlim=(0, 1), ylim=(0, 1.02), xlabel="recall", ylabel="precision", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return ax
+
+
+# ------------------------------------------------------------------ seeing why AUC moves
+
+MATCH_COLOURS = {"true": (119, 172, 48), "tolerated": (230, 159, 0), "false": (162, 20, 47)}  # VPR_Tutorial's green and red
+
+
+def framed(image: np.ndarray, colour, width: int | None = None) -> np.ndarray:
+    """``image`` inside a coloured frame (about 3% of its width)."""
+    w = width or max(2, round(0.03 * image.shape[1]))
+    out = np.empty((image.shape[0] + 2 * w, image.shape[1] + 2 * w, 3), np.uint8)
+    out[:] = colour
+    out[w:-w, w:-w] = image
+    return out
+
+
+def _side_by_side(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.shape != b.shape:
+        import cv2
+
+        b = cv2.resize(b, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_AREA)
+    gap = np.full((a.shape[0], max(2, a.shape[1] // 40), 3), 255, np.uint8)
+    return np.concatenate([a, gap, b], axis=1)
+
+
+def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, threshold: float | None = None, title: str = ""):
+    """True (green) and false (red) positives of ``S >= threshold`` (VPR_Tutorial's automatic
+    threshold by default), ``n`` of each drawn with ``seed``: reference left, query right.
+
+    Returns ``None`` (and draws nothing) when no pair reaches the threshold.
+    """
+    from .diagnostics import auto_threshold, true_and_false_positives
+
+    t = auto_threshold(S) if threshold is None else threshold
+    tp, fp = true_and_false_positives(S, dataset, t)
+    rng = np.random.default_rng(seed)
+    picks = [("true", p) for p in (tp[rng.choice(len(tp), min(n, len(tp)), replace=False)] if len(tp) else [])]
+    picks += [("false", p) for p in (fp[rng.choice(len(fp), min(n, len(fp)), replace=False)] if len(fp) else [])]
+    if not picks:
+        return None
+    cols = min(2, len(picks))
+    rows = -(-len(picks) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.5 * cols, 1.75 * rows + 0.4), constrained_layout=True, squeeze=False)
+    for ax, (kind, (r, q)) in zip(axes.ravel(), picks):
+        ax.imshow(framed(_side_by_side(dataset.reference_image(int(r)), dataset.query_image(int(q))), MATCH_COLOURS[kind]))
+        ax.set_title(f"{kind} positive: ref {r}, query {q}, S {S[r, q]:.3f}", fontsize=7.5)
+    for ax in axes.ravel():
+        ax.axis("off")
+    counts = f"{len(tp)} true, {len(fp)} false positives with S >= {t:.3g}"
+    fig.suptitle(f"{title}: {counts}" if title else counts, fontsize=9)
+    return fig
+
+
+def view_matches(dataset: Dataset, report, n: int = 6, title: str = ""):
+    """Injected views next to their best match, framed by the match's class
+    (green: true, amber: tolerated, red: false). ``report`` is :func:`nvslib.diagnostics.view_report`."""
+    query_side = dataset.injected_target == "query"
+    rows = report.iloc[np.linspace(0, len(report) - 1, min(n, len(report))).round().astype(int)] if len(report) else report
+    cols = 2
+    r = max(1, -(-len(rows) // cols))
+    fig, axes = plt.subplots(r, cols, figsize=(3.5 * cols, 1.75 * r + 0.4), constrained_layout=True, squeeze=False)
+    best_col = "best_reference" if query_side else "best_query"
+    for ax, (_, row) in zip(axes.ravel(), rows.iterrows()):
+        view = dataset.query_image(int(row.view)) if query_side else dataset.reference_image(int(row.view))
+        match = dataset.reference_image(int(row[best_col])) if query_side else dataset.query_image(int(row[best_col]))
+        ax.imshow(framed(_side_by_side(view, match), MATCH_COLOURS[row.best_match]))
+        ax.set_title(f"view of {'query' if query_side else 'ref'} {row.source} (az {row.azimuth:g}, el {row.elevation:g}) -> "
+                     f"{best_col.split('_')[1]} {row[best_col]}: {row.best_match}", fontsize=7.5)
+    for ax in axes.ravel():
+        ax.axis("off")
+    counts = report.best_match.value_counts()
+    fig.suptitle(title or "injected views and their best matches: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in MATCH_COLOURS),
+                 fontsize=9)
+    return fig
+
+
+def similarity_image(S: np.ndarray, dataset: Dataset, ax=None, title: str = ""):
+    """``S`` as an image (reference x query) with the true matches outlined (white) and the
+    tolerated band (grey); injected views are beyond the dashed line."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.2, 4.0), constrained_layout=True)
+    im = ax.imshow(S, cmap="viridis", interpolation="nearest", aspect="auto")
+    ax.contour(dataset.gt_soft.astype(float), levels=[0.5], colors="0.75", linewidths=0.6)
+    ax.contour(dataset.gt_hard.astype(float), levels=[0.5], colors="white", linewidths=0.8)
+    n = len(dataset.injected_sources)
+    if n and dataset.injected_target == "query":
+        ax.axvline(dataset.n_query - n - 0.5, color="white", ls="--", lw=1)
+    elif n:
+        ax.axhline(dataset.n_reference - n - 0.5, color="white", ls="--", lw=1)
+    ax.set(xlabel="query", ylabel="reference", title=title)
+    plt.colorbar(im, ax=ax, shrink=0.8, label="S")
+    return ax
+
+
+def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, title: str = "", axes=None):
+    """recall@N and precision@N, N = 1..n_max, one line per label: ``{label: (S, dataset)}``."""
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), constrained_layout=True)
+    n = np.arange(1, n_max + 1)
+    for label, (S, dataset) in curves.items():
+        axes[0].plot(n, metrics.recall_at_n(S, dataset.gt_hard, dataset.gt_soft, n_max), marker=".", label=label)
+        axes[1].plot(n, metrics.precision_at_n(S, dataset.gt_hard, dataset.gt_soft, n_max), marker=".", label=label)
+    axes[0].set(xlabel="N", ylabel="recall@N", ylim=(0, 1.02), title=f"{title} recall@N".strip())
+    axes[1].set(xlabel="N", ylabel="precision@N", ylim=(0, 1.02), title=f"{title} precision@N".strip())
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return axes

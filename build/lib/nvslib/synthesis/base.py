@@ -1,0 +1,127 @@
+"""The synthesizer interface, the :class:`View` it returns, and input checks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+from PIL import Image
+
+from ..cache import atomic_write
+from ..errors import ConfigError
+from ..registry import Configurable, Registry
+from .camera import Viewpoint
+
+SYNTHESIZERS: Registry["Synthesizer"] = Registry("synthesizer")
+
+
+@dataclass
+class View:
+    """A synthesised novel view.
+
+    Attributes
+    ----------
+    image
+        ``(H, W, 3)`` uint8, the source image's size, holes filled.
+    mask
+        ``(H, W)`` bool, True where the pixel was carried over from the source
+        (before hole filling).
+    depth
+        The ``(H, W)`` source depth map used, or None (no geometry used).
+    viewpoint
+        The :class:`Viewpoint` rendered.
+    """
+
+    image: np.ndarray
+    mask: np.ndarray
+    depth: np.ndarray | None
+    viewpoint: Viewpoint
+
+
+def check_image(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ConfigError(f"image must be uint8 (0-255), got dtype {image.dtype}; convert with np.clip(x, 0, 255).astype(np.uint8)")
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise ConfigError(f"image must have shape (H, W, 3), got {image.shape}")
+    return image
+
+
+def check_depth(depth: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    depth = np.asarray(depth, dtype=np.float64)
+    if depth.shape != shape:
+        raise ConfigError(f"depth map has shape {depth.shape}, the image is {shape}; give one depth per pixel")
+    if not np.all(np.isfinite(depth)):
+        raise ConfigError("depth map contains NaN or infinite values")
+    if np.any(depth <= 0):
+        raise ConfigError(f"depth must be positive everywhere (min {depth.min():.3g}); zero or negative depth has no 3-D point")
+    return depth
+
+
+class Synthesizer(Configurable):
+    """Base class: ``synthesize(image, viewpoint, depth=None, seed=None) -> View``.
+
+    ``stochastic`` synthesizers (diffusion models) draw random numbers; they must
+    take them from ``seed`` alone, so the same (image, viewpoint, seed) gives the
+    same view. :func:`nvslib.experiment.inject` passes every view its own seed,
+    derived from the injection seed and the view's slot; deterministic
+    synthesizers ignore it (and their cached views are shared across seeds).
+    """
+
+    summary: ClassVar[str] = ""
+    stochastic: ClassVar[bool] = False
+
+    def synthesize(self, image: np.ndarray, viewpoint: Viewpoint, depth: np.ndarray | None = None,
+                   seed: int | None = None) -> View:
+        raise NotImplementedError
+
+    def for_dataset(self, dataset) -> "Synthesizer":
+        """This synthesizer configured for the images of ``dataset`` (default: unchanged)."""
+        return self
+
+    @property
+    def frame_mask(self) -> np.ndarray | None:
+        """The picture area of the camera this synthesizer is configured for (None: no frame)."""
+        return getattr(self, "_frame_mask", None)
+
+
+def save_view(view: View, path: str | Path) -> Path:
+    """Write ``view.image`` atomically, in the format the suffix names (PNG, lossless and fast, unless it says
+    ``.jpg``/``.jpeg`` (quality 95), ``.bmp``, ``.tif`` or ``.webp``)."""
+    path = Path(path)
+    formats = {".png": ("PNG", {"compress_level": 1}), ".jpg": ("JPEG", {"quality": 95}), ".jpeg": ("JPEG", {"quality": 95}),
+               ".bmp": ("BMP", {}), ".tif": ("TIFF", {}), ".tiff": ("TIFF", {}), ".webp": ("WEBP", {"lossless": True})}
+    fmt, options = formats.get(path.suffix.lower(), formats[".png"])
+    return atomic_write(path, lambda tmp: Image.fromarray(view.image).save(tmp, format=fmt, **options))
+
+
+@SYNTHESIZERS.register
+class Identity(Synthesizer):
+    """Returns the source unchanged: the 'exact duplicate' control of the experiments."""
+
+    name = "identity"
+    summary = "the source image itself (control)"
+
+    def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
+        image = check_image(image)
+        return View(image.copy(), np.ones(image.shape[:2], bool), None, viewpoint)
+
+
+@SYNTHESIZERS.register
+class FarPlace(Synthesizer):
+    """Control: instead of a view of the source, inject a real image of a *different*
+    place (the one half the route away, index ``(i + n // 2) % n``), labelled with
+    the source's ground truth. It needs the dataset, so it works through
+    :func:`nvslib.experiment.inject` only."""
+
+    name = "far-place"
+    summary = "control: a real image half the route away, given the source's ground truth"
+
+    @staticmethod
+    def pick(n_images: int, source: int) -> int:
+        return (source + n_images // 2) % n_images
+
+    def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
+        raise ConfigError("'far-place' picks another image of the dataset; use it through nvslib.experiment.inject")

@@ -1,0 +1,193 @@
+"""The mesh renderer's inner loops, compiled with numba: depth-edge detection and triangle rasterisation.
+
+A source depth map is a mesh: every pixel centre is a vertex, every 2x2 block
+of pixels a quad of two triangles, triangle a = (top-left, top-right,
+bottom-left) and triangle b = (bottom-right, bottom-left, top-right). Once the
+vertices are projected into the new camera (``x``, ``y``, inverse depth
+``inv_z``, each ``(H, W)`` float32), :func:`rasterise` visits every quad,
+tests the target pixel centres inside its bounding box against its two
+triangles, and keeps, per target pixel, the nearest surface point: its
+perspective-correct (screen-linear ``1/z``) depth and its position in the
+source image. The arithmetic is float32, operation for operation as written
+here (numba compiles it without fast-math), so results do not depend on the
+machine or the thread count.
+
+Among candidates at exactly the same depth the first one wins, in this order:
+strips of :data:`STRIP_ROWS` quad rows from the top; in each strip, first the
+first pixel of every quad's box (quads in row-major order), then the remaining
+pixels of every box. It is the order of nvslib 0.2's vectorised numpy
+renderer, which the test suite keeps as its reference: both give the same
+views bit for bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+STRIP_ROWS = 48
+MAX_QUAD_PIXELS = 4096  # a quad covering more target pixels is degenerate (it grazes the camera plane)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float = 3.0) -> np.ndarray:
+    """``(H-1, W-1)`` bool: the 2x2 pixel quads that straddle a depth discontinuity.
+
+    Along each image axis, a quad's signed inverse-depth jump ``j`` (the larger
+    of its two edges in that direction) is compared with the jumps ``j_before``
+    and ``j_after`` of its two neighbours along that axis (at the border: its
+    own). It is an edge when
+
+    * ``|j|`` exceeds ``discontinuity`` times the quad's largest inverse depth,
+    * ``j`` does not lie between ``j_before`` and ``j_after``, and
+    * ``|j|`` exceeds ``contrast`` times the smaller of ``|j_before|``, ``|j_after|``.
+
+    A plane, however grazing, has inverse depth affine in the image: its jumps
+    equal its neighbours', so it is never an edge. A crease (floor meeting wall,
+    ground meeting backdrop) has a jump between its neighbours' and is not either.
+    A step between two surfaces, or a thin object in front of a background
+    (neighbours' jumps of opposite sign), is.
+    """
+    h, w = depth.shape
+    disparity = np.empty((h, w), np.float32)
+    for i in range(h):
+        for j in range(w):
+            disparity[i, j] = np.float32(1.0 / depth[i, j])
+    relative, factor = np.float32(discontinuity), np.float32(contrast)
+    scale = np.empty((h - 1, w - 1), np.float32)
+    jump_x = np.empty((h - 1, w - 1), np.float32)  # along a row
+    jump_y = np.empty((h - 1, w - 1), np.float32)  # along a column
+    for i in range(h - 1):
+        for j in range(w - 1):
+            q00, q01, q10, q11 = disparity[i, j], disparity[i, j + 1], disparity[i + 1, j], disparity[i + 1, j + 1]
+            scale[i, j] = relative * max(max(q00, q01), max(q10, q11))
+            top, bottom = q01 - q00, q11 - q10
+            jump_x[i, j] = top if abs(top) >= abs(bottom) else bottom
+            left, right = q10 - q00, q11 - q01
+            jump_y[i, j] = left if abs(left) >= abs(right) else right
+    edges = np.zeros((h - 1, w - 1), np.bool_)
+    for i in range(h - 1):
+        for j in range(w - 1):
+            for along_x in (False, True):
+                if along_x:
+                    jump, before, after = jump_x[i, j], jump_x[i, max(j - 1, 0)], jump_x[i, min(j + 1, w - 2)]
+                else:
+                    jump, before, after = jump_y[i, j], jump_y[max(i - 1, 0), j], jump_y[min(i + 1, h - 2), j]
+                between = min(before, after) <= jump <= max(before, after)
+                magnitude = abs(jump)
+                if magnitude > scale[i, j] and not between and magnitude > factor * min(abs(before), abs(after)):
+                    edges[i, j] = True
+    return edges
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def quad_boxes(x, y, ok, edges, max_stretch: float) -> np.ndarray:
+    """``(4, H-1, W-1)`` int32: per quad, the first column and row of target pixel centres in its
+    bounding box, the box width, and the number of pixel centres in the box (0: not rasterised).
+
+    A quad is not rasterised when a corner is not ``ok``, when it straddles a depth edge and the
+    new view stretches it over more than ``max_stretch`` pixels, or when its box is empty or holds
+    more than :data:`MAX_QUAD_PIXELS` pixels.
+    """
+    h, w = x.shape
+    width, height, minus_one, zero = np.float32(w), np.float32(h), np.float32(-1.0), np.float32(0.0)
+    stretch = np.float32(max_stretch)
+    box = np.empty((4, h - 1, w - 1), np.int32)
+    for i in range(h - 1):
+        for j in range(w - 1):  # branch-free, so the compiler can vectorise it
+            x00, x01, x10, x11 = x[i, j], x[i, j + 1], x[i + 1, j], x[i + 1, j + 1]
+            y00, y01, y10, y11 = y[i, j], y[i, j + 1], y[i + 1, j], y[i + 1, j + 1]
+            x_min, x_max = min(min(x00, x01), min(x10, x11)), max(max(x00, x01), max(x10, x11))
+            y_min, y_max = min(min(y00, y01), min(y10, y11)), max(max(y00, y01), max(y10, y11))
+            good = ok[i, j] & ok[i, j + 1] & ok[i + 1, j] & ok[i + 1, j + 1]
+            good &= ~edges[i, j] | (max(x_max - x_min, y_max - y_min) <= stretch)
+            if not good:  # a corner that is not ok may be inf or NaN: keep the conversions defined
+                x_min = x_max = y_min = y_max = zero
+            x_lo = max(np.int32(np.ceil(min(max(x_min, minus_one), width))), 0)
+            x_hi = min(np.int32(np.floor(min(max(x_max, minus_one), width))), w - 1)
+            y_lo = max(np.int32(np.ceil(min(max(y_min, minus_one), height))), 0)
+            y_hi = min(np.int32(np.floor(min(max(y_max, minus_one), height))), h - 1)
+            nx, ny = x_hi - x_lo + 1, y_hi - y_lo + 1
+            good &= (nx > 0) & (ny > 0) & (nx * ny <= MAX_QUAD_PIXELS)
+            box[0, i, j], box[1, i, j], box[2, i, j] = x_lo, y_lo, nx
+            box[3, i, j] = nx * ny if good else 0
+    return box
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _hit(px, py, x00, y00, x11, y11, a1x, a1y, a2x, a2y, b1x, b1y, b2x, b2y, inv_a, inv_b, w00, w01, w10, w11):
+    """Whether pixel centre ``(px, py)`` lies in triangle a or b of a quad; whether that triangle
+    faces the camera; the point's inverse depth; and its source offsets inside the quad, times
+    the inverse depth (divide by it for the perspective-correct offsets)."""
+    zero, one = np.float32(0.0), np.float32(1.0)
+    rx, ry = px - x00, py - y00
+    la1 = (rx * a2y - ry * a2x) * inv_a  # weight of the top-right corner
+    la2 = (ry * a1x - rx * a1y) * inv_a  # weight of the bottom-left corner
+    in_a = la1 >= zero and la2 >= zero and la1 + la2 <= one and inv_a != zero
+    rx, ry = px - x11, py - y11
+    lb1 = (rx * b2y - ry * b2x) * inv_b  # weight of the bottom-left corner
+    lb2 = (ry * b1x - rx * b1y) * inv_b  # weight of the top-right corner
+    in_b = lb1 >= zero and lb2 >= zero and lb1 + lb2 <= one and inv_b != zero
+    if in_a:
+        t_right, t_down, t_corner, corner, front = la1 * w01, la2 * w10, (one - la1 - la2) * w00, zero, inv_a > zero
+    else:  # the third corner of triangle b is the bottom-right one, offset (1, 1)
+        t_right, t_down = lb2 * w01, lb1 * w10
+        t_corner = (one - lb1 - lb2) * w11
+        corner, front = t_corner, inv_b > zero
+    return in_a or in_b, front, t_corner + t_right + t_down, t_right + corner, t_down + corner
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def rasterise(x, y, inv_z, box):
+    """Rasterise the projected mesh; returns ``(map_u, map_v, front)``.
+
+    ``map_u``, ``map_v`` (``(H, W)`` float32, -1 where nothing is seen) are the
+    source position of the nearest surface point at every target pixel centre,
+    for :func:`cv2.remap`; pixels whose nearest triangle is seen from behind (a
+    wall the camera has passed: it hides what lies beyond, but its colour is
+    unknown) get -1 too, and ``front`` (bool) is False there and where nothing is seen.
+    """
+    h, w = x.shape
+    zero, one, tiny = np.float32(0.0), np.float32(1.0), np.float32(1e-12)
+    map_u = np.full((h, w), -1.0, np.float32)
+    map_v = np.full((h, w), -1.0, np.float32)
+    depth = np.zeros((h, w), np.float32)
+    covered = np.zeros((h, w), np.bool_)
+    front = np.zeros((h, w), np.bool_)
+    for r0 in range(0, h - 1, STRIP_ROWS):
+        for first_pixels in (True, False):
+            for i in range(r0, min(r0 + STRIP_ROWS, h - 1)):
+                for j in range(w - 1):
+                    count = box[3, i, j]
+                    if count == 0 or (count == 1 and not first_pixels):
+                        continue
+                    x_lo, y_lo, nx = box[0, i, j], box[1, i, j], box[2, i, j]
+                    x00, x01, x10, x11 = x[i, j], x[i, j + 1], x[i + 1, j], x[i + 1, j + 1]
+                    y00, y01, y10, y11 = y[i, j], y[i, j + 1], y[i + 1, j], y[i + 1, j + 1]
+                    w00, w01, w10, w11 = inv_z[i, j], inv_z[i, j + 1], inv_z[i + 1, j], inv_z[i + 1, j + 1]
+                    a1x, a1y, a2x, a2y = x01 - x00, y01 - y00, x10 - x00, y10 - y00
+                    b1x, b1y, b2x, b2y = x10 - x11, y10 - y11, x01 - x11, y01 - y11
+                    area_a = a1x * a2y - a2x * a1y
+                    area_b = b1x * b2y - b2x * b1y
+                    inv_a = one / area_a if abs(area_a) > tiny else zero  # negative: seen from behind
+                    inv_b = one / area_b if abs(area_b) > tiny else zero
+                    rows = 1 if first_pixels else count // nx
+                    for py in range(y_lo, y_lo + rows):
+                        start = x_lo + 1 if (not first_pixels and py == y_lo) else x_lo
+                        stop = x_lo + 1 if first_pixels else x_lo + nx
+                        for px in range(start, stop):
+                            hit, faces, inverse_depth, su, sv = _hit(
+                                np.float32(px), np.float32(py), x00, y00, x11, y11, a1x, a1y, a2x, a2y,
+                                b1x, b1y, b2x, b2y, inv_a, inv_b, w00, w01, w10, w11)
+                            if not hit:
+                                continue
+                            z = one / inverse_depth
+                            if not covered[py, px] or z < depth[py, px]:
+                                covered[py, px], depth[py, px], front[py, px] = True, z, faces
+                                map_u[py, px] = np.float32(j) + su / inverse_depth
+                                map_v[py, px] = np.float32(i) + sv / inverse_depth
+    for py in range(h):
+        for px in range(w):
+            if covered[py, px] and not front[py, px]:
+                map_u[py, px] = map_v[py, px] = -1.0
+    return map_u, map_v, front
