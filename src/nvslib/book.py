@@ -154,7 +154,7 @@ def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str
             reason = str(exc).split(";")[0]
             print(f"[book] dataset {name}: not available, its chapters say so ({reason[:137] + '...' if len(reason) > 140 else reason})",
                   flush=True)
-    keys = dict.fromkeys(k for n in descriptor_names for k in descriptors_module.REGISTRY[n].weights)
+    keys = dict.fromkeys(k for n in descriptor_names for k in descriptors_module.get(n).weights)
     for key in keys:
         try:
             fetch(key)
@@ -421,7 +421,7 @@ def write_build_summary(spec: Path, out: Path) -> None:
             where = f"from `{ds.path()}`"
         rows.append(f"| {ds.title} | {where} |")
     order = [n for n in descriptors_module.available() if n in used]
-    computed = [n for n in order if all(is_present(k) for k in descriptors_module.REGISTRY[n].weights)]
+    computed = [n for n in order if descriptors_module.get(n).weights_present()]
     absent = [n for n in order if n not in computed]
     text = ["Datasets in this build:", "", "| dataset | this build |", "|---|---|", *rows, "",
             f"Descriptors computed: {', '.join(f'`{n}`' for n in computed) or 'none'}."]
