@@ -256,6 +256,12 @@ def _tag_cells(path: Path) -> None:
             tags.append("hide-cell")
         if "parameters" in tags and "remove-cell" not in tags:
             tags.append("remove-cell")
+        for output in cell.get("outputs", []):  # a rich output's placeholder text ("<IPython.core.display.HTML object>")
+            data = output.get("data", {})
+            plain = data.get("text/plain", "")
+            plain = "".join(plain) if isinstance(plain, list) else str(plain)
+            if len(data) > 1 and plain.startswith(("<IPython.core.display", "<Figure", "<Styler")):
+                del data["text/plain"]
     path.write_text(json.dumps(nb, indent=1))
 
 
