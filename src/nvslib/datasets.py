@@ -29,7 +29,7 @@ from PIL import Image, UnidentifiedImageError
 from scipy.signal import convolve2d
 
 from .errors import ConfigError, DatasetError
-from .paths import cache_dir, data_root, offline
+from .paths import cache_dir, data_root, mirrored, offline
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm")
 SOFT_TOLERANCE_ROWS = 8  # gt_soft = gt_hard convolved with ones(17, 1): +/- 8 rows
@@ -593,12 +593,13 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
         rendered = isinstance(s.source, RenderedSource)
         if not download or (offline() and not rendered):
             raise DatasetError(f"dataset {s.name!r} is not present: {s.manual_instructions(root)}")
-        if not rendered and s.name in _FAILED_DOWNLOADS:  # one try per process: chapters and cells do not retry
-            raise DatasetError(_FAILED_DOWNLOADS[s.name])
+        attempt = (s.name, str(folder), mirrored(s.url))  # one try per process, place and source: cells do not retry
+        if not rendered and attempt in _FAILED_DOWNLOADS:
+            raise DatasetError(_FAILED_DOWNLOADS[attempt])
         try:
             _download(s, folder, root)
         except DatasetError as exc:
-            _FAILED_DOWNLOADS[s.name] = str(exc)
+            _FAILED_DOWNLOADS[attempt] = str(exc)
             raise
     if s.is_bundled_copy(root):
         verify_bundled(s)
@@ -612,7 +613,7 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
     return Dataset(s.name, reference, query, gt_hard, gt_soft, scene=s.scene)
 
 
-_FAILED_DOWNLOADS: dict[str, str] = {}
+_FAILED_DOWNLOADS: dict[tuple[str, str, str], str] = {}
 
 
 def download(name: str, root: str | os.PathLike | None = None) -> Path:

@@ -154,7 +154,7 @@ def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str
             reason = str(exc).split(";")[0]
             print(f"[book] dataset {name}: not available, its chapters say so ({reason[:137] + '...' if len(reason) > 140 else reason})",
                   flush=True)
-    keys = dict.fromkeys(k for n in descriptor_names for k in descriptors_module.REGISTRY[n].weights)
+    keys = dict.fromkeys(k for n in descriptor_names for k in descriptors_module.get(n).weights)
     for key in keys:
         try:
             fetch(key)
@@ -256,6 +256,12 @@ def _tag_cells(path: Path) -> None:
             tags.append("hide-cell")
         if "parameters" in tags and "remove-cell" not in tags:
             tags.append("remove-cell")
+        for output in cell.get("outputs", []):  # a rich output's placeholder text ("<IPython.core.display.HTML object>")
+            data = output.get("data", {})
+            plain = data.get("text/plain", "")
+            plain = "".join(plain) if isinstance(plain, list) else str(plain)
+            if len(data) > 1 and plain.startswith(("<IPython.core.display", "<Figure", "<Styler")):
+                del data["text/plain"]
     path.write_text(json.dumps(nb, indent=1))
 
 
@@ -400,6 +406,24 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
     return done
 
 
+def plan_text(spec: Path, only: list[str] | None = None, jobs: int | None = None) -> str:
+    """The cost plan of the chapters in ``spec`` (see :mod:`nvslib.plan`), calibrating descriptors as needed."""
+    from . import plan
+
+    chapters = [c for c in yaml.safe_load(spec.read_text())["chapters"] if not only or c["name"] in only]
+    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
+                   {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
+    used = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
+                  {c["parameters"]["descriptor_name"] for c in chapters if "descriptor_name" in c.get("parameters", {})})
+    loaded, _ = load_datasets([n for n in names if n != "rendered"], download=False)  # --plan never downloads
+    if "rendered" in names:
+        loaded += load_datasets(["rendered"])[0]  # made here, once, as the build would
+    usable, _ = load_descriptors(used)
+    lines = plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(chapters) or 1))
+    return plan.format_plan(lines, jobs)
+
+
 def write_build_summary(spec: Path, out: Path) -> None:
     """``book/results/build.md``, included by the first page: which datasets and descriptors this build computed."""
     from .descriptors.weights import is_present
@@ -421,7 +445,7 @@ def write_build_summary(spec: Path, out: Path) -> None:
             where = f"from `{ds.path()}`"
         rows.append(f"| {ds.title} | {where} |")
     order = [n for n in descriptors_module.available() if n in used]
-    computed = [n for n in order if all(is_present(k) for k in descriptors_module.REGISTRY[n].weights)]
+    computed = [n for n in order if descriptors_module.get(n).weights_present()]
     absent = [n for n in order if n not in computed]
     text = ["Datasets in this build:", "", "| dataset | this build |", "|---|---|", *rows, "",
             f"Descriptors computed: {', '.join(f'`{n}`' for n in computed) or 'none'}."]
@@ -441,10 +465,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=None, help="chapters at a time (default: one per core)")
     parser.add_argument("--force", action="store_true", help="re-execute chapters even when unchanged")
     parser.add_argument("--no-html", action="store_true", help="execute the chapters but skip jupyter-book")
+    parser.add_argument("--plan", action="store_true",
+                        help="print what the build will describe and an estimated time on this machine, then stop")
     args = parser.parse_args(argv)
     present = datasets_module.available()
     print("[book] datasets present: " + ", ".join(f"{n}={'yes' if p else 'no'}" for n, p in present.items()), flush=True)
     print(f"[book] data root: {datasets_module.data_root()}", flush=True)
+    try:
+        print(plan_text(Path(args.spec), args.only, args.jobs), flush=True)
+    except NvslibError as exc:
+        print(f"[book] error: {exc}", file=sys.stderr)
+        return 2
+    if args.plan:
+        return 0
     start = time.perf_counter()
     try:
         timings = run_chapters(Path(args.spec), args.only, args.jobs, args.force)

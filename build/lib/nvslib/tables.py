@@ -114,11 +114,39 @@ def with_summary(table: pd.DataFrame, base: pd.DataFrame | None = None) -> pd.Da
     return out
 
 
-def style(table: pd.DataFrame, base: pd.DataFrame | None = None, caption: str = ""):
+def _name(key) -> str:
+    return " ".join(str(k) for k in key) if isinstance(key, tuple) else str(key)
+
+
+def computed_part(table: pd.DataFrame) -> tuple[pd.DataFrame, str]:
+    """``table`` without the rows and columns that hold no computed value, and one line naming what was dropped.
+
+    A dataset that was not present, or a descriptor whose weights were not, would be a row or column of
+    ``n/a`` cells; the line says what they are instead. A table with nothing computed is returned whole.
+    """
+    summary = [r for r in table.index if r in ("Avg", "Change")]
+    rows = [r for r in table.index if r not in summary and table.loc[r].notna().any()]
+    cols = [c for c in table.columns if table.loc[rows, c].notna().any()] if rows else []
+    if not rows or not cols:
+        return table, ""
+    gone_rows = [dataset_label(r) if not isinstance(r, tuple) else _name(r) for r in table.index if r not in summary and r not in rows]
+    gone_cols = [descriptor_label(c) if not isinstance(c, tuple) else _name(c) for c in table.columns if c not in cols]
+    parts = ([f"datasets {', '.join(gone_rows)}"] if gone_rows else []) + ([f"descriptors {', '.join(gone_cols)}"] if gone_cols else [])
+    note = f"Not computed in this build (see the box at the top): {'; '.join(parts)}." if parts else ""
+    return table.loc[rows + summary, cols], note
+
+
+def style(table: pd.DataFrame, base: pd.DataFrame | None = None, caption: str = "", compact: bool = True):
     """HTML Styler: three decimals, the paper's colours against ``base``, short labels.
 
-    Cells of a dataset that was not present are shown as a grey "n/a".
+    With ``compact`` (the default), rows and columns without any computed value (a dataset or a descriptor's
+    weights not on this machine) are left out and named in one line under the caption; other missing
+    cells are shown as a grey "n/a".
     """
+    note = ""
+    if compact:
+        table, note = computed_part(table)
+    caption = " ".join(part for part in (caption, note) if part)
     css = pd.DataFrame("", index=table.index, columns=table.columns)
     for r in table.index:
         for c in table.columns:

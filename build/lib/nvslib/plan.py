@@ -1,0 +1,152 @@
+"""What a book build will cost, before it starts: images to describe per chapter and descriptor, how many the
+cache already holds, and an estimated time on this machine from a short calibration of each descriptor.
+
+``python -m nvslib.book --plan`` prints the plan and stops; ``make book`` prints it first. Counts follow each
+chapter's parameters in ``book/chapters.yml``: the base images of every dataset present, and the injected views
+(seeds x levels or angles x injected sets x the largest k, nested samples share their views). The count is an
+upper bound: chapters share base images and some views through the cache, which the plan does not deduplicate
+across chapters. The calibration describes a few synthetic images at the dataset's image size with each
+descriptor whose weights are present, once per (descriptor configuration, size, thread count), cached in
+``<cache>/calibration/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+CALIBRATION_IMAGES = 3
+INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the query and the reference set
+
+
+@dataclass(frozen=True)
+class Line:
+    chapter: str
+    dataset: str
+    descriptor: str
+    images: int
+    cached: int
+    seconds_per_image: float
+
+    @property
+    def seconds(self) -> float:
+        return (self.images - self.cached) * self.seconds_per_image
+
+
+def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
+    """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views)."""
+    ks = parameters.get("ks", parameters.get("grid_ks", [parameters.get("k", 0)]))
+    k = min(max(ks or [0]), n_query)
+    if not k:
+        return 0
+    seeds = len(parameters.get("seeds", [parameters.get("seed", 0)]))
+    variants = (len(parameters["levels"]) if "levels" in parameters else len(parameters["grid_levels"]) if "grid_levels" in parameters
+                else len(parameters["angles"]) if "angles" in parameters else 1)
+    return seeds * variants * INJECTED_SETS.get(chapter, 1) * k
+
+
+def seconds_per_image(descriptor, shape: tuple[int, int]) -> float:
+    """Seconds to describe one image of ``shape`` (H, W) with ``descriptor``, measured once and cached."""
+    from .cache import stable_hash
+    from .paths import cache_dir
+
+    threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
+    key = stable_hash({"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "threads": threads})
+    path = cache_dir() / "calibration" / f"{descriptor.name}-{key}.json"
+    if path.is_file():
+        return json.loads(path.read_text())["seconds_per_image"]
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES + 1)]
+    descriptor.describe(images[:1])  # warm-up: lazy model loading, first-call allocation
+    start = time.perf_counter()
+    descriptor.describe(images[1:])
+    value = (time.perf_counter() - start) / CALIBRATION_IMAGES
+    from .cache import atomic_write
+
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_image": value, "shape": list(shape)})))
+    return value
+
+
+def seconds_per_view(synthesizer, dataset) -> float:
+    """Seconds to synthesise one view of ``dataset`` (a medium-level viewpoint), measured once and cached."""
+    from .cache import atomic_write, stable_hash
+    from .paths import cache_dir
+    from .synthesis import Viewpoint
+
+    threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
+    key = stable_hash({"synthesizer": synthesizer.config_hash, "dataset": dataset.name, "n": dataset.n_query, "threads": threads})
+    path = cache_dir() / "calibration" / f"view-{synthesizer.name}-{key}.json"
+    if path.is_file():
+        return json.loads(path.read_text())["seconds_per_view"]
+    bound = synthesizer.for_dataset(dataset)
+    image = dataset.query_image(0)
+    bound.synthesize(image, Viewpoint(5.0, 5.0, 0.1), seed=0)  # warm-up: compilation, priors
+    start = time.perf_counter()
+    for i in range(CALIBRATION_IMAGES):
+        bound.synthesize(image, Viewpoint(6.0 + i, 7.0, 0.15), seed=i)
+    value = (time.perf_counter() - start) / CALIBRATION_IMAGES
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_view": value})))
+    return value
+
+
+def cached_count(descriptor, paths) -> int:
+    """How many of ``paths`` the feature cache already holds for ``descriptor``."""
+    from .cache import file_hash
+    from .features import feature_cache
+
+    store = feature_cache(descriptor)
+    return sum(store.path(file_hash(p)).is_file() for p in paths)
+
+
+def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
+    """One :class:`Line` per (chapter, dataset present, descriptor usable)."""
+    from .datasets import load_image
+
+    lines = []
+    for chapter in chapters:
+        p = chapter.get("parameters", {})
+        names = p.get("datasets") or ([p["dataset"]] if "dataset" in p else [])
+        used = p.get("descriptors_used") or ([p["descriptor_name"]] if "descriptor_name" in p else [])
+        for name in names:
+            ds = loaded.get(name)
+            if ds is None:
+                continue
+            shape = load_image(ds.query_paths[0]).shape[:2]
+            base = [*ds.reference_paths, *ds.query_paths]
+            views = injected_views(chapter["name"], p, ds.n_query)
+            if views and "synthesizer_name" in p:
+                from . import synthesis
+
+                synth = synthesis.get(p["synthesizer_name"], **p.get("synthesizer_options", {}))
+                lines.append(Line(chapter["name"], name, f"(views: {synth.name})", views, 0, seconds_per_view(synth, ds)))
+            for d in used:
+                if d not in usable:
+                    continue
+                descriptor = usable[d].for_dataset(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
+                lines.append(Line(chapter["name"], name, d, len(base) + views, cached_count(descriptor, base),
+                                  seconds_per_image(descriptor, shape)))
+    return lines
+
+
+def format_plan(lines: list[Line], jobs: int) -> str:
+    """The plan as the table ``make book`` prints, with the total and the wall-clock estimate."""
+    import pandas as pd
+
+    if not lines:
+        return "[plan] nothing to describe (no dataset present)"
+    frame = pd.DataFrame([{"chapter": l.chapter, "dataset": l.dataset, "descriptor": l.descriptor, "images": l.images,
+                           "cached": l.cached, "s/image": l.seconds_per_image, "estimate (min)": l.seconds / 60} for l in lines])
+    by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "estimate (min)"]].sum()
+    total = frame["estimate (min)"].sum()
+    text = [by_chapter.to_string(float_format=lambda v: f"{v:.1f}"), "",
+            frame.groupby("descriptor", sort=False)[["images", "cached", "s/image", "estimate (min)"]]
+            .agg({"images": "sum", "cached": "sum", "s/image": "mean", "estimate (min)": "sum"})
+            .to_string(float_format=lambda v: f"{v:.3f}"), "",
+            f"[plan] describing: at most {frame['images'].sum():,} images ({frame['cached'].sum():,} of them cached), "
+            f"about {total:.0f} min of descriptor and view time, {total / max(jobs, 1):.0f} min on {jobs} chapters at a time "
+            "(matching, statistics and Jupyter Book come on top)"]
+    return "\n".join(text)
