@@ -88,11 +88,13 @@ def test_chapter_runs_with_no_dataset_present(tmp_path, monkeypatch, name):
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
     monkeypatch.setenv("NVSLIB_OFFLINE", "1")
     out = tmp_path / f"{name}.ipynb"
-    several = "datasets" in parameter_names(REPO / "notebooks" / f"{name}.ipynb")
+    several = "datasets" in parameter_names(REPO / "notebooks" / f"{name}.ipynb") and name != "11_fidelity"  # GardensPoint's two traverses
     papermill.execute_notebook(str(REPO / "notebooks" / f"{name}.ipynb"), str(out), kernel_name="python3",
                                progress_bar=False, cwd=str(REPO), parameters={"datasets": ["corridor", "sfu"]} if several else {})
     text = out.read_text()
-    assert "nvslib-provenance" in text and "corridor (111x111)" in text
+    assert "nvslib-provenance" in text
+    if name != "11_fidelity":  # every other chapter computes the bundled Corridor
+        assert "corridor (111x111)" in text
     if several:
         assert "Not in this build" in text and "dataset <code>sfu</code>" in text
     assert "Warning" not in text, "a chapter with no data must not print warnings"
