@@ -83,13 +83,13 @@ def test_rendered_scene_is_consistent_with_the_camera_model():
     truth, _ = scenes.render(synthesis.relative_pose(vp, float(depth.mean())), K, (120, 160))
     view = synthesis.get("warp", inpaint="none").synthesize(src, vp, depth=depth)
     psnr, ssim = fidelity.masked_psnr_ssim(view.image, truth, view.mask)
-    assert psnr > 25 and ssim > 0.8
+    assert psnr > 25 and ssim > 0.75  # photographic textures: resampling softens their finest detail
     wrong = synthesis.get("warp", depth="plane", inpaint="none").synthesize(src, vp)
     assert fidelity.masked_psnr_ssim(wrong.image, truth, wrong.mask)[0] < psnr
 
 
-def test_rendered_canyon_dataset(tmp_path):
-    ds = scenes.write_canyon_dataset(tmp_path, n=6)
+def test_rendered_street_dataset(tmp_path):
+    ds = scenes.write_street_dataset(tmp_path, n=6)
     assert ds.n_reference == ds.n_query == 6
     r = experiment.evaluate(ds, descriptors.get("sad"), progress=False)
     assert r["recall@1"] >= 0.5  # the offset traverse is recognisable
@@ -114,3 +114,19 @@ def test_rendered_dataset_needs_no_download(tmp_path, monkeypatch):
     assert ds.n_query == 5 and ds.reference_paths[0].suffix == ".png"
     assert str(ds.reference_paths[0]).startswith(str(tmp_path.parent))  # under the (test) cache, not the data root
     assert datasets.available()["rendered"]
+
+
+def test_the_real_stereo_pair_right_view_from_its_true_depth():
+    """Middlebury's motorcycle: the left image rendered with its true depth into the right camera matches the
+    real right image (25.9 dB on the pixels both see); the left image itself, and a plane, do not."""
+    pair = fidelity.motorcycle()
+    assert pair.left.shape == pair.right.shape == (500, 741, 3) and 0.9 < pair.known.mean() < 0.95
+    plane = np.full(pair.depth.shape, float(np.nanmedian(pair.depth)))
+    table = fidelity.stereo_study(pair, {"true depth": pair.depth, "plane": plane},
+                                  [descriptors.get("sad")]).set_index("depth")
+    assert table.loc["true depth", "covered"] == 1.0 and table.loc["true depth", "psnr"] > 25.5
+    assert table.loc["left image (no synthesis)", "psnr"] < 13.5 and table.loc["plane", "psnr"] < 15
+    assert table.loc["true depth", "gain_sad"] > table.loc["plane", "gain_sad"] > 0
+    # no move at all: the left image itself wherever the mesh is drawn
+    view, mask = fidelity.stereo_view(pair, pair.depth, fraction=0.0)
+    assert mask.mean() > 0.85 and np.abs(view[mask].astype(int) - pair.left[mask]).max() <= 1

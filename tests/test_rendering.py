@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
 from nvslib import datasets, scenes, synthesis
 from nvslib.errors import ConfigError
 from nvslib.synthesis import Viewpoint, intrinsics, relative_pose
+from nvslib.synthesis.camera import LEVELS
 from nvslib.synthesis.depth import box_depth, estimate
 from nvslib.synthesis.frame import detect_frame
 from nvslib.synthesis.warp import forward_warp, splat_warp
@@ -83,11 +86,11 @@ def reference_scenes():
     image, depth, _ = scenes.ground_scene((90, 120), 60.0)
     yield "ground", image, depth, intrinsics(120, 90, 60.0), None
     K = intrinsics(160, 120)
-    canyon, canyon_depth = scenes.render(scenes.traverse_pose(3.0), K, (120, 160), supersample=1)
-    yield "canyon", canyon, canyon_depth, K, None
-    noisy = (canyon_depth[:60, :80] * np.exp(rng.normal(0, 0.3, (60, 80)))).astype(np.float32)
-    yield "noisy", canyon[:60, :80], noisy, intrinsics(80, 60), None
-    framed = canyon.copy()
+    street, street_depth = scenes.render(scenes.traverse_pose(3.0), K, (120, 160), supersample=1)
+    yield "street", street, street_depth, K, None
+    noisy = (street_depth[:60, :80] * np.exp(rng.normal(0, 0.3, (60, 80)))).astype(np.float32)
+    yield "noisy", street[:60, :80], noisy, intrinsics(80, 60), None
+    framed = street.copy()
     v, u = np.mgrid[0:120, 0:160]
     valid = (u - 80) ** 2 + (v - 60) ** 2 < 55**2
     framed[~valid] = 0
@@ -223,3 +226,40 @@ def test_new_view_keeps_the_frame_and_never_warps_it():
     assert view.image[frame].max(axis=1).min() >= 30  # no dark frame pixel warped or blended into the picture
     plain = synthesis.get("warp", frame="none").synthesize(source, Viewpoint(12, 12, 0.2), depth=np.full((h, w), 3.0))
     assert plain.image[frame].max(axis=1).min() < 30  # without the frame it is warped as if it were scene
+
+
+# ---------------------------------------------------------------------- the rendered street
+
+
+@pytest.mark.parametrize("lateral, yaw", [(0.0, 0.0), (0.25, 2.0)], ids=["reference", "query"])
+def test_no_viewpoint_of_the_three_levels_leaves_the_street(lateral, yaw):
+    """Every extreme viewpoint of the small, medium and large levels (azimuth to either side, elevation up,
+    radius at both ends), orbiting the pivot of the true depth or of the dataset's box prior, keeps the
+    camera inside the street, and the path to it crosses no façade."""
+    street, K = scenes.STREET, intrinsics(160, 120)
+    scene = datasets.spec("rendered").scene
+    for place in (0, 99, 199):
+        source = scenes.traverse_pose(place * 0.3, lateral, yaw)
+        image, depth = scenes.render(source, K, (120, 160), supersample=1)
+        prior = estimate(scene.depth, image, K, **scene.depth_options)
+        start = -source[:3, :3].T @ source[:3, 3]
+        for pivot in (float(depth.mean()), float(prior.mean())):
+            for name, level in LEVELS.items():
+                for azimuth, elevation, radius in itertools.product((-level.angle[1], 0, level.angle[1]),
+                                                                     level.angle, level.radius):
+                    pose = relative_pose(Viewpoint(azimuth, elevation, radius), pivot) @ source
+                    end = -pose[:3, :3].T @ pose[:3, 3]
+                    for f in np.linspace(0, 1, 11):
+                        assert street.contains(start + f * (end - start)), (name, place, pivot, azimuth, elevation, radius)
+
+
+def test_the_street_is_a_place_not_a_pattern():
+    """Places along the street differ (façades of irregular width), views 3 m apart are not alike, and the
+    image is the street's, not noise: sky on top, road below."""
+    K = intrinsics(160, 120)
+    a, depth = scenes.render(scenes.traverse_pose(0.0), K, (120, 160))
+    b, _ = scenes.render(scenes.traverse_pose(3.0), K, (120, 160))
+    assert np.abs(a.astype(int) - b).mean() > 10
+    assert (depth[0] == scenes.STREET.sky_depth).any() and (depth[-1] < 5).all()
+    sky, road = a[depth == scenes.STREET.sky_depth].mean(0), a[-5:, 40:120].reshape(-1, 3).mean(0)
+    assert sky[2] > sky[0] + 20 and abs(road[2] - road[0]) < 15  # a bluish sky, a grey road

@@ -31,9 +31,9 @@ def test_rows_not_in_the_paper_stay_out_of_avg_and_the_paper_comparison():
     table = pd.DataFrame({"sad": [0.2, 0.4, 0.9]}, index=["corridor", "sfu", "rendered"])
     summary = tables.with_summary(table, base=table)
     assert summary.loc["Avg", "sad"] == pytest.approx(0.3) and summary.loc["Change", "sad"] == 0.0
-    assert "Rendered canyon (not in the paper)" in tables.style(summary).to_html()
+    assert "Rendered street (not in the paper)" in tables.style(summary).to_html()
     joined = tables.side_by_side(table, tables.paper_table("I"))
-    assert "Rendered canyon (not in the paper)" not in joined.index and "Corridor" in joined.index
+    assert "Rendered street (not in the paper)" not in joined.index and "Corridor" in joined.index
     only_rendered = tables.with_summary(table.loc[["rendered"]])
     assert "Avg" not in only_rendered.index
 

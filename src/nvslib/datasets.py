@@ -216,14 +216,14 @@ class RenderedSource:
     """
 
     n: int = 200
-    version: int = 2  # bump when the rendered images change: a new cache folder is rendered
+    version: int = 3  # bump when the rendered images change: a new cache folder is rendered
     url: str = "rendered locally by nvslib.scenes (no download)"
 
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
-        from .scenes import write_canyon_dataset
+        from .scenes import write_street_dataset
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
-            write_canyon_dataset(Path(tmp) / "tree", n=self.n)
+            write_street_dataset(Path(tmp) / "tree", n=self.n)
             _move_into_place(Path(tmp) / "tree", target, spec)
 
 
@@ -276,6 +276,7 @@ class DatasetSpec:
     scene: Scene = Scene()
     in_paper: bool = True
     bundled: str | None = None  # folder under the package's data/ that ships a copy
+    second_traverse: str | None = None  # a folder beside the reference: the same places from a lateral offset
 
     def _holds(self, folder: Path) -> bool:
         return (folder / self.reference_dir).is_dir() and (folder / self.query_dir).is_dir()
@@ -332,6 +333,7 @@ DATASETS: dict[str, DatasetSpec] = {
             folder="GardensPoint",
             reference_dir="day_right",
             query_dir="night_right",
+            second_traverse="day_left",
             ground_truth=gt_identity,
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/GardensPoint_Walking.zip"),
             layout="day_left/, day_right/ (reference), night_right/ (query), Image000.jpg ...",
@@ -415,8 +417,8 @@ DATASETS: dict[str, DatasetSpec] = {
         ),
         DatasetSpec(
             name="rendered",
-            title="Rendered street canyon (nvslib)",
-            folder="RenderedCanyon",
+            title="Rendered street (nvslib)",
+            folder="RenderedStreet",
             reference_dir="reference",
             query_dir="query",
             ground_truth=gt_identity,
@@ -424,11 +426,13 @@ DATASETS: dict[str, DatasetSpec] = {
             layout="reference/0000.png.., query/0000.png.. (frame-for-frame, rendered by nvslib.scenes)",
             ground_truth_rule="frame-for-frame by construction (query i is taken at reference i's position along the "
                               "street): gt_hard = eye, gt_soft = gt_hard dilated by +/-8 rows",
-            label="Rendered canyon (not in the paper)",
+            label="Rendered street (not in the paper)",
             in_paper=False,
-            citation="this project: a textured street canyon, reference on the centre line, query 0.25 m right, turned 2 deg",
-            scene=Scene("box", {"width": 6.0, "height": None, "camera_height": 1.6, "far": 60.0, "wall_height": 4.6},
-                        note="the rendered canyon's own geometry: walls 6 m apart and 3 m above the camera, backdrop at 60 m"),
+            citation="this project (nvslib.scenes): a curved street of textured façades, reference on the centre line, "
+                     "query 0.25 m right, turned 2 deg",
+            scene=Scene("box", {"width": 12.0, "height": None, "camera_height": 1.6, "far": 22.7, "wall_height": 13.6},
+                        note="the rendered street's own geometry, straightened: façades 12 m apart and 13.6 m high, "
+                             "the bend closing the view about 23 m ahead"),
         ),
     ]
 }
@@ -438,7 +442,7 @@ def spec(name: str) -> DatasetSpec:
     """The registered :class:`DatasetSpec` for ``name`` (case-insensitive)."""
     key = name.strip().lower().replace("_", "").replace("-", "")
     aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1",
-               "renderedcanyon": "rendered", "renderedcorridor": "rendered"}
+               "renderedstreet": "rendered", "renderedcanyon": "rendered", "renderedcorridor": "rendered"}
     key = aliases.get(key, key)
     if key not in DATASETS:
         raise ConfigError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}")

@@ -1,17 +1,22 @@
 """How close is a synthetic view to the true view from the same pose?
 
-Two scenes of :mod:`nvslib.scenes` have exact novel views. On the rendered
-street canyon every pose has its true image (:func:`rendered_study`); on the
+Three scenes have exact novel views. A real one: Middlebury's "motorcycle"
+stereo pair with its true disparity, bundled by scikit-image
+(:func:`motorcycle`, :func:`stereo_study`): the right image is a real view from
+a camera 19 cm to the right. Two of :mod:`nvslib.scenes`. On the rendered
+street every pose has its true image (:func:`rendered_study`); on the
 ground plane the true view of the ground is a homography of the source
 (:func:`ground_study`). A synthesised view is scored against the truth by PSNR
 and SSIM on the pixels the synthesizer carried over from the source (its mask),
-and, on the canyon, by descriptor similarity synthetic-to-true against
+and, on the street, by descriptor similarity synthetic-to-true against
 source-to-true (does the synthetic view bring the source closer to what the
 camera at the new pose sees?).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -42,7 +47,7 @@ def pair_similarity(descriptor: Descriptor, a: np.ndarray, b: np.ndarray) -> flo
 def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints: Sequence[Viewpoint],
                    descriptors: Sequence[Descriptor], positions: Sequence[float] = (0.0, 4.0, 8.0),
                    shape: tuple[int, int] = (120, 160), progress: bool = True) -> pd.DataFrame:
-    """Score every synthesizer at every viewpoint and camera position on the rendered canyon.
+    """Score every synthesizer at every viewpoint and camera position on the rendered street.
 
     ``synthesizers`` maps a label to ``(synthesizer, use_true_depth)``: with
     ``True`` the synthesizer gets the rendered depth map, otherwise it uses its
@@ -76,8 +81,8 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     return pd.DataFrame(rows)
 
 
-def canyon_scene() -> datasets.Scene:
-    """The rendered canyon's own geometry as a scene prior (what the registry states for it)."""
+def street_scene() -> datasets.Scene:
+    """The rendered street's own geometry as a scene prior (what the registry states for it)."""
     return datasets.DATASETS["rendered"].scene
 
 
@@ -104,3 +109,161 @@ def ground_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints: 
             rows.append({"synthesizer": label, "azimuth": vp.azimuth, "elevation": vp.elevation, "radius": vp.radius,
                          "valid": float((seen & view.mask).sum() / max(seen.sum(), 1)), "psnr": psnr, "ssim": ssim})
     return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------- a real stereo pair
+
+
+@dataclass(frozen=True)
+class StereoPair:
+    """A rectified stereo pair with the true depth of its left image: a real novel-view benchmark.
+
+    The right camera is the left one moved ``baseline`` metres to its right, its
+    principal point ``principal_dx`` pixels further right (Middlebury's ``doffs``).
+    ``depth`` is in metres, NaN where the pair's ground truth has no disparity.
+    """
+
+    name: str
+    left: np.ndarray
+    right: np.ndarray
+    depth: np.ndarray
+    K: np.ndarray
+    baseline: float
+    principal_dx: float
+
+    @property
+    def known(self) -> np.ndarray:
+        """Pixels of the left image with a true depth."""
+        return np.isfinite(self.depth)
+
+    def camera(self, fraction: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Pose (left-to-new camera) and intrinsics of a camera ``fraction`` of the way to the right one."""
+        pose = np.eye(4)
+        pose[0, 3] = -fraction * self.baseline
+        K = self.K.copy()
+        K[0, 2] += fraction * self.principal_dx
+        return pose, K
+
+
+@lru_cache(maxsize=1)
+def motorcycle() -> StereoPair:
+    """Middlebury 2014 "motorcycle" (Scharstein et al., GCPR 2014), as scikit-image bundles it (quarter size).
+
+    Calibration from ``skimage.data.stereo_motorcycle``'s docstring: focal length
+    994.978 px, principal point (311.193, 254.877), principal point dx 31.086 px,
+    baseline 193.001 mm; depth = f * B / (disparity + dx).
+    """
+    import skimage.data
+
+    left, right, disparity = skimage.data.stereo_motorcycle()
+    f, baseline, dx = 994.978, 0.193001, 31.086
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = f * baseline / (disparity.astype(np.float64) + dx)
+    depth[~(np.isfinite(depth) & (depth > 0))] = np.nan
+    K = np.array([[f, 0.0, 311.193], [0.0, f, 254.877], [0.0, 0.0, 1.0]])
+    return StereoPair("Middlebury 2014 motorcycle", left, right, depth, K, baseline, dx)
+
+
+def stereo_view(pair: StereoPair, depth: np.ndarray, fraction: float = 1.0,
+                fill: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The view ``fraction`` of the baseline to the right, rendered from the left image with ``depth``
+    (the mesh renderer; pixels without a finite depth are not drawn); holes pull-push filled when ``fill``."""
+    from .synthesis.warp import forward_warp, push_pull_fill
+
+    known = np.isfinite(depth)
+    solid = np.where(known, depth, np.nanmedian(depth))
+    pose, K_target = pair.camera(fraction)
+    image, mask = forward_warp(pair.left, solid, pair.K, pose, known, K_target=K_target)
+    return (push_pull_fill(image, mask) if fill else image), mask
+
+
+def stereo_depths(pair: StereoPair, sources: Sequence[str] = ("plane", "ground", "box"),
+                  learned: Sequence[str] = ()) -> dict[str, np.ndarray]:
+    """Depth maps of the left image: the true one, a plane at its median, each prior with its default
+    options, and each learned source in ``learned`` (their weights must be present)."""
+    from .synthesis import depth as depth_sources
+
+    median = float(np.nanmedian(pair.depth))
+    out = {"true depth": pair.depth}
+    for source in sources:
+        options = {"distance": median} if source == "plane" else {}
+        label = f"plane at the median ({median:.2f} m)" if source == "plane" else f"{source} prior"
+        out[label] = depth_sources.estimate(source, pair.left, pair.K, **options)
+    for source in learned:
+        out[source] = depth_sources.estimate(source, pair.left, pair.K)
+    return out
+
+
+def stereo_study(pair: StereoPair, depths: dict[str, np.ndarray],
+                 descriptors: Sequence[Descriptor] = ()) -> pd.DataFrame:
+    """Score the right view synthesised with each depth map against the real right image.
+
+    ``covisible`` is where the true depth's mesh covers the right view (the
+    pixels both views see). ``psnr``/``ssim``: over the covisible pixels the
+    synthesiser also covered (``covered``: their share); ``psnr_filled``/
+    ``ssim_filled``: holes filled, over the whole image. Per descriptor,
+    ``gain_<name>``: similarity of the synthetic view to the real right image
+    minus that of the left image (positive: the synthetic view is closer). The
+    first row is the left image itself, unsynthesised.
+    """
+    _, covisible = stereo_view(pair, pair.depth)
+    everywhere = np.ones(covisible.shape, bool)
+    views = {"left image (no synthesis)": (pair.left, covisible, pair.left)}
+    for label, depth in depths.items():
+        image, mask = stereo_view(pair, depth)
+        views[label] = (image, mask & covisible, stereo_view(pair, depth, fill=True)[0])
+    rows = []
+    for label, (image, mask, filled) in views.items():
+        psnr, ssim = masked_psnr_ssim(image, pair.right, mask)
+        psnr_all, ssim_all = masked_psnr_ssim(filled, pair.right, everywhere)
+        row = {"depth": label, "covered": float(mask.sum() / covisible.sum()), "psnr": psnr, "ssim": ssim,
+               "psnr_filled": psnr_all, "ssim_filled": ssim_all}
+        for d in descriptors:
+            row[f"gain_{d.name}"] = pair_similarity(d, filled, pair.right) - pair_similarity(d, pair.left, pair.right)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def label_sweeps(scores: pd.DataFrame) -> pd.DataFrame:
+    """Name each row's sweep (``elevation`` when the azimuth is 0, else ``azimuth``) and its angle."""
+    return scores.assign(sweep=np.where(scores.azimuth == 0, "elevation", "azimuth"),
+                         angle=scores[["azimuth", "elevation"]].abs().max(axis=1))
+
+
+def sweep_table(scores: pd.DataFrame, value: str) -> pd.DataFrame:
+    """``value`` per synthesizer (rows) and (sweep, angle) (columns), averaged over camera positions."""
+    return label_sweeps(scores).pivot_table(index="synthesizer", columns=["sweep", "angle"], values=value)
+
+
+def offset_pair_gains(dataset: datasets.Dataset, other_side: Sequence, synthesizer: Synthesizer,
+                      descriptors: Sequence[Descriptor], angles: Sequence[float], n_pairs: int = 20) -> pd.DataFrame:
+    """Does orbiting image ``i`` of ``dataset``'s reference traverse towards a second, laterally offset
+    traverse (``other_side[i]``: paths of the same places) bring it closer to that traverse's image?
+
+    One row per (descriptor, signed azimuth, pair): ``gain`` = similarity of the
+    synthetic view to the offset image minus that of the unaltered image.
+    """
+    rows = []
+    n = min(len(other_side), dataset.n_reference)
+    bound = synthesizer.for_dataset(dataset)
+    for i in range(0, n, max(1, n // n_pairs)):
+        image, other = dataset.reference_image(i), datasets.load_image(other_side[i])
+        for d in descriptors:
+            base = pair_similarity(d, image, other)
+            for a in angles:
+                for sign in (-1, 1):
+                    view = bound.synthesize(image, Viewpoint(sign * a, 0, 0)).image
+                    rows.append({"descriptor": d.name, "azimuth": sign * a, "pair": i,
+                                 "gain": pair_similarity(d, view, other) - base})
+    return pd.DataFrame(rows)
+
+
+def second_traverse(dataset: datasets.Dataset) -> list:
+    """The other side's traverse of a dataset that has one (GardensPoint: ``day_left`` beside the reference
+    ``day_right``); an empty list otherwise."""
+    spec = datasets.DATASETS.get(dataset.name)
+    side = getattr(spec, "second_traverse", None) if spec else None
+    if not side:
+        return []
+    folder = dataset.reference_paths[0].parent.parent / side
+    return datasets.list_images(folder) if folder.is_dir() else []

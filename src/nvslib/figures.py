@@ -181,3 +181,34 @@ def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, 
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return axes
+
+
+def image_grid(panels: Sequence[tuple[np.ndarray, str]], columns: int = 3, width: float = 7.5):
+    """Images with titles in a grid of ``columns``; returns the figure."""
+    rows = -(-len(panels) // columns)
+    h, w = panels[0][0].shape[:2]
+    fig, axes = plt.subplots(rows, columns, figsize=(width, rows * width / columns * h / w + 0.35 * rows),
+                             constrained_layout=True, squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, (image, title) in zip(axes.ravel(), panels):
+        ax.imshow(image, cmap="magma" if image.ndim == 2 else None)
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float] = (0.25, 0.5, 0.75)):
+    """A stereo pair's left image, the right view synthesised with ``depth``, the real right image and the
+    error map (grey-level difference where both views see; black where the synthesis left a hole), then
+    views at ``fractions`` of the baseline."""
+    from .fidelity import stereo_view
+
+    view, mask = stereo_view(pair, depth)
+    error = np.abs(view.astype(float) - pair.right).mean(axis=2)
+    error[~mask] = 0
+    panels = [(pair.left, "left image (source)"), (view, f"right view synthesised, {label}"),
+              (pair.right, "real right image"), (error, "|synthesised - real| (grey levels, 0-255 scaled)")]
+    panels += [(stereo_view(pair, depth, f)[0], f"{f:g} of the baseline ({f * pair.baseline * 100:.0f} cm)")
+               for f in fractions]
+    panels.append((stereo_view(pair, depth, fill=True)[0], "right view, holes filled (pull-push)"))
+    return image_grid(panels, columns=4, width=10)

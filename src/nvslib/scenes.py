@@ -1,21 +1,32 @@
 """Scenes the project renders itself, so every novel view has its exact truth.
 
-* The street canyon (textured ground, two walls, a far backdrop) in the source
-  camera's frame (OpenCV axes), so raised or orbiting cameras still see a
-  closed world. :func:`render` ray-casts it for any camera pose, so a
-  synthesised novel view can be compared with the exact view from the same
-  pose (chapter "Fidelity"). :func:`write_canyon_dataset` writes a
-  two-traverse dataset of it (reference path and a laterally offset query path)
-  that needs no download.
+* The street (:class:`Street`): a curved street between two rows of buildings,
+  under a sky, textured with scikit-image's bundled photographs (brick, gravel)
+  tinted per surface. Façades are split into buildings of irregular width, each
+  with its own tint, windows on every floor and a door, so places along the
+  street differ as they do in a real one. :func:`render` ray-casts it for any
+  camera pose, so a synthesised view can be compared with the exact view from
+  the same pose (chapter "Fidelity"); :func:`write_street_dataset` writes a
+  two-traverse dataset of it (a reference path on the centre line and a
+  laterally offset query path) that needs no download.
 * The ground plane: a textured flat ground below a level camera and a
   backdrop beyond ``far`` (:func:`ground_scene`). Its true novel view on the
   ground is an exact homography of the source image (:func:`ground_truth_view`),
   so a renderer can be checked against it to the grey level.
+
+Why the street curves: the paper's orbit turns the camera about a pivot at the
+image's mean depth, so a viewpoint change of 20 degrees moves the camera a third
+of that depth sideways. A straight street shows its far end, and its mean depth
+(15-20 m) would put the large level's cameras through a wall. The bend closes
+the view at about 23 m at every place, the same at each, which keeps every
+viewpoint of the three levels inside the street (``tests/test_rendering.py``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -25,33 +36,196 @@ from .datasets import Dataset, dilate_rows
 
 
 @dataclass(frozen=True)
-class Box:
-    """An open street canyon: ground ``floor`` metres below the camera, walls at
-    ``+/-half_width`` up to ``wall_top`` above it, a backdrop at depth ``far``."""
+class Street:
+    """A street that bends left, in the first camera's frame (OpenCV axes: x right, y down, z forward).
 
-    half_width: float = 3.0
-    floor: float = 1.6
-    wall_top: float = 3.0
-    far: float = 60.0
+    The centre line is a circle of ``radius`` metres about the vertical axis
+    through ``(-radius, 0, 0)``; the first camera stands on it at the origin,
+    ``camera_height`` above the ground, looking along it. The façades are
+    circles ``half_width`` to either side, ``wall_top`` metres above the camera;
+    above them is the sky, at infinity for colour, at ``sky_depth`` for depth.
+    ``seed`` lays out the buildings.
+    """
+
+    radius: float = 40.0
+    half_width: float = 6.0
+    camera_height: float = 1.6
+    wall_top: float = 12.0
+    sky_depth: float = 40.0
+    sidewalk: float = 2.5
+    seed: int = 7
+
+    @property
+    def view_distance(self) -> float:
+        """How far a camera on the centre line sees straight ahead (to the outer façade), metres."""
+        return math.sqrt((self.radius + self.half_width) ** 2 - self.radius**2)
+
+    def lateral_of(self, center: np.ndarray) -> float:
+        """Signed distance of a point from the centre line (positive: towards the outer, right-hand façade)."""
+        return float(math.hypot(center[0] + self.radius, center[2]) - self.radius)
+
+    def contains(self, center: np.ndarray, margin: float = 0.3) -> bool:
+        """True when a camera centre stands in the street: ``margin`` metres from each façade, above the
+        ground and below the roofs."""
+        return (abs(self.lateral_of(center)) <= self.half_width - margin
+                and -self.wall_top + margin <= center[1] <= self.camera_height - margin)
 
 
-def _texture(u: np.ndarray, v: np.ndarray, surface: int) -> np.ndarray:
-    """Smooth colour pattern on a surface's 2-D coordinates in metres (0-255), with
-    dark door frames at irregular spacing (about 6 m) along the walls; periods of 2 m and more."""
-    phase = 1.7 * surface
-    r = 120 + 50 * np.sin(1.3 * u + phase) * np.cos(1.1 * v) + 30 * np.sin(0.45 * u + 2.1 * v)
-    g = 120 + 45 * np.cos(0.9 * u - 1.4 * v + phase) + 20 * np.sin(2.7 * u)
-    b = 110 + 40 * np.sin(1.9 * v + 0.3 * u + phase) + 25 * np.cos(2.1 * u + 1.0)
-    frames = 70 * (np.cos(2 * np.pi * u / 6.0 + 2.0 * np.sin(0.23 * u)) > 0.97)  # irregular spacing
-    return np.clip(np.stack([r - frames, g - frames, b - frames], -1), 0, 255)
+STREET = Street()
 
 
-def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], box: Box = Box(),
+# ---------------------------------------------------------------------- textures
+
+
+@lru_cache(maxsize=4)
+def _photo(name: str) -> np.ndarray:
+    """A bundled scikit-image photograph as float32 in [0, 1], high-pass normalised to mean 0.5."""
+    import skimage.data
+
+    import cv2
+
+    grey = getattr(skimage.data, name)().astype(np.float32) / 255.0
+    low = cv2.GaussianBlur(grey, (0, 0), 40)  # remove the photograph's uneven lighting: it tiles seamlessly
+    return np.clip(grey - low + 0.5, 0.0, 1.0)
+
+
+def _sample(texture: np.ndarray, a: np.ndarray, b: np.ndarray, metres: float) -> np.ndarray:
+    """Bilinear, wrapped lookup of ``texture`` at surface coordinates ``(a, b)`` (one tile = ``metres``)."""
+    from scipy.ndimage import map_coordinates
+
+    n = texture.shape[0]
+    return map_coordinates(texture, [b / metres * n, a / metres * n], order=1, mode="grid-wrap")
+
+
+@dataclass(frozen=True)
+class _Facades:
+    """One row of buildings along a façade: per building its start (metres of arc), width, tint,
+    material, floor height, window spacing, width and offset, and door position."""
+
+    start: np.ndarray
+    width: np.ndarray
+    tint: np.ndarray
+    material: np.ndarray
+    floor: np.ndarray
+    spacing: np.ndarray
+    window: np.ndarray
+    offset: np.ndarray
+    door: np.ndarray
+
+
+@lru_cache(maxsize=8)
+def _facades(street: Street, side: int) -> _Facades:
+    rng = np.random.default_rng([street.seed, side])
+    circumference = 2 * math.pi * (street.radius + (1 if side else -1) * street.half_width)
+    widths = rng.uniform(4.0, 12.0, int(circumference / 4.0) + 2)
+    start = -circumference / 2 + np.concatenate([[0.0], np.cumsum(widths)[:-1]])
+    n = len(widths)
+    palette = np.array([[196, 120, 92], [214, 196, 160], [150, 160, 170], [226, 214, 190], [170, 92, 72],
+                        [120, 132, 110], [205, 170, 120], [236, 230, 220]], float)
+    tint = palette[rng.integers(0, len(palette), n)] * rng.uniform(0.85, 1.1, (n, 1))
+    spacing = rng.uniform(2.0, 3.6, n)
+    return _Facades(start=start, width=widths, tint=tint, material=rng.integers(0, 2, n),
+                    floor=rng.choice([3.0, 3.3, 3.6], n), spacing=spacing, window=spacing * rng.uniform(0.35, 0.6, n),
+                    offset=rng.uniform(0.0, 1.0, n), door=rng.uniform(0.15, 0.85, n))
+
+
+def _facade_colour(street: Street, side: int, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Colour of façade ``side`` (0 left, 1 right) at arc length ``u`` and height ``v`` above the ground."""
+    f = _facades(street, side)
+    i = np.clip(np.searchsorted(f.start, u, side="right") - 1, 0, len(f.start) - 1)
+    local = u - f.start[i]
+    brick = _sample(_photo("brick"), u, v, 2.0)
+    plaster = 0.5 + 0.35 * (_sample(_photo("gravel"), u, v, 3.0) - 0.5)
+    texture = np.where(f.material[i] == 0, brick, plaster)
+    colour = f.tint[i] * (0.55 + 0.9 * texture)[:, None]
+    # windows: on every floor above the ground floor, at the building's own spacing
+    storey, height_in = np.divmod(v, f.floor[i])
+    across = np.mod(local - f.offset[i] * f.spacing[i], f.spacing[i])
+    inside = (local > 0.5) & (local < f.width[i] - 0.5)
+    window = inside & (storey >= 1) & (height_in > 0.9) & (height_in < 2.4) & (across < f.window[i])
+    frame = inside & (storey >= 1) & (height_in > 0.8) & (height_in < 2.5) & (across < f.window[i] + 0.1) & ~window
+    glass = np.stack([40 + 30 * height_in / 2.4, 55 + 35 * height_in / 2.4, 75 + 40 * height_in / 2.4], -1)
+    colour = np.where(frame[:, None], 235.0, colour)
+    colour = np.where(window[:, None], glass, colour)
+    # the ground floor: one door per building, and a dark plinth
+    door_at = f.door[i] * f.width[i]
+    door = (np.abs(local - door_at) < 0.6) & (v < 2.3)
+    colour = np.where(door[:, None], np.array([70.0, 50.0, 38.0]) * (0.8 + 0.4 * texture[:, None]), colour)
+    colour = np.where((v < 0.4)[:, None] & ~door[:, None], colour * 0.55, colour)
+    # a gap between buildings (a downpipe) and a cornice under the roof line
+    colour = np.where((local < 0.15)[:, None], colour * 0.5, colour)
+    roof = street.camera_height + street.wall_top
+    return np.where((v > roof - 0.5)[:, None], colour * 0.6, colour)
+
+
+def _ground_colour(street: Street, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Colour of the ground at arc length ``u`` along the centre line and ``w`` metres right of it."""
+    asphalt = 62 + 70 * (_sample(_photo("gravel"), u, w, 1.5) - 0.5)
+    road = np.stack([asphalt, asphalt + 2, asphalt + 6], -1)
+    dash = (np.abs(w) < 0.08) & (np.mod(u, 8.0) < 3.0)
+    road = np.where(dash[:, None], 225.0, road)
+    paving = 0.6 + 0.6 * (_sample(_photo("brick"), u, w, 1.2) - 0.5)
+    walk = np.stack([180 * paving, 172 * paving, 160 * paving], -1)
+    kerb = np.abs(np.abs(w) - (street.half_width - street.sidewalk)) < 0.12
+    walk = np.where(kerb[:, None], 205.0, walk)
+    return np.where((np.abs(w) >= street.half_width - street.sidewalk - 0.12)[:, None], walk, road)
+
+
+@lru_cache(maxsize=1)
+def _clouds() -> np.ndarray:
+    """A smooth random cloud field over (elevation, azimuth), fixed seed: the same sky on every machine."""
+    from scipy.ndimage import gaussian_filter
+
+    field = gaussian_filter(np.random.default_rng(2024).random((96, 384)), (4, 8), mode="wrap")
+    return (field - field.min()) / (field.max() - field.min())
+
+
+def _sky_colour(directions: np.ndarray) -> np.ndarray:
+    """Sky colour of world ray directions ``(3, N)``: a blue gradient with soft clouds (depends on direction only)."""
+    from scipy.ndimage import map_coordinates
+
+    x, y, z = directions
+    elevation = np.arctan2(-y, np.hypot(x, z))  # y is down
+    azimuth = np.arctan2(x, z)
+    t = np.clip(elevation / 1.2, 0.0, 1.0)[:, None]
+    colour = (1 - t) * np.array([214.0, 224.0, 236.0]) + t * np.array([86.0, 136.0, 204.0])
+    field = _clouds()
+    cover = map_coordinates(field, [np.clip(elevation, 0, 1.5) / 1.5 * (field.shape[0] - 1),
+                                    (azimuth / (2 * math.pi) + 0.5) * field.shape[1]], order=1, mode="grid-wrap")
+    alpha = np.clip((cover - 0.5) / 0.2, 0.0, 1.0)[:, None] * 0.9
+    return (1 - alpha) * colour + alpha * np.array([240.0, 242.0, 246.0])
+
+
+# ---------------------------------------------------------------------- rendering
+
+
+def _cylinder_exit(q: np.ndarray, d: np.ndarray, r: float) -> np.ndarray:
+    """Ray parameter where rays from ``q`` (inside the vertical cylinder of radius ``r``) leave it."""
+    a = (d * d).sum(0)
+    b = 2 * (q[:, None] * d).sum(0)
+    c = float(q @ q) - r * r
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (-b + np.sqrt(np.maximum(b * b - 4 * a * c, 0))) / (2 * a)
+
+
+def _cylinder_entry(q: np.ndarray, d: np.ndarray, r: float) -> np.ndarray:
+    """Ray parameter where rays from ``q`` (outside the cylinder) first meet it; ``inf`` where they miss."""
+    a = (d * d).sum(0)
+    b = 2 * (q[:, None] * d).sum(0)
+    c = float(q @ q) - r * r
+    disc = b * b - 4 * a * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (-b - np.sqrt(np.where(disc >= 0, disc, 0))) / (2 * a)
+    return np.where((disc >= 0) & (s > 1e-9), s, np.inf)
+
+
+def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], street: Street = STREET,
            supersample: int = 3) -> tuple[np.ndarray, np.ndarray]:
-    """Image (uint8) and z-depth seen by a camera with world-to-camera ``pose`` (4x4).
+    """Image (uint8) and z-depth seen by a camera with world-to-camera ``pose`` (4x4) in ``street``.
 
     Colours are averaged over ``supersample`` x ``supersample`` rays per pixel
-    (anti-aliasing); the depth is that of the pixel-centre ray.
+    (anti-aliasing); the depth is that of the pixel-centre ray. Sky pixels have
+    depth ``street.sky_depth``.
     """
     if supersample > 1:
         import cv2
@@ -59,55 +233,67 @@ def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], box: Box = B
         k = supersample
         K_fine = np.diag([k, k, 1.0]) @ K
         K_fine[0, 2], K_fine[1, 2] = k * K[0, 2] + (k - 1) / 2, k * K[1, 2] + (k - 1) / 2
-        fine, _ = render(pose, K_fine, (shape[0] * k, shape[1] * k), box, supersample=1)
-        _, depth = render(pose, K, shape, box, supersample=1)
-        image = cv2.resize(fine, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
-        return image, depth
+        fine, _ = render(pose, K_fine, (shape[0] * k, shape[1] * k), street, supersample=1)
+        _, depth = render(pose, K, shape, street, supersample=1)
+        return cv2.resize(fine, (shape[1], shape[0]), interpolation=cv2.INTER_AREA), depth
     h, w = shape
     R, t = pose[:3, :3], pose[:3, 3]
     center = -R.T @ t
     v, u = np.mgrid[0:h, 0:w].astype(float)
     rays_cam = np.linalg.solve(K, np.stack([u.ravel(), v.ravel(), np.ones(h * w)]))
     rays = R.T @ rays_cam
-    best = np.full(h * w, np.inf)
-    colour = np.zeros((h * w, 3))
-    planes = [  # (axis, value, surface id, texture coordinates, extent check)
-        (0, -box.half_width, 0, (2, 1), "wall"), (0, box.half_width, 1, (2, 1), "wall"),
-        (1, box.floor, 2, (0, 2), "ground"), (2, box.far, 4, (0, 1), "backdrop"),
-    ]
+    q = np.array([center[0] + street.radius, center[2]])  # horizontal position about the street's axis
+    d = rays[[0, 2]]
     with np.errstate(divide="ignore", invalid="ignore"):
-        for axis, value, sid, (a, b), kind in planes:
-            s = (value - center[axis]) / rays[axis]
-            p = center[:, None] + s * rays
-            ok = (s > 1e-6) & (s < best)
-            if kind == "wall":
-                ok &= (p[1] <= box.floor + 1e-6) & (p[1] >= -box.wall_top) & (p[2] <= box.far)
-            elif kind == "ground":
-                ok &= p[2] <= box.far
-            best[ok] = s[ok]
-            colour[ok] = _texture(p[a, ok], p[b, ok], sid)
-    depth = (best * rays_cam[2]).reshape(h, w)
-    return np.round(colour).astype(np.uint8).reshape(h, w, 3), depth
+        ground = np.where(rays[1] > 0, (street.camera_height - center[1]) / rays[1], np.inf)
+    walls = np.stack([_cylinder_entry(q, d, street.radius - street.half_width),
+                      _cylinder_exit(q, d, street.radius + street.half_width)])
+    side = np.argmin(walls, 0)
+    s_wall = walls[side, np.arange(h * w)]
+    wall_y = center[1] + s_wall * rays[1]
+    s_wall = np.where(wall_y >= -street.wall_top, s_wall, np.inf)  # above the roofs: the sky
+    hit_wall = s_wall < ground
+    hit_ground = ~hit_wall & np.isfinite(ground)
+    sky = ~hit_wall & ~hit_ground
+    colour = np.empty((h * w, 3))
+    p = center[:, None] + s_wall[hit_wall] * rays[:, hit_wall]
+    for wall in (0, 1):
+        on = side[hit_wall] == wall
+        r = street.radius + (1 if wall else -1) * street.half_width
+        arc = np.arctan2(p[2, on], p[0, on] + street.radius) * r
+        colour[np.flatnonzero(hit_wall)[on]] = _facade_colour(street, wall, arc, street.camera_height - p[1, on])
+    g = center[:, None] + ground[hit_ground] * rays[:, hit_ground]
+    along = np.arctan2(g[2], g[0] + street.radius) * street.radius
+    colour[hit_ground] = _ground_colour(street, along, np.hypot(g[0] + street.radius, g[2]) - street.radius)
+    colour[sky] = _sky_colour(rays[:, sky])
+    s = np.where(hit_wall, s_wall, np.where(hit_ground, ground, street.sky_depth / rays_cam[2]))
+    depth = (s * rays_cam[2]).reshape(h, w)
+    return np.clip(np.round(colour), 0, 255).astype(np.uint8).reshape(h, w, 3), depth
 
 
-def traverse_pose(z: float, x: float = 0.0, yaw_deg: float = 0.0) -> np.ndarray:
-    """World-to-camera pose of a camera at ``(x, 0, z)`` looking down the corridor, turned by ``yaw``."""
-    a = np.radians(yaw_deg)
-    R = np.array([[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]])
+def traverse_pose(along: float, lateral: float = 0.0, yaw_deg: float = 0.0, street: Street = STREET) -> np.ndarray:
+    """World-to-camera pose of a camera ``along`` metres down the street's centre line, ``lateral`` metres to
+    its right (towards the outer façade), looking along the street, turned right by ``yaw_deg``."""
+    theta = along / street.radius
+    position = np.array([-street.radius + (street.radius + lateral) * math.cos(theta), 0.0,
+                         (street.radius + lateral) * math.sin(theta)])
+    a = math.radians(yaw_deg) - theta  # the street bends left: the heading turns with it
+    R = np.array([[math.cos(a), 0, -math.sin(a)], [0, 1, 0], [math.sin(a), 0, math.cos(a)]])
     T = np.eye(4)
     T[:3, :3] = R
-    T[:3, 3] = -R @ np.array([x, 0.0, z])
+    T[:3, 3] = -R @ position
     return T
 
 
-def write_canyon_dataset(folder: str | Path, n: int = 200, step: float = 0.3, lateral: float = 0.25,
-                     yaw_deg: float = 2.0, shape: tuple[int, int] = (120, 160), fovy_deg: float = 64.6) -> Dataset:
-    """Write and load a two-traverse dataset of the rendered street canyon.
+def write_street_dataset(folder: str | Path, n: int = 200, step: float = 0.3, lateral: float = 0.25,
+                         yaw_deg: float = 2.0, shape: tuple[int, int] = (120, 160), fovy_deg: float = 64.6,
+                         street: Street = STREET) -> Dataset:
+    """Write and load a two-traverse dataset of the rendered street.
 
-    Reference image ``i`` is taken at ``z = i * step`` on the centre line; query
-    ``i`` at the same ``z``, ``lateral`` metres to the right and turned by ``yaw_deg``.
-    Ground truth: ``gt_hard`` = same index, ``gt_soft`` = +/-8 (the rule used for
-    the real datasets).
+    Reference image ``i`` is taken ``i * step`` metres down the centre line;
+    query ``i`` at the same place, ``lateral`` metres to the right and turned by
+    ``yaw_deg``. Ground truth: ``gt_hard`` = same index, ``gt_soft`` = +/-8 (the
+    rule used for the real datasets).
     """
     from .synthesis import intrinsics
 
@@ -119,7 +305,7 @@ def write_canyon_dataset(folder: str | Path, n: int = 200, step: float = 0.3, la
         for i in range(n):
             path = folder / side / f"{i:04d}.png"
             if not path.exists():
-                Image.fromarray(render(traverse_pose(i * step, x, yaw), K, shape)[0]).save(path)
+                Image.fromarray(render(traverse_pose(i * step, x, yaw, street), K, shape, street)[0]).save(path)
             paths[side].append(path)
     hard = np.eye(n, dtype=bool)
     return Dataset("rendered", paths["reference"], paths["query"], hard, dilate_rows(hard))

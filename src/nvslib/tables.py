@@ -57,7 +57,7 @@ def descriptor_label(name: str) -> str:
 
 
 def in_paper(dataset: str) -> bool:
-    """True for the paper's five datasets; False for the others (the rendered canyon, a user's own)."""
+    """True for the paper's five datasets; False for the others (the rendered street, a user's own)."""
     from .datasets import DATASETS
 
     return dataset in DATASETS and DATASETS[dataset].in_paper
@@ -99,7 +99,7 @@ def with_summary(table: pd.DataFrame, base: pd.DataFrame | None = None) -> pd.Da
     """Append the paper's ``Avg`` row and, given the base table, ``Change``.
 
     ``Avg`` averages the paper's datasets that are present (a dataset that is not
-    in the paper, such as the rendered canyon, keeps its row but stays out of
+    in the paper, such as the rendered street, keeps its row but stays out of
     the average, which compares with the paper's); no row when none is present.
     """
     out = table.copy()
@@ -189,7 +189,7 @@ def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
     missing) has the paper's column alone, so the paper's numbers are always all
     there. Descriptors beyond the paper's seven are left out (nothing to compare
     against); a dataset that was not present keeps its row, ``NaN`` for this build.
-    Rows of datasets that are not in the paper (the rendered canyon) are left out.
+    Rows of datasets that are not in the paper (the rendered street) are left out.
     """
     ours = ours[[in_paper(d) or d in ("Avg", "Change") for d in ours.index]]
     reported = [c for c in PAPER_DESCRIPTORS if c in paper.columns and paper[c].notna().any()]

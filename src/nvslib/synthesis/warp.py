@@ -74,17 +74,22 @@ def _rays32(width: int, height: int, K_bytes: bytes) -> np.ndarray:
     return _pixel_rays(width, height, K_bytes).astype(np.float32)
 
 
-def _project32(depth: np.ndarray, K: np.ndarray, pose: np.ndarray):
-    """:func:`project` in float32 (what the mesh renderer needs: sub-pixel precision up to 10^4 pixels)."""
+def _project32(depth: np.ndarray, K: np.ndarray, pose: np.ndarray, K_target: np.ndarray | None = None):
+    """:func:`project` in float32 (what the mesh renderer needs: sub-pixel precision up to 10^4 pixels).
+
+    ``K_target``: the new camera's intrinsics when they differ from the source's ``K``
+    (a stereo pair's second camera); default ``K``.
+    """
     h, w = depth.shape
     rays = _rays32(w, h, np.ascontiguousarray(K, dtype=np.float64).tobytes())
     R, t = pose[:3, :3].astype(np.float32), pose[:3, 3].astype(np.float32)
     d = depth.astype(np.float32).ravel()
     X, Y, Z = ((R[i] @ rays) * d + float(t[i]) for i in range(3))
+    Kt = K if K_target is None else K_target
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_z = 1 / Z
-        x = (float(K[0, 0]) * X * inv_z + float(K[0, 2])).reshape(h, w)  # Python floats keep float32
-        y = (float(K[1, 1]) * Y * inv_z + float(K[1, 2])).reshape(h, w)
+        x = (float(Kt[0, 0]) * X * inv_z + float(Kt[0, 2])).reshape(h, w)  # Python floats keep float32
+        y = (float(Kt[1, 1]) * Y * inv_z + float(Kt[1, 2])).reshape(h, w)
     return x, y, Z.reshape(h, w), inv_z.reshape(h, w)
 
 
@@ -93,14 +98,16 @@ def _project32(depth: np.ndarray, K: np.ndarray, pose: np.ndarray):
 
 def forward_warp(image: np.ndarray, depth: np.ndarray, K: np.ndarray, pose: np.ndarray,
                  valid: np.ndarray | None = None, discontinuity: float = 0.2,
-                 max_stretch: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+                 max_stretch: float = 2.0, K_target: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Render ``image`` with per-pixel ``depth`` as a mesh from the camera ``pose``; returns ``(image, mask)``.
 
     ``valid`` (``(H, W)`` bool) marks the source pixels that are scene (the
     camera's picture area); ``mask`` marks the target pixels where the mesh shows
-    a surface that faces the camera. The loops are in :mod:`~nvslib.synthesis.raster`.
+    a surface that faces the camera. ``K_target`` is the new camera's intrinsics
+    when they are not the source's (default ``K``). The loops are in
+    :mod:`~nvslib.synthesis.raster`.
     """
-    x, y, z, inv_z = _project32(depth, K, pose)
+    x, y, z, inv_z = _project32(depth, K, pose, K_target)
     # A vertex is drawn when it lies in front of the camera by more than a millionth of the median
     # depth. The median costs as much as the rasterising; it is needed only when some vertex comes
     # within a millionth of the largest depth (the same test otherwise: no vertex is that near).
