@@ -17,6 +17,7 @@ parts:
       - file: book/results/10_wide_viewpoints
       - file: book/results/11_fidelity
       - file: book/results/13_why_auc_moves
+      - file: book/results/14_extra_views
   - caption: Reference
     chapters:
       - file: book/results/07_descriptors

@@ -137,3 +137,15 @@ chapters:
       synthesizer_name: warp
       synthesizer_options: {}
       n_examples: 6
+  - name: extra_views
+    notebook: notebooks/14_extra_views.ipynb
+    output: book/results/14_extra_views.ipynb
+    parameters:
+      descriptors_used: [sad, hog, hdc-sift]
+      query_offsets: [0.0, 0.5, 1.0, 2.0]
+      places: 200
+      seeds: [0, 1, 2]
+      per_place: 4
+      learned_depth: [zoedepth, depth-anything]
+      datasets: [corridor, gardenspoint]
+      n_jobs: 2

@@ -230,6 +230,13 @@ def what_made_this(loaded, missing_datasets, used_descriptors, missing_descripto
     body = "; ".join(parts) + "."
     if note:
         body += f" {note}"
+    from .datasets import DATASETS
+
+    for d in loaded:
+        spec = DATASETS.get(d.name)
+        if spec is not None and not spec.in_paper:
+            body += (f" <i>{escape(spec.title)}</i> is not a paper dataset ({escape(spec.citation)}); it stays out of "
+                     "every comparison with the paper.")
     missing = [f"<li>dataset <code>{escape(n)}</code> (shown as n/a): {_short_reason(n, why)}</li>" for n, why in missing_datasets.items()]
     missing += [f"<li>descriptor <code>{escape(n)}</code> (shown as n/a): {escape(why)}</li>" for n, why in missing_descriptors.items()]
     missing += [f"<li>{escape(n)} (not run): {escape(why)}</li>" for n, why in (missing_other or {}).items()]

@@ -428,8 +428,9 @@ DATASETS: dict[str, DatasetSpec] = {
                               "street): gt_hard = eye, gt_soft = gt_hard dilated by +/-8 rows",
             label="Rendered street (not in the paper)",
             in_paper=False,
-            citation="this project (nvslib.scenes): a curved street of textured façades, reference on the centre line, "
-                     "query 0.25 m right, turned 2 deg",
+            citation="rendered by nvslib.scenes: a curved street with exact geometry, façades textured with "
+                     "scikit-image's brick and gravel photographs; reference on the centre line, query 0.25 m right, "
+                     "turned 2 deg",
             scene=Scene("box", {"width": 12.0, "height": None, "camera_height": 1.6, "far": 22.7, "wall_height": 13.6},
                         note="the rendered street's own geometry, straightened: façades 12 m apart and 13.6 m high, "
                              "the bend closing the view about 23 m ahead"),

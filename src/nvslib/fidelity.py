@@ -267,3 +267,13 @@ def second_traverse(dataset: datasets.Dataset) -> list:
         return []
     folder = dataset.reference_paths[0].parent.parent / side
     return datasets.list_images(folder) if folder.is_dir() else []
+
+
+def offset_traverse(dataset: datasets.Dataset) -> datasets.Dataset | None:
+    """The dataset with its second traverse as the queries (GardensPoint: ``day_right`` references against
+    ``day_left`` queries, the same walk on the other side of the path), or ``None`` when it has none."""
+    other = second_traverse(dataset)
+    if len(other) != dataset.n_query:
+        return None
+    return datasets.Dataset(dataset.name, dataset.reference_paths, other, dataset.gt_hard, dataset.gt_soft,
+                            scene=dataset.scene)

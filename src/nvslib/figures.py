@@ -212,3 +212,62 @@ def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float
                for f in fractions]
     panels.append((stereo_view(pair, depth, fill=True)[0], "right view, holes filled (pull-push)"))
     return image_grid(panels, columns=4, width=10)
+
+
+ARM_COLOURS = {"base": "#57606a", "oracle": "#1a7f37", "synthetic": "#0969da", "duplicates": "#bf8700", "far": "#cf222e"}
+
+
+def _arm_colour(arm: str) -> str:
+    return next((c for prefix, c in ARM_COLOURS.items() if arm.startswith(prefix)), "#8250df")
+
+
+def augmentation_curves(change, title: str = ""):
+    """Recall@1 against the query traverse's lateral offset, per arm (one panel per descriptor), from
+    :func:`nvslib.augment.changes`: the base as a grey line, each arm with its 95% interval over queries."""
+    from .tables import descriptor_label
+
+    names = list(dict.fromkeys(change.descriptor))
+    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.3), constrained_layout=True, squeeze=False,
+                             sharey=True)
+    synthetic_styles = iter(["-", "--", "-.", ":"] * 3)
+    styles = {arm: next(synthetic_styles) if arm.startswith("synthetic") else "-" for arm in dict.fromkeys(change.arm)}
+    for ax, name in zip(axes[0], names):
+        part = change[change.descriptor == name].sort_values("query_lateral")
+        base = part.drop_duplicates("query_lateral")
+        ax.plot(base.query_lateral, base.base, color=ARM_COLOURS["base"], lw=2.5, marker="s", ms=4, label="base (no views)")
+        for arm, line in part.groupby("arm", sort=False):
+            colour = _arm_colour(arm)
+            ax.plot(line.query_lateral, line["with views"], color=colour, ls=styles[arm], marker="o", ms=3.5, label=arm)
+            ax.fill_between(line.query_lateral, line.base + line.ci_low, line.base + line.ci_high, color=colour, alpha=0.12)
+        ax.set(title=descriptor_label(name), xlabel="query traverse offset (m)", ylim=(0, 1.02))
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("recall@1 over places")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, rule: str = "max", n: int = 3):
+    """Queries an arm turned right and turned wrong (first seed): the query, the base's top-1 place and
+    the arm's top-1 place (reference images), framed green when right, red when wrong."""
+    from .augment import query_changes
+
+    seed = results.seed.min()
+    part = results[(results.descriptor == descriptor) & (results.seed == seed)]
+    base_top = part[part.arm == "base"].top1.iloc[0]
+    arm_top = part[(part.arm == arm) & (part.rule == rule)].top1.iloc[0]
+    picks = [(kind, q) for kind, qs in query_changes(results, descriptor, arm, rule, seed).items() for q in qs[:n]]
+    if not picks:
+        return None
+    fig, axes = plt.subplots(len(picks), 3, figsize=(7.2, 1.9 * len(picks) + 0.5), constrained_layout=True, squeeze=False)
+    for row, (kind, q) in zip(axes, picks):
+        for ax, (image, good, title) in zip(row, [
+                (dataset.query_image(int(q)), None, f"{kind}: query {q}"),
+                (dataset.reference_image(int(base_top[q])), bool(dataset.gt_soft[base_top[q], q]), f"base: place {base_top[q]}"),
+                (dataset.reference_image(int(arm_top[q])), bool(dataset.gt_soft[arm_top[q], q]), f"with views: place {arm_top[q]}")]):
+            ax.imshow(image if good is None else framed(image, MATCH_COLOURS["true" if good else "false"]))
+            ax.set_title(title, fontsize=8)
+            ax.axis("off")
+    return fig

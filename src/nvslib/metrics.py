@@ -114,13 +114,9 @@ def recall_at_100p(S, gt_hard, gt_soft=None, n_thresh: int = 100, matching: str 
     return float(recall[precision == 1].max())
 
 
-def recall_at_k(S, gt_hard, gt_soft=None, k: int = 1) -> float:
-    """Fraction of queries (with at least one true match) whose ``k`` most similar
-    references include a true match (VPR_Tutorial ``recallAtK``).
-
-    ``k`` larger than the number of references is clipped to it, as the
-    tutorial's demo does.
-    """
+def hits_at_k(S, gt_hard, gt_soft=None, k: int = 1) -> np.ndarray:
+    """Per query with at least one true match (in query order): do its ``k`` most similar references
+    include a true match? The queries and rule of :func:`recall_at_k`, which is their mean."""
     if k < 1:
         raise ConfigError(f"k must be >= 1, got {k}")
     S, gt = _prepare(S, gt_hard, gt_soft)
@@ -130,8 +126,24 @@ def recall_at_k(S, gt_hard, gt_soft=None, k: int = 1) -> float:
         raise ConfigError("ground truth has no positive match; recall@K is undefined")
     S, gt = S[:, with_match], gt[:, with_match]
     top = np.argsort(S, axis=0, kind="stable")[-k:, :]
-    hits = np.take_along_axis(gt, top, axis=0).any(axis=0)
-    return float(hits.mean())
+    return np.take_along_axis(gt, top, axis=0).any(axis=0)
+
+
+def recall_at_k(S, gt_hard, gt_soft=None, k: int = 1) -> float:
+    """Fraction of queries (with at least one true match) whose ``k`` most similar
+    references include a true match (VPR_Tutorial ``recallAtK``).
+
+    ``k`` larger than the number of references is clipped to it, as the
+    tutorial's demo does.
+    """
+    return float(hits_at_k(S, gt_hard, gt_soft, k).mean())
+
+
+def best_match(S, gt_hard, gt_soft=None) -> np.ndarray:
+    """Per query, the reference that :func:`recall_at_k` with ``k = 1`` takes as its answer (the most
+    similar one once tolerated neighbours are set aside; the last of equal scores, as its stable sort)."""
+    S, _ = _prepare(S, gt_hard, gt_soft)
+    return np.argsort(S, axis=0, kind="stable")[-1, :]
 
 
 def _ranked_hits(S, gt_hard, gt_soft, n: int) -> np.ndarray:

@@ -91,10 +91,18 @@ def _photo(name: str) -> np.ndarray:
 
 def _sample(texture: np.ndarray, a: np.ndarray, b: np.ndarray, metres: float) -> np.ndarray:
     """Bilinear, wrapped lookup of ``texture`` at surface coordinates ``(a, b)`` (one tile = ``metres``)."""
-    from scipy.ndimage import map_coordinates
+    import cv2
 
-    n = texture.shape[0]
-    return map_coordinates(texture, [b / metres * n, a / metres * n], order=1, mode="grid-wrap")
+    n, count = texture.shape[0], a.size
+    if count == 0:
+        return np.zeros(0)
+    width = 1024  # cv2.remap takes 2-D maps of fewer than 32767 columns: fold the points into rows
+    rows = -(-count // width)
+    maps = np.zeros((2, rows * width), np.float32)
+    maps[0, :count], maps[1, :count] = a / metres * n - 0.5, b / metres * n - 0.5
+    out = cv2.remap(texture, maps[0].reshape(rows, width), maps[1].reshape(rows, width), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_WRAP)
+    return out.ravel()[:count].astype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -240,7 +248,7 @@ def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], street: Stre
     R, t = pose[:3, :3], pose[:3, 3]
     center = -R.T @ t
     v, u = np.mgrid[0:h, 0:w].astype(float)
-    rays_cam = np.linalg.solve(K, np.stack([u.ravel(), v.ravel(), np.ones(h * w)]))
+    rays_cam = np.linalg.inv(K) @ np.stack([u.ravel(), v.ravel(), np.ones(h * w)])
     rays = R.T @ rays_cam
     q = np.array([center[0] + street.radius, center[2]])  # horizontal position about the street's axis
     d = rays[[0, 2]]
@@ -285,30 +293,96 @@ def traverse_pose(along: float, lateral: float = 0.0, yaw_deg: float = 0.0, stre
     return T
 
 
-def write_street_dataset(folder: str | Path, n: int = 200, step: float = 0.3, lateral: float = 0.25,
-                         yaw_deg: float = 2.0, shape: tuple[int, int] = (120, 160), fovy_deg: float = 64.6,
-                         street: Street = STREET) -> Dataset:
+STEP = 0.3  # metres between places along the street
+QUERY_LATERAL, QUERY_YAW = 0.25, 2.0  # the query traverse: 0.25 m right of the centre line, turned 2 degrees right
+SHAPE = (120, 160)
+
+
+def place_pose(index: int, lateral: float = 0.0, yaw_deg: float = 0.0, street: Street = STREET) -> np.ndarray:
+    """Pose of the camera at place ``index`` of a traverse ``lateral`` metres right of the centre line."""
+    return traverse_pose(index * STEP, lateral, yaw_deg, street)
+
+
+def write_street_dataset(folder: str | Path, n: int = 200, lateral: float = QUERY_LATERAL, yaw_deg: float = QUERY_YAW,
+                         shape: tuple[int, int] = SHAPE, street: Street = STREET) -> Dataset:
     """Write and load a two-traverse dataset of the rendered street.
 
-    Reference image ``i`` is taken ``i * step`` metres down the centre line;
-    query ``i`` at the same place, ``lateral`` metres to the right and turned by
-    ``yaw_deg``. Ground truth: ``gt_hard`` = same index, ``gt_soft`` = +/-8 (the
-    rule used for the real datasets).
+    Reference image ``i`` is taken at place ``i`` (``i * STEP`` metres down the
+    centre line); query ``i`` at the same place, ``lateral`` metres to the right
+    and turned by ``yaw_deg``. Each image's true depth is written beside it
+    (``depth/<side>/<i>.npy``, :func:`true_depth`). Ground truth: ``gt_hard`` =
+    same index, ``gt_soft`` = +/-8 (the rule used for the real datasets).
     """
-    from .synthesis import intrinsics
+    from .synthesis import DEFAULT_FOVY_DEG, intrinsics
 
     folder = Path(folder)
-    K = intrinsics(shape[1], shape[0], fovy_deg)
+    K = intrinsics(shape[1], shape[0], DEFAULT_FOVY_DEG)
     paths = {"reference": [], "query": []}
     for side, (x, yaw) in {"reference": (0.0, 0.0), "query": (lateral, yaw_deg)}.items():
         (folder / side).mkdir(parents=True, exist_ok=True)
+        (folder / "depth" / side).mkdir(parents=True, exist_ok=True)
         for i in range(n):
             path = folder / side / f"{i:04d}.png"
             if not path.exists():
-                Image.fromarray(render(traverse_pose(i * step, x, yaw, street), K, shape, street)[0]).save(path)
+                image, depth = render(place_pose(i, x, yaw, street), K, shape, street)
+                np.save(folder / "depth" / side / f"{i:04d}.npy", depth.astype(np.float32))
+                Image.fromarray(image).save(path)
             paths[side].append(path)
     hard = np.eye(n, dtype=bool)
     return Dataset("rendered", paths["reference"], paths["query"], hard, dilate_rows(hard))
+
+
+def street_dataset(query_lateral: float = QUERY_LATERAL, n: int = 200) -> Dataset:
+    """The rendered street with its query traverse ``query_lateral`` metres right of the centre line (turned
+    2 degrees, as the registered dataset's), rendered once into the cache; the references are the
+    registered dataset's own files."""
+    import shutil
+    import tempfile
+
+    from . import datasets
+    from .paths import cache_dir
+
+    registered = datasets.load("rendered")
+    if query_lateral == QUERY_LATERAL and n == registered.n_reference:
+        return registered
+    folder = cache_dir() / "datasets" / f"{registered.reference_paths[0].parent.parent.name}-query{query_lateral:g}m-{n}"
+    if not (folder / "query" / f"{n - 1:04d}.png").is_file():
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".render-") as tmp:
+            tree = Path(tmp) / "tree"
+            source = registered.reference_paths[0].parent.parent
+            shutil.copytree(source / "reference", tree / "reference")
+            shutil.copytree(source / "depth" / "reference", tree / "depth" / "reference")
+            write_street_dataset(tree, n=n, lateral=query_lateral)
+            shutil.rmtree(folder, ignore_errors=True)
+            tree.rename(folder)
+    written = write_street_dataset(folder, n=n, lateral=query_lateral)
+    return datasets.Dataset("rendered", written.reference_paths, written.query_paths, written.gt_hard, written.gt_soft,
+                            scene=registered.scene)
+
+
+def true_depth(image_path: str | Path) -> np.ndarray:
+    """The exact depth of an image of :func:`write_street_dataset` (float64, metres)."""
+    from .errors import DatasetError
+
+    image_path = Path(image_path)
+    sidecar = image_path.parent.parent / "depth" / image_path.parent.name / f"{image_path.stem}.npy"
+    if not sidecar.is_file():
+        raise DatasetError(f"no true depth for {image_path}: expected {sidecar} (written by scenes.write_street_dataset; "
+                           "delete the dataset folder to render it again)")
+    return np.load(sidecar).astype(np.float64)
+
+
+def exact_view(index: int, motion, lateral: float = 0.0, yaw_deg: float = 0.0, shape: tuple[int, int] = SHAPE,
+               street: Street = STREET) -> np.ndarray:
+    """The exact image from place ``index``'s camera (on a traverse ``lateral`` m right, turned ``yaw_deg``)
+    moved by ``motion`` (a :class:`~nvslib.synthesis.Motion`, or an orbit about the true mean depth)."""
+    from .synthesis import DEFAULT_FOVY_DEG, intrinsics, relative_pose
+
+    K = intrinsics(shape[1], shape[0], DEFAULT_FOVY_DEG)
+    source = place_pose(index, lateral, yaw_deg, street)
+    pivot = float(render(source, K, shape, street, supersample=1)[1].mean())
+    return render(relative_pose(motion, pivot) @ source, K, shape, street)[0]
 
 
 # ---------------------------------------------------------------------- the ground plane

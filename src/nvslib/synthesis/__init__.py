@@ -13,6 +13,7 @@ from .camera import (
     DEFAULT_FOVY_DEG,
     LEVELS,
     PRESETS,
+    Motion,
     Viewpoint,
     camera_center,
     intrinsics,
@@ -26,7 +27,7 @@ get = SYNTHESIZERS.get
 available = SYNTHESIZERS.available
 
 __all__ = [
-    "DEFAULT_FOVY_DEG", "LEVELS", "PRESETS", "SYNTHESIZERS", "Synthesizer", "View", "Viewpoint", "available",
+    "DEFAULT_FOVY_DEG", "LEVELS", "Motion", "PRESETS", "SYNTHESIZERS", "Synthesizer", "View", "Viewpoint", "available",
     "camera_center", "get", "intrinsics", "opengl_relative_view", "relative_pose", "sample_viewpoints",
     "save_view", "viewpoint_for",
 ]

@@ -81,6 +81,10 @@ class Synthesizer(Configurable):
         """This synthesizer configured for the images of ``dataset`` (default: unchanged)."""
         return self
 
+    def unavailable_reason(self) -> str | None:
+        """Why this synthesizer cannot run on this machine (a missing install, no GPU), or ``None``."""
+        return None
+
     @property
     def frame_mask(self) -> np.ndarray | None:
         """The picture area of the camera this synthesizer is configured for (None: no frame)."""

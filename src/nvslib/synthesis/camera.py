@@ -66,6 +66,44 @@ class Viewpoint:
     def as_dict(self) -> dict[str, float]:
         return {"azimuth": float(self.azimuth), "elevation": float(self.elevation), "radius": float(self.radius)}
 
+    def pose(self, pivot_depth: float) -> np.ndarray:
+        return orbit_pose(self, pivot_depth)
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A move of the camera in its own frame: ``right`` and ``forward`` metres, then a turn of ``yaw``
+    degrees to the right (no pivot: what a robot on a street does, unlike the paper's orbit).
+
+    Accepted wherever a :class:`Viewpoint` is (``Synthesizer.synthesize``, :func:`relative_pose`).
+    """
+
+    right: float = 0.0
+    forward: float = 0.0
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        for label, value in (("right", self.right), ("forward", self.forward), ("yaw", self.yaw)):
+            if not math.isfinite(value):
+                raise ConfigError(f"motion {label} must be a finite number, got {value!r}")
+        if abs(self.yaw) > MAX_ABS_AZIMUTH:
+            raise ConfigError(f"yaw {self.yaw} deg is outside [-180, 180]")
+
+    @property
+    def is_zero(self) -> bool:
+        return self.right == 0 and self.forward == 0 and self.yaw == 0
+
+    def as_dict(self) -> dict[str, float]:
+        return {"right": float(self.right), "forward": float(self.forward), "yaw": float(self.yaw)}
+
+    def pose(self, pivot_depth: float = 0.0) -> np.ndarray:
+        a = math.radians(self.yaw)
+        R = np.array([[math.cos(a), 0.0, -math.sin(a)], [0.0, 1.0, 0.0], [math.sin(a), 0.0, math.cos(a)]])
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = -R @ np.array([self.right, 0.0, self.forward])
+        return T
+
 
 @dataclass(frozen=True)
 class Level:
@@ -182,8 +220,17 @@ def look_at(center: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.stack([right, np.cross(forward, right), forward])
 
 
-def relative_pose(viewpoint: Viewpoint, pivot_depth: float) -> np.ndarray:
-    """4x4 matrix mapping points in the source camera frame to the new camera frame."""
+def relative_pose(viewpoint: "Viewpoint | Motion", pivot_depth: float) -> np.ndarray:
+    """4x4 matrix mapping points in the source camera frame to the new camera frame.
+
+    ``viewpoint`` is an orbit (:class:`Viewpoint`, about the pivot at ``pivot_depth``)
+    or a :class:`Motion` (a translation and turn of the camera, which ignores the pivot).
+    """
+    return viewpoint.pose(pivot_depth)
+
+
+def orbit_pose(viewpoint: Viewpoint, pivot_depth: float) -> np.ndarray:
+    """:func:`relative_pose` of an orbit: the camera on its sphere about the pivot, looking at it."""
     if not (math.isfinite(pivot_depth) and pivot_depth > 0):
         raise ConfigError(f"pivot depth must be positive and finite, got {pivot_depth}")
     if pivot_depth + viewpoint.radius <= 0:

@@ -182,18 +182,24 @@ def depth_anything_depth(image: np.ndarray, K: np.ndarray, model: str = DEPTH_AN
 
 @dataclass(frozen=True)
 class DepthSource:
-    """One registered depth source."""
+    """One registered depth source.
+
+    ``from_geometry``: the depth depends only on the image size, the intrinsics
+    and the options (a prior), not on the pixels; :func:`estimate` computes it
+    once per (size, intrinsics, options) and hands out the same read-only array.
+    """
 
     estimate: Estimator
     summary: str
     learned: bool = False
+    from_geometry: bool = False
 
 
 DEPTH_SOURCES: dict[str, DepthSource] = {
-    "plane": DepthSource(plane_depth, "fronto-parallel plane at `distance`"),
-    "ground": DepthSource(ground_depth, "flat ground below the horizon, backdrop at `far` (outdoor)"),
-    "prior": DepthSource(ground_depth, "alias of `ground`"),
-    "box": DepthSource(box_depth, "corridor or street: floor, ceiling or sky, two walls, far end"),
+    "plane": DepthSource(plane_depth, "fronto-parallel plane at `distance`", from_geometry=True),
+    "ground": DepthSource(ground_depth, "flat ground below the horizon, backdrop at `far` (outdoor)", from_geometry=True),
+    "prior": DepthSource(ground_depth, "alias of `ground`", from_geometry=True),
+    "box": DepthSource(box_depth, "corridor or street: floor, ceiling or sky, two walls, far end", from_geometry=True),
     "zoedepth": DepthSource(zoedepth_depth, "ZoeDepth, metric (the paper's depth model)", learned=True),
     "depth-anything": DepthSource(depth_anything_depth, "Depth Anything V2, metric", learned=True),
 }
@@ -205,11 +211,32 @@ def check_source(name: str) -> None:
 
 
 def estimate(source: str, image: np.ndarray, K: np.ndarray, **options) -> np.ndarray:
-    """Depth of ``image`` from the named source."""
+    """Depth of ``image`` from the named source (read-only and shared for a prior: copy it to change it)."""
     check_source(source)
+    if DEPTH_SOURCES[source].from_geometry:
+        key = tuple(sorted((k, repr(v)) for k, v in options.items()))
+        return _prior(source, image.shape[:2], np.ascontiguousarray(K, dtype=np.float64).tobytes(), key)
+    return _call(source, image, K, options)
+
+
+def _call(source: str, image: np.ndarray, K: np.ndarray, options: dict) -> np.ndarray:
     try:
         return DEPTH_SOURCES[source].estimate(image, K, **options)
     except TypeError as exc:
         if "unexpected keyword" not in str(exc):
             raise
         raise ConfigError(f"depth source {source!r}: {exc}") from None
+
+
+@lru_cache(maxsize=32)
+def _prior(source: str, shape: tuple[int, int], K_bytes: bytes, options: tuple) -> np.ndarray:
+    """A prior's depth map, computed once per (source, image size, intrinsics, options)."""
+    import ast
+
+    K = np.frombuffer(K_bytes).reshape(3, 3)
+    depth = np.asarray(_call(source, np.zeros((*shape, 3), np.uint8), K,
+                             {k: ast.literal_eval(v) for k, v in options}), dtype=np.float64)
+    if depth.shape != shape or not (np.isfinite(depth).all() and (depth > 0).all()):
+        raise ConfigError(f"depth source {source!r} with {dict(options)} gives no positive depth everywhere")
+    depth.setflags(write=False)
+    return depth

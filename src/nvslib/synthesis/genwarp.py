@@ -132,6 +132,19 @@ class GenWarpSynthesizer(Synthesizer):
         bound._frame_mask = None if mask.all() else mask
         return bound
 
+    def unavailable_reason(self) -> str | None:
+        try:
+            self._root()
+        except ConfigError as exc:
+            return str(exc)
+        try:
+            import torch
+        except ImportError:
+            return "needs torch (pip install 'nvslib[torch]')"
+        if str(self.config["device"]).startswith("cuda") and not torch.cuda.is_available():
+            return "needs a CUDA GPU (device='cuda'); none is visible"
+        return None
+
     def _root(self) -> Path:
         root = self.config["root"] or os.environ.get("NVSLIB_GENWARP")
         if not root or not (Path(root) / "genwarp").is_dir():

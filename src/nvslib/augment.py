@@ -1,0 +1,400 @@
+"""Novel views as extra views of a place: database augmentation against an oracle and controls.
+
+The paper counts every injected view as a new place with its source's ground
+truth and asks whether the AUC moves. A user of novel view synthesis for place
+recognition asks something else: if every reference place gets synthetic views
+from viewpoints it was never seen from, is a query taken from somewhere else
+recognised more often? Here each reference place keeps its image and gains
+views (:func:`draw_motions`: lateral and forward moves and turns of its camera,
+or the paper's orbits); a place scores a query by the best of its images
+(``max``) or the mean of its best two (``top2``), and recall@K and the paper's
+AUC are computed over places, with the queries and the ground truth unchanged.
+
+Arms (:class:`ViewSource` implementations, one interface):
+
+* :class:`Synthesized`: any registered synthesizer, with its own depth (a
+  dataset's prior, a learned depth) or, on the rendered street, the true depth;
+* :class:`Exact`: on the rendered street, the exact image from the same pose
+  (the oracle: what a perfect synthesizer would give);
+* :class:`Duplicates`: the reference image itself (what pooling alone does);
+* :class:`OtherPlaces`: a real reference image of a far place (distractors).
+
+Views are made once and cached as image files (keyed by the arm, the source
+image's content, the motion and the seed), so their features are cached too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+import pandas as pd
+from PIL import Image
+
+from . import metrics, stats
+from .cache import atomic_write, file_hash, stable_hash
+from .datasets import Dataset, load_image
+from .descriptors.base import Descriptor
+from .determinism import fixed_threads
+from .errors import ConfigError
+from .features import describe_paths
+from .paths import cache_dir
+from .synthesis import Motion, Synthesizer
+from .synthesis.base import FarPlace
+
+POOLING = ("max", "top2")
+
+
+# ---------------------------------------------------------------------- which views
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """How the views of one place are drawn: ``per_place`` moves, each ``lateral`` metres (a magnitude
+    drawn uniformly from the range, to the left or right at random), ``forward`` metres (uniform in
+    ``[-forward, forward]``) and a turn of up to ``yaw`` degrees either way."""
+
+    per_place: int = 4
+    lateral: tuple[float, float] = (0.25, 2.0)
+    forward: float = 0.5
+    yaw: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.per_place < 1:
+            raise ConfigError(f"per_place must be at least 1, got {self.per_place}")
+        low, high = self.lateral
+        if not 0 <= low <= high:
+            raise ConfigError(f"lateral must be a range 0 <= low <= high in metres, got {self.lateral}")
+        if self.forward < 0 or not 0 <= self.yaw <= 180:
+            raise ConfigError(f"forward must be >= 0 m and yaw in [0, 180] deg, got {self.forward}, {self.yaw}")
+
+
+def draw_motions(n_places: int, spec: MotionSpec, seed: int) -> list[list[Motion]]:
+    """The motions of every place's views, drawn from ``(seed, place)`` alone (a subset of places gets the
+    same views as in the full set)."""
+    out = []
+    for place in range(n_places):
+        rng = np.random.default_rng([seed, place])
+        side = rng.choice([-1.0, 1.0], spec.per_place)
+        lateral = rng.uniform(*spec.lateral, spec.per_place) * side
+        forward = rng.uniform(-spec.forward, spec.forward, spec.per_place)
+        yaw = rng.uniform(-spec.yaw, spec.yaw, spec.per_place)
+        out.append([Motion(round(float(r), 3), round(float(f), 3), round(float(y), 2))
+                    for r, f, y in zip(lateral, forward, yaw)])
+    return out
+
+
+# ---------------------------------------------------------------------- where views come from
+
+
+class ViewSource(Protocol):
+    """Makes the view of reference place ``index`` of ``dataset`` moved by ``motion``."""
+
+    label: str
+
+    def key(self) -> str:
+        """What the views depend on besides the source image, the motion and the seed (for the cache)."""
+
+    def view(self, dataset: Dataset, index: int, motion: Motion, seed: int) -> np.ndarray:
+        """The view, ``(H, W, 3)`` uint8."""
+
+
+@dataclass
+class Synthesized:
+    """Views from a synthesizer (bound to the dataset: its prior and frame). ``depth`` gives the source
+    image's depth from its path (the rendered street's true depth, :func:`nvslib.scenes.true_depth`);
+    ``None``: the synthesizer's own depth source."""
+
+    synthesizer: Synthesizer
+    label: str = ""
+    depth: Callable[[Path], np.ndarray] | None = None
+    depth_label: str = ""
+    _bound: dict = field(default_factory=dict, repr=False)
+
+    def key(self) -> str:
+        return f"{self.synthesizer.name}-{self.synthesizer.config_hash}-{self.depth_label or 'own'}"
+
+    def view(self, dataset, index, motion, seed):
+        if dataset.name not in self._bound:
+            self._bound[dataset.name] = self.synthesizer.for_dataset(dataset)
+        path = dataset.reference_paths[index]
+        depth = self.depth(path) if self.depth is not None else None
+        return self._bound[dataset.name].synthesize(load_image(path), motion, depth=depth, seed=seed).image
+
+
+@dataclass
+class Exact:
+    """The exact image from the moved camera (the rendered street's oracle): ``render(index, motion)``."""
+
+    render: Callable[[int, Motion], np.ndarray]
+    label: str = "oracle (exact views)"
+
+    def key(self) -> str:
+        return "exact"
+
+    def view(self, dataset, index, motion, seed):
+        return self.render(index, motion)
+
+
+@dataclass
+class Duplicates:
+    """The reference image itself, once per motion: what pooling over a place's views does alone."""
+
+    label: str = "duplicates (the reference itself)"
+
+    def key(self) -> str:
+        return "duplicates"
+
+    def view(self, dataset, index, motion, seed):
+        return dataset.reference_image(index)
+
+
+@dataclass
+class OtherPlaces:
+    """A real reference image of a far place (:meth:`FarPlace.pick`, shifted by the view's slot so that
+    a place's views are different far places): distractors added as views of the place."""
+
+    label: str = "far places (real images of other places)"
+
+    def key(self) -> str:
+        return "far-place"
+
+    def view(self, dataset, index, motion, seed):
+        n = dataset.n_reference
+        slot = int(stable_hash(motion.as_dict(), length=8), 16) % max(n // 4, 1)
+        return dataset.reference_image((FarPlace.pick(n, index) + slot) % n)
+
+
+# ---------------------------------------------------------------------- the augmented database
+
+
+@dataclass(frozen=True)
+class Augmented:
+    """A dataset's references plus views: ``view_paths[j]`` is a view of reference place ``view_places[j]``."""
+
+    dataset: Dataset
+    view_paths: tuple[Path, ...] = ()
+    view_places: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    motions: tuple[Motion, ...] = ()
+
+
+def view_file(source: ViewSource, dataset: Dataset, index: int, motion: Motion, seed: int, make: bool = True) -> Path:
+    """The cached image of one view, made on first use (atomic write) unless ``make`` is False."""
+    key = stable_hash({"source": file_hash(dataset.reference_paths[index]), "motion": motion.as_dict(), "seed": seed},
+                      length=24)
+    path = cache_dir() / "views" / f"augment-{source.key()}" / key[:2] / f"{key}.png"
+    if make and not path.is_file():
+        image = source.view(dataset, index, motion, seed)
+        atomic_write(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
+    return path
+
+
+def augment(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Motion]], seed: int = 0,
+            n_jobs: int = 1, progress: bool = False) -> Augmented:
+    """Every reference place's views from ``source`` (``motions[i]``: those of place ``i``), the missing
+    ones made in ``n_jobs`` processes (joblib)."""
+    from joblib import Parallel, delayed
+
+    from .progress import tqdm
+
+    if len(motions) != dataset.n_reference:
+        raise ConfigError(f"motions are given for {len(motions)} places, {dataset.name} has {dataset.n_reference}")
+    jobs = [(i, m) for i, place in enumerate(motions) for m in place]
+    todo = [(i, m) for i, m in jobs if not view_file(source, dataset, i, m, seed, make=False).is_file()]
+    if todo:
+        runs = tqdm(todo, desc=f"views: {source.label}", disable=not progress)
+        if n_jobs == 1:
+            for i, m in runs:
+                view_file(source, dataset, i, m, seed)
+        else:
+            Parallel(n_jobs=n_jobs)(delayed(view_file)(source, dataset, i, m, seed) for i, m in runs)
+    paths = [view_file(source, dataset, i, m, seed, make=False) for i, m in jobs]
+    return Augmented(dataset, tuple(paths), np.array([i for i, _ in jobs], dtype=int), tuple(m for _, m in jobs))
+
+
+def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rule: str = "max") -> np.ndarray:
+    """Place-by-query scores: each place's own score ``S_places`` and its views' rows of ``S_views`` pooled
+    by ``rule``: ``max`` (the best image of the place) or ``top2`` (the mean of its best two images)."""
+    if rule not in POOLING:
+        raise ConfigError(f"pooling must be one of {', '.join(POOLING)}, got {rule!r}")
+    n_places, n_query = S_places.shape
+    counts = np.bincount(view_places, minlength=n_places)
+    if len(np.unique(counts)) > 1:
+        raise ConfigError("every place needs the same number of views")
+    per_place = int(counts[0]) if n_places else 0
+    order = np.argsort(view_places, kind="stable")
+    stacked = np.concatenate([S_places[:, None, :], S_views[order].reshape(n_places, per_place, n_query)], axis=1)
+    if rule == "max":
+        return stacked.max(axis=1)
+    best_two = -np.partition(-stacked, 1, axis=1)[:, :2] if stacked.shape[1] > 1 else stacked
+    return best_two.mean(axis=1)
+
+
+def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "max",
+                     progress: bool = False) -> np.ndarray:
+    """``(n_places, n_query)`` similarity of the augmented database (``Augmented(dataset)``: no views).
+
+    Pairwise scores are pooled per place first and the descriptor's whole-matrix
+    step (Patch-NetVLAD's per-query z-score) is applied to the pooled matrix, so
+    duplicate views leave every score as it was.
+    """
+    dataset = augmented.dataset
+    d = descriptor.for_dataset(dataset)
+    ref = describe_paths(d, dataset.reference_paths, progress=progress, label="reference")
+    qry = describe_paths(d, dataset.query_paths, progress=progress, label="query")
+    with fixed_threads():
+        S = np.asarray(d.pairwise_similarity(ref, qry), dtype=np.float64)
+        if augmented.view_paths:
+            views = describe_paths(d, list(augmented.view_paths), progress=progress, label="views")
+            S = pool(np.asarray(d.pairwise_similarity(views, qry), dtype=np.float64), augmented.view_places, S, rule)
+    return np.asarray(d.finalize_similarity(S), dtype=np.float64)
+
+
+def top1_correct(S: np.ndarray, dataset: Dataset) -> np.ndarray:
+    """Per query with a true match: is its answer a true match (the rule and queries of recall@1)?"""
+    return metrics.hits_at_k(S, dataset.gt_hard, dataset.gt_soft, 1)
+
+
+def top1(S: np.ndarray, dataset: Dataset) -> np.ndarray:
+    """Per query, the place recall@1 takes as its answer."""
+    return metrics.best_match(S, dataset.gt_hard, dataset.gt_soft)
+
+
+def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
+    """The paper's AUC and recall@1/5/10 over places."""
+    return metrics.summary(S, dataset.gt_hard, dataset.gt_soft, ks=(1, 5, 10))
+
+
+# ---------------------------------------------------------------------- the experiment
+
+
+def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Sequence[ViewSource],
+             spec: MotionSpec = MotionSpec(), seeds: Sequence[int] = (0,), rules: Sequence[str] = POOLING,
+             n_jobs: int = 1, progress: bool = False) -> pd.DataFrame:
+    """One row per (descriptor, arm, pooling rule, seed) with AUC and recall@1/5/10 over places, and the
+    per-query top-1 outcome (``correct``: a boolean array; ``top1``: the best place) for the per-query analysis. The arm
+    ``base`` (no views) has one row per descriptor and seed."""
+    rows = []
+    for d in descriptors:
+        base_S = place_similarity(Augmented(dataset), d)
+        base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
+                "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
+        for seed in seeds:
+            rows.append({**base, "seed": seed})
+            motions = draw_motions(dataset.n_reference, spec, seed)
+            for source in sources:
+                augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
+                for rule in rules:
+                    S = place_similarity(augmented, d, rule)
+                    rows.append({"descriptor": d.name, "arm": source.label, "rule": rule, "seed": seed,
+                                 **scores(S, dataset), "correct": top1_correct(S, dataset), "top1": top1(S, dataset)})
+    return pd.DataFrame(rows)
+
+
+def summarize(results: pd.DataFrame, value: str = "recall@1") -> pd.DataFrame:
+    """Mean over seeds of ``value`` per (descriptor, arm, rule), its 95% bootstrap interval over seeds and,
+    from the first seed, the interval over queries (bootstrap of the per-query top-1 outcomes)."""
+    out = stats.summarize(results, value, ["descriptor", "arm", "rule"])
+    first = results[results.seed == results.seed.min()].set_index(["descriptor", "arm", "rule"])["correct"]
+    lows, highs = [], []
+    for key in zip(out.descriptor, out.arm, out.rule):
+        low, high = stats.bootstrap_ci(np.asarray(first.loc[key], dtype=float)) if value == "recall@1" else (np.nan, np.nan)
+        lows.append(low)
+        highs.append(high)
+    return out.assign(query_ci_low=lows, query_ci_high=highs)
+
+
+def query_changes(results: pd.DataFrame, descriptor: str, arm: str, rule: str = "max", seed: int | None = None) -> dict[str, np.ndarray]:
+    """Queries the arm turned right (wrong at base, right with views) and turned wrong, for one seed."""
+    seed = results.seed.min() if seed is None else seed
+    part = results[(results.descriptor == descriptor) & (results.seed == seed)]
+    base = part[part.arm == "base"].correct.iloc[0]
+    with_views = part[(part.arm == arm) & (part.rule == rule)].correct.iloc[0]
+    return {"turned right": np.flatnonzero(~base & with_views), "turned wrong": np.flatnonzero(base & ~with_views)}
+
+
+def consistency(dataset: Dataset, source: ViewSource, exact: ViewSource, descriptor: Descriptor,
+                motions: Sequence[Sequence[Motion]], seed: int = 0) -> pd.DataFrame:
+    """Is a synthetic view closer, in ``descriptor``'s own similarity, to the exact image from its pose than
+    its source image is? One row per view: ``gain`` = sim(view, exact) - sim(source, exact)."""
+    synthetic = augment(dataset, source, motions, seed)
+    truth = augment(dataset, exact, motions, seed)
+    d = descriptor.for_dataset(dataset)
+    sources = [dataset.reference_paths[i] for i in synthetic.view_places]
+    feats = [describe_paths(d, list(paths)) for paths in (synthetic.view_paths, truth.view_paths, sources)]
+    with fixed_threads():  # the descriptor's pairwise score (its whole-matrix step needs a whole matrix)
+        to_truth, from_source = (np.array([float(d.pairwise_similarity(feats[1][j:j + 1], other[j:j + 1])[0, 0])
+                                           for j in range(len(sources))]) for other in (feats[0], feats[2]))
+    return pd.DataFrame({"descriptor": d.name, "arm": source.label, "place": synthetic.view_places,
+                         "lateral": [m.right for m in synthetic.motions], "gain": to_truth - from_source})
+
+
+def sweep(datasets_by_offset: dict[float, Dataset], descriptors: Sequence[Descriptor], sources: Sequence[ViewSource],
+          spec: MotionSpec = MotionSpec(), seeds: Sequence[int] = (0,), rules: Sequence[str] = POOLING,
+          n_jobs: int = 1, progress: bool = False) -> pd.DataFrame:
+    """:func:`run_arms` for each query traverse of ``datasets_by_offset`` (the same references: their
+    views are made once), with the offset in the column ``query_lateral``."""
+    return pd.concat([run_arms(ds, descriptors, sources, spec, seeds, rules, n_jobs, progress).assign(query_lateral=offset)
+                      for offset, ds in datasets_by_offset.items()], ignore_index=True)
+
+
+def street_sources(learned_depth: Sequence[str] = (), genwarp: bool = False) -> list[ViewSource]:
+    """The arms on the rendered street: synthetic views with the street's prior and with its true depth
+    (and each learned depth source, GenWarp), the oracle, duplicates and far places."""
+    from . import scenes, synthesis
+
+    sources: list[ViewSource] = [Synthesized(synthesis.get("warp"), "synthetic, prior depth"),
+                                 Synthesized(synthesis.get("warp"), "synthetic, true depth", depth=scenes.true_depth,
+                                             depth_label="true")]
+    sources += [Synthesized(synthesis.get("warp", depth=name), f"synthetic, {name}") for name in learned_depth]
+    if genwarp:
+        sources.append(Synthesized(synthesis.get("genwarp"), "synthetic, GenWarp"))
+    return [*sources, Exact(scenes.exact_view), Duplicates(), OtherPlaces()]
+
+
+def changes(results: pd.DataFrame, rule: str = "max") -> pd.DataFrame:
+    """Recall@1 of every arm against the base, paired per query.
+
+    Per query, its top-1 outcome with views (averaged over seeds) minus its
+    outcome at base; ``delta`` is the mean over queries (the recall@1 change),
+    ``ci_low``/``ci_high`` its 95% bootstrap interval over queries, ``effect``
+    ``helps`` / ``hurts`` when the interval excludes zero, ``no measurable change``
+    otherwise. One row per (query offset, if swept), descriptor and arm.
+    """
+    keys = [k for k in ("query_lateral", "descriptor") if k in results.columns]
+    rows = []
+    for key, part in results.groupby(keys, sort=False):
+        key = key if isinstance(key, tuple) else (key,)
+        base = np.asarray(part[part.arm == "base"].correct.iloc[0], dtype=float)
+        for arm, runs in part[(part.arm != "base") & (part.rule == rule)].groupby("arm", sort=False):
+            per_query = np.mean([np.asarray(c, dtype=float) for c in runs.correct], axis=0) - base
+            low, high = stats.bootstrap_ci(per_query)
+            effect = "helps" if low > 0 else "hurts" if high < 0 else "no measurable change"
+            rows.append({**dict(zip(keys, key)), "arm": arm, "base": base.mean(), "with views": base.mean() + per_query.mean(),
+                         "delta": per_query.mean(), "ci_low": low, "ci_high": high, "effect": effect, "seeds": len(runs)})
+    return pd.DataFrame(rows)
+
+
+def verdict_lines(change: pd.DataFrame, dataset_label: str) -> list[str]:
+    """The changes of :func:`changes` in plain words, one line per (offset, descriptor): which arms help
+    or hurt recall@1, with their intervals, and how close the synthetic arms come to the oracle."""
+    from .tables import descriptor_label
+
+    lines = []
+    keys = [k for k in ("query_lateral", "descriptor") if k in change.columns]
+    for key, part in change.groupby(keys, sort=False):
+        key = dict(zip(keys, key if isinstance(key, tuple) else (key,)))
+        where = f"{dataset_label}" + (f", queries {key['query_lateral']:g} m to the side" if "query_lateral" in key else "")
+        said = "; ".join(f"{row.arm} {row.effect} ({row.delta:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}])"
+                         for row in part.itertuples())
+        line = f"* **{descriptor_label(key['descriptor'])}**, {where} (base recall@1 {part.base.iloc[0]:.3f}): {said}."
+        oracle = part[part.arm.str.startswith("oracle")]
+        synthetic = part[part.arm.str.startswith("synthetic")]
+        if len(oracle) and len(synthetic) and oracle.delta.iloc[0] > 0:
+            share = ", ".join(f"{row.arm.removeprefix('synthetic, ')} {row.delta / oracle.delta.iloc[0]:.0%}"
+                              for row in synthetic.itertuples())
+            line += f" Share of the oracle's gain reached: {share}."
+        lines.append(line)
+    return lines

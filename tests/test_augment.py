@@ -1,0 +1,90 @@
+"""Novel views as extra views of a place: pooling, the arms, and invariance to duplicate views."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nvslib import augment, datasets, descriptors, fidelity, scenes, synthesis
+from nvslib.errors import ConfigError
+from nvslib.synthesis import Motion
+
+
+def test_place_pooling_on_a_hand_computed_case():
+    S_places = np.array([[0.2, 0.9], [0.5, 0.1]])  # 2 places x 2 queries
+    S_views = np.array([[0.7, 0.3],   # a view of place 1
+                        [0.4, 0.8],   # a view of place 0
+                        [0.1, 0.2],   # a view of place 1
+                        [0.6, 0.0]])  # a view of place 0
+    places = np.array([1, 0, 1, 0])
+    np.testing.assert_array_equal(augment.pool(S_views, places, S_places, "max"), [[0.6, 0.9], [0.7, 0.3]])
+    np.testing.assert_allclose(augment.pool(S_views, places, S_places, "top2"), [[0.5, 0.85], [0.6, 0.25]])
+    with pytest.raises(ConfigError, match="same number"):
+        augment.pool(S_views[:3], places[:3], S_places)
+    with pytest.raises(ConfigError, match="pooling"):
+        augment.pool(S_views, places, S_places, "mean")
+
+
+def test_motion_moves_the_camera_in_its_own_frame():
+    point = np.array([1.0, 0.0, 5.0, 1.0])
+    np.testing.assert_allclose(Motion(right=1.0).pose() @ point, [0, 0, 5, 1])
+    np.testing.assert_allclose(Motion(forward=2.0).pose() @ point, [1, 0, 3, 1])
+    turned = Motion(yaw=90).pose() @ np.array([1.0, 0, 0, 1])  # turned right: a point on the right is ahead
+    np.testing.assert_allclose(turned, [0, 0, 1, 1], atol=1e-12)
+    assert synthesis.relative_pose(Motion(0.5), 123.0).tolist() == Motion(0.5).pose().tolist()  # no pivot
+
+
+def test_motions_are_drawn_per_place_and_seed():
+    spec = augment.MotionSpec(per_place=3, lateral=(0.5, 1.0))
+    a, b = augment.draw_motions(10, spec, 0), augment.draw_motions(4, spec, 0)
+    assert a[:4] == b and a != augment.draw_motions(10, spec, 1)
+    assert all(0.5 <= abs(m.right) <= 1.0 and abs(m.yaw) <= 5 for place in a for m in place)
+    with pytest.raises(ConfigError, match="lateral"):
+        augment.MotionSpec(lateral=(2.0, 1.0))
+
+
+@pytest.mark.parametrize("name", ["sad", "hog"])
+def test_duplicate_views_change_nothing_under_max_pooling(corridor, name):
+    """A view of a place is not a new place: the reference itself as its views leaves S, recall@K and AUC
+    exactly as they were (a view counted as a place would change the shape, the ranks or the AUC)."""
+    d = descriptors.get(name)
+    motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=2), 0)
+    with_views = augment.augment(corridor, augment.Duplicates(), motions)
+    assert len(with_views.view_paths) == 2 * corridor.n_reference
+    base = augment.place_similarity(augment.Augmented(corridor), d)
+    for rule in augment.POOLING:
+        S = augment.place_similarity(with_views, d, rule)
+        assert S.shape == (corridor.n_reference, corridor.n_query)
+        np.testing.assert_array_equal(S, base)
+        assert augment.scores(S, corridor) == augment.scores(base, corridor)
+
+
+def test_far_places_are_real_images_of_other_places(corridor):
+    motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=2), 0)
+    views = augment.augment(corridor, augment.OtherPlaces(), motions)
+    refs = {corridor.reference_image(i).tobytes(): i for i in range(corridor.n_reference)}
+    for path, place in zip(views.view_paths, views.view_places):
+        other = refs[datasets.load_image(path).tobytes()]
+        assert abs(other - place) > 8  # outside the place's ground-truth tolerance
+
+
+def test_views_are_made_once(corridor, monkeypatch):
+    motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=1), 3)
+    first = augment.augment(corridor, augment.Synthesized(synthesis.get("warp"), "warp"), motions)
+    calls = []
+    monkeypatch.setattr(augment.Synthesized, "view", lambda *a: calls.append(a))
+    again = augment.augment(corridor, augment.Synthesized(synthesis.get("warp"), "warp"), motions)
+    assert again.view_paths == first.view_paths and not calls
+
+
+def test_the_street_oracle_and_true_depth(tmp_path):
+    """On the rendered street a true-depth view of a lateral move is close to the exact view from there."""
+    ds = scenes.write_street_dataset(tmp_path, n=3)
+    motion = Motion(right=0.5, yaw=2.0)
+    exact = scenes.exact_view(1, motion)
+    true = augment.Synthesized(synthesis.get("warp", inpaint="none"), depth=scenes.true_depth, depth_label="true")
+    view = synthesis.get("warp", inpaint="none").synthesize(ds.reference_image(1), motion, depth=scenes.true_depth(ds.reference_paths[1]))
+    psnr, _ = fidelity.masked_psnr_ssim(view.image, exact, view.mask)
+    assert psnr > 25 and view.mask.mean() > 0.85  # the turn right uncovers a strip at the right border
+    np.testing.assert_array_equal(true.view(ds, 1, motion, 0), view.image)
+    np.testing.assert_array_equal(augment.Exact(lambda i, m: scenes.exact_view(i, m)).view(ds, 1, motion, 0), exact)
