@@ -44,34 +44,37 @@ def release_state(kind: str) -> dict:
     """The state dict (or the part of it that fixes the shapes) of the full-size published network."""
     import torchvision
 
-    from nvslib.descriptors import learned
+    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
+    from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet
 
     if kind == "alexnet":
         return torchvision.models.alexnet(weights=None).state_dict()
     if kind == "cosplace":
-        return learned.geolocalization_net(2048).state_dict()
+        return GeoLocalizationNet(2048).state_dict()
     if kind == "patchnetvlad":
-        return learned.patchnetvlad_net(512, 16).state_dict()
+        return PatchNetVLADNet(512, 16).state_dict()
     import torch
 
-    from nvslib.descriptors import modern
+    from nvslib.descriptors.nets.boq import BagOfQueries
+    from nvslib.descriptors.nets.dinov2 import DinoV2
+    from nvslib.descriptors.nets.sinkhorn import SinkhornAggregator
 
     net = torch.nn.Module()
     if kind == "megaloc":
-        net.backbone = modern.dinov2(mask_token=False)
+        net.backbone = DinoV2(mask_token=False)
         net.aggregator = torch.nn.Module()
-        net.aggregator.agg = modern.sinkhorn_aggregator(768, 64, 256, 256, 512)
+        net.aggregator.agg = SinkhornAggregator(768, 64, 256, 256, 512)
         net.aggregator.linear = torch.nn.Linear(64 * 256 + 256, 8448)
     elif kind == "salad":
         net.backbone = torch.nn.Module()
-        net.backbone.model = modern.dinov2()
-        net.aggregator = modern.sinkhorn_aggregator(768, 64, 128, 256, 512)
+        net.backbone.model = DinoV2()
+        net.aggregator = SinkhornAggregator(768, 64, 128, 256, 512)
     elif kind == "boq-dinov2":
         net.backbone = torch.nn.Module()
-        net.backbone.dino = modern.dinov2()
-        net.aggregator = modern.bag_of_queries(768, 384, 64, 2, 32)
+        net.backbone.dino = DinoV2()
+        net.aggregator = BagOfQueries(768, 384, 64, 2, 32)
     else:  # boq-resnet50: the backbone is torchvision's; the state fixes the aggregator
-        net.aggregator = modern.bag_of_queries(1024, 512, 64, 2, 32)
+        net.aggregator = BagOfQueries(1024, 512, 64, 2, 32)
     return net.state_dict()
 
 

@@ -79,7 +79,7 @@ def test_views_are_made_once(corridor, monkeypatch):
 
 def test_the_street_oracle_and_true_depth(tmp_path):
     """On the rendered street a true-depth view of a lateral move is close to the exact view from there."""
-    ds = scenes.write_street_dataset(tmp_path, n=3)
+    ds = datasets.write_street_dataset(tmp_path, n=3)
     motion = Motion(right=0.5, yaw=2.0)
     exact = scenes.exact_view(1, motion)
     true = augment.Synthesized(synthesis.get("warp", inpaint="none"), depth=scenes.true_depth, depth_label="true")

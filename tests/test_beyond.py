@@ -89,7 +89,7 @@ def test_rendered_scene_is_consistent_with_the_camera_model():
 
 
 def test_rendered_street_dataset(tmp_path):
-    ds = scenes.write_street_dataset(tmp_path, n=6)
+    ds = datasets.write_street_dataset(tmp_path, n=6)
     assert ds.n_reference == ds.n_query == 6
     r = experiment.evaluate(ds, descriptors.get("sad"), progress=False)
     assert r["recall@1"] >= 0.5  # the offset traverse is recognisable

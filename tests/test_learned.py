@@ -12,11 +12,13 @@ import pytest
 
 from conftest import place_image
 from nvslib import descriptors
-from nvslib.descriptors import learned
+from nvslib.descriptors import alexnet
 from nvslib.descriptors.weights import WEIGHTS
 from nvslib.errors import ConfigError, WeightsError
 
 torch = pytest.importorskip("torch")
+from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet  # noqa: E402  (the networks need torch)
+from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402
 pytestmark = pytest.mark.torch
 
 
@@ -62,14 +64,14 @@ def test_alexnet_conv3_projection(weights_dir):
         descriptors.get("alexnet").describe(images(1))
     d = descriptors.get("alexnet", batch_size=2, weights_file=str(weights_dir / WEIGHTS["alexnet"].filename))
     f = check_holistic(d, 4096)
-    P = learned.gaussian_projection(384 * 13 * 13, 4096)
+    P = alexnet.gaussian_projection(384 * 13 * 13, 4096)
     np.testing.assert_allclose(np.linalg.norm(P, axis=1), 1.0, rtol=1e-5)  # unit-norm rows, as VPR_Tutorial
     assert np.abs(f).max() > 0
 
 
 @pytest.mark.parametrize("name", ["cosplace", "eigenplaces"])
 def test_cosplace_eigenplaces_resnet50_gem(weights_dir, name):
-    state = save_random(learned.geolocalization_net(2048), weights_dir, name)
+    state = save_random(GeoLocalizationNet(2048), weights_dir, name)
     # gmberton's GeoLocalizationNet names (cosplace_model/cosplace_network.py)
     assert {"backbone.0.weight", "backbone.7.2.conv3.weight", "aggregation.1.p", "aggregation.3.weight", "aggregation.3.bias"} <= set(state)
     state["aggregation.1.p"].fill_(3.0)
@@ -79,7 +81,7 @@ def test_cosplace_eigenplaces_resnet50_gem(weights_dir, name):
 
 
 def test_netvlad_and_patchnetvlad(weights_dir):
-    net = learned.patchnetvlad_net(512)
+    net = PatchNetVLADNet(512)
     state = save_random(net, weights_dir, "patchnetvlad-mapillary-512", wrap=True)
     # Patch-NetVLAD names (models_generic.get_model, models/netvlad.py)
     assert {"encoder.0.weight", "encoder.28.weight", "pool.conv.weight", "pool.centroids", "WPCA.0.weight", "WPCA.0.bias"} <= set(state)
@@ -99,7 +101,7 @@ def test_netvlad_and_patchnetvlad(weights_dir):
 
 
 def test_checkpoint_with_wrong_keys_is_refused(weights_dir):
-    state = learned.geolocalization_net(2048).state_dict()
+    state = GeoLocalizationNet(2048).state_dict()
     state["aggregation.4.weight"] = state.pop("aggregation.3.weight")
     torch.save(state, weights_dir / WEIGHTS["cosplace"].filename)
     with pytest.raises(WeightsError, match="missing keys.*aggregation.3.weight"):
@@ -134,7 +136,7 @@ def test_learned_descriptors_cache_like_the_others(weights_dir, fixture_root):
     """The cache key ignores device and batch size (they do not change results)."""
     from nvslib import datasets, experiment
 
-    save_random(learned.geolocalization_net(2048), weights_dir, "cosplace")
+    save_random(GeoLocalizationNet(2048), weights_dir, "cosplace")
     a, b = descriptors.get("cosplace", batch_size=1), descriptors.get("cosplace", batch_size=4, device="cpu")
     assert a.config_hash == b.config_hash
     ds = datasets.load("corridor", root=fixture_root).subset(reference=range(4), query=range(4))

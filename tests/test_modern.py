@@ -16,11 +16,15 @@ import pytest
 
 from conftest import place_image
 from nvslib import descriptors
-from nvslib.descriptors import modern
 from nvslib.descriptors.weights import WEIGHTS
 from nvslib.errors import ConfigError, WeightsError
 
 torch = pytest.importorskip("torch")
+from nvslib.descriptors.nets.boq import BagOfQueries  # noqa: E402  (the networks need torch)
+from nvslib.descriptors.nets.dinov2 import DinoV2  # noqa: E402
+from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet  # noqa: E402
+from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402
+from nvslib.descriptors.nets.sinkhorn import SinkhornAggregator  # noqa: E402
 pytestmark = pytest.mark.torch
 
 UPSTREAM_KEYS = {
@@ -54,20 +58,20 @@ def tiny_state(key: str, seed: int = 0) -> dict:
     vit = {"embed_dim": 128, "depth": 2, "num_patches": 16}
     if key == "megaloc":
         net = torch.nn.Module()
-        net.backbone = modern.dinov2(**vit, mask_token=False, explicit_attention=True)
+        net.backbone = DinoV2(**vit, mask_token=False, explicit_attention=True)
         net.aggregator = torch.nn.Module()
-        net.aggregator.agg = modern.sinkhorn_aggregator(128, 8, 16, 16, 32)
+        net.aggregator.agg = SinkhornAggregator(128, 8, 16, 16, 32)
         net.aggregator.linear = torch.nn.Linear(8 * 16 + 16, 24)
     elif key == "salad":
         net = torch.nn.Module()
         net.backbone = torch.nn.Module()
-        net.backbone.model = modern.dinov2(**vit)
-        net.aggregator = modern.sinkhorn_aggregator(128, 8, 16, 16, 32)
+        net.backbone.model = DinoV2(**vit)
+        net.aggregator = SinkhornAggregator(128, 8, 16, 16, 32)
     elif key == "boq-dinov2":
         net = torch.nn.Module()
         net.backbone = torch.nn.Module()
-        net.backbone.dino = modern.dinov2(**vit)
-        net.aggregator = modern.bag_of_queries(128, 64, 4, 2, 4)
+        net.backbone.dino = DinoV2(**vit)
+        net.aggregator = BagOfQueries(128, 64, 4, 2, 4)
     else:
         import torchvision
 
@@ -75,7 +79,7 @@ def tiny_state(key: str, seed: int = 0) -> dict:
         net = torch.nn.Module()
         net.backbone = torch.nn.Module()
         net.backbone.net = torch.nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2, r.layer3)
-        net.aggregator = modern.bag_of_queries(1024, 64, 4, 2, 4)
+        net.aggregator = BagOfQueries(1024, 64, 4, 2, 4)
     with torch.no_grad():
         for name, p in net.named_parameters():
             if name.endswith(("pos_embed", "cls_token", "mask_token", "queries")):
@@ -139,23 +143,23 @@ def test_full_size_architectures_have_the_release_shapes(key, build):
 
 def _megaloc_full():
     net = torch.nn.Module()
-    net.backbone = modern.dinov2(mask_token=False)
+    net.backbone = DinoV2(mask_token=False)
     net.aggregator = torch.nn.Module()
-    net.aggregator.agg = modern.sinkhorn_aggregator(768, 64, 256, 256, 512)
+    net.aggregator.agg = SinkhornAggregator(768, 64, 256, 256, 512)
     net.aggregator.linear = torch.nn.Linear(64 * 256 + 256, 8448)
     return {k: v for k, v in net.state_dict().items() if k in WEIGHTS["megaloc"].shapes}
 
 
 def _salad_full():
-    return {"backbone.model.pos_embed": modern.dinov2().pos_embed,
-            **{f"aggregator.{k}": v for k, v in modern.sinkhorn_aggregator(768, 64, 128, 256, 512).state_dict().items()}}
+    return {"backbone.model.pos_embed": DinoV2().pos_embed,
+            **{f"aggregator.{k}": v for k, v in SinkhornAggregator(768, 64, 128, 256, 512).state_dict().items()}}
 
 
 def _boq_full(backbone):
-    state = {f"aggregator.{k}": v for k, v in (modern.bag_of_queries(768, 384, 64, 2, 32) if backbone == "dinov2"
-                                               else modern.bag_of_queries(1024, 512, 64, 2, 32)).state_dict().items()}
+    state = {f"aggregator.{k}": v for k, v in (BagOfQueries(768, 384, 64, 2, 32) if backbone == "dinov2"
+                                               else BagOfQueries(1024, 512, 64, 2, 32)).state_dict().items()}
     if backbone == "dinov2":
-        state["backbone.dino.pos_embed"] = modern.dinov2().pos_embed
+        state["backbone.dino.pos_embed"] = DinoV2().pos_embed
     return state
 
 
@@ -207,7 +211,6 @@ def test_weights_table_sizes_are_the_architectures():
     """The table's sizes (MiB of float32 tensors) are computed from the networks, not typed in."""
     import torchvision
 
-    from nvslib.descriptors import learned
 
     def mib(module):
         return round(sum(t.numel() for t in module.state_dict().values() if t.dtype.is_floating_point) * 4 / 2**20)
@@ -215,28 +218,28 @@ def test_weights_table_sizes_are_the_architectures():
     def boq(backbone):
         net = torch.nn.Module()
         if backbone == "dinov2":
-            net.b, net.a = modern.dinov2(), modern.bag_of_queries(768, 384, 64, 2, 32)
+            net.b, net.a = DinoV2(), BagOfQueries(768, 384, 64, 2, 32)
         else:
             r = torchvision.models.resnet50(weights=None)
             net.b = torch.nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2, r.layer3)
-            net.a = modern.bag_of_queries(1024, 512, 64, 2, 32)
+            net.a = BagOfQueries(1024, 512, 64, 2, 32)
         return net
 
     def salad():
         net = torch.nn.Module()
-        net.b, net.a = modern.dinov2(), modern.sinkhorn_aggregator(768, 64, 128, 256, 512)
+        net.b, net.a = DinoV2(), SinkhornAggregator(768, 64, 128, 256, 512)
         return net
 
     def megaloc():
         net = torch.nn.Module()
-        net.b, net.a = modern.dinov2(mask_token=False), modern.sinkhorn_aggregator(768, 64, 256, 256, 512)
+        net.b, net.a = DinoV2(mask_token=False), SinkhornAggregator(768, 64, 256, 256, 512)
         net.l = torch.nn.Linear(16640, 8448)
         return net
 
-    built = {"alexnet": lambda: torchvision.models.alexnet(weights=None), "cosplace": lambda: learned.geolocalization_net(2048),
-             "patchnetvlad-mapillary-512": lambda: learned.patchnetvlad_net(512, 16),  # 16 clusters, as the release is expected to have
-             "patchnetvlad-mapillary-4096": lambda: learned.patchnetvlad_net(4096, 16),
-             "patchnetvlad-pittsburgh-4096": lambda: learned.patchnetvlad_net(4096, 64), "megaloc": megaloc,
+    built = {"alexnet": lambda: torchvision.models.alexnet(weights=None), "cosplace": lambda: GeoLocalizationNet(2048),
+             "patchnetvlad-mapillary-512": lambda: PatchNetVLADNet(512, 16),  # 16 clusters, as the release is expected to have
+             "patchnetvlad-mapillary-4096": lambda: PatchNetVLADNet(4096, 16),
+             "patchnetvlad-pittsburgh-4096": lambda: PatchNetVLADNet(4096, 64), "megaloc": megaloc,
              "boq-dinov2": lambda: boq("dinov2"), "boq-resnet50": lambda: boq("resnet50"), "salad": salad}
     for key, build in built.items():
         assert mib(build()) == WEIGHTS[key].size_mib, key

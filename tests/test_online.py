@@ -222,11 +222,11 @@ def test_first_online_run_from_the_wheel(wheel_venv, mirror, tmp_path):
     self-made checkpoint (gmberton's key names) downloads into the torch hub cache and loads strictly."""
     import torch
 
-    from nvslib.descriptors import learned
+    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
 
     www, url = mirror
     torch.manual_seed(0)
-    net = learned.geolocalization_net(2048)
+    net = GeoLocalizationNet(2048)
     state = net.state_dict()
     state["aggregation.1.p"].fill_(3.0)
     target = mirror_path(www, WEIGHTS["cosplace"].url)

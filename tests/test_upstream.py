@@ -34,12 +34,13 @@ import pytest
 
 from conftest import place_image
 from nvslib import descriptors
-from nvslib.descriptors import learned
+from nvslib.descriptors import torch_base
 from nvslib.descriptors.weights import WEIGHTS
 from nvslib.errors import WeightsError
 
 torch = pytest.importorskip("torch")
 torchvision = pytest.importorskip("torchvision")
+from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402  (needs torch)
 pytestmark = pytest.mark.torch
 
 COS, ABS = 0.99999, 1e-4
@@ -88,14 +89,14 @@ def weights_dir(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("resize", [[224, 224], 480, [480, 640]], ids=["alexnet", "cosplace", "patchnetvlad"])
 def test_preprocessing_is_torchvision_bit_for_bit(resize, uint8_images):
-    ours = learned.preprocess(uint8_images, resize)
+    ours = torch_base.preprocess(uint8_images, resize)
     upstream = torch.stack([upstream_transform(resize)(img) for img in uint8_images])
     assert torch.equal(ours, upstream)
 
 
 def test_short_side_resize_truncates_the_long_side_as_torchvision():
     image = place_image(np.random.default_rng(1), (333, 500))
-    x = learned.preprocess([image], 480)
+    x = torch_base.preprocess([image], 480)
     assert tuple(x.shape) == (1, 3, 480, 720)  # int(480 * 500 / 333) = 720, not round() = 721
     assert torch.equal(x[0], upstream_transform(480)(image))
 
@@ -249,7 +250,7 @@ def upstream_spatial_similarity(pnv, config, q_patches, db_patches):
 
 def random_pnv_state(num_clusters: int, num_pcs: int | None, seed: int = 0) -> dict:
     torch.manual_seed(seed)
-    net = learned.patchnetvlad_net(num_pcs, num_clusters)
+    net = PatchNetVLADNet(num_pcs, num_clusters)
     with torch.no_grad():
         net.pool.centroids.copy_(torch.nn.functional.normalize(torch.randn(num_clusters, 512), dim=1) * 0.3)
         net.pool.conv.weight.mul_(20.0)  # a sharper soft assignment, as trained NetVLADs have

@@ -15,7 +15,6 @@ Examples
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import tempfile
 from dataclasses import dataclass, field, replace
@@ -29,47 +28,10 @@ from PIL import Image, UnidentifiedImageError
 from scipy.signal import convolve2d
 
 from .errors import ConfigError, DatasetError
+from .images import IMAGE_SUFFIXES, list_images, load_image, natural_key  # noqa: F401  (re-exported)
 from .paths import cache_dir, data_root, mirrored, offline
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".ppm")
 SOFT_TOLERANCE_ROWS = 8  # gt_soft = gt_hard convolved with ones(17, 1): +/- 8 rows
-
-
-# --------------------------------------------------------------------------- images
-
-
-def natural_key(path: Path) -> tuple:
-    """Sort key that orders ``9.jpg`` before ``10.jpg`` (and ``Image9`` before ``Image10``)."""
-    parts = re.split(r"(\d+)", path.stem)
-    return tuple((0, int(p)) if p.isdigit() else (1, p) for p in parts if p) + (path.suffix,)
-
-
-def list_images(folder: Path) -> list[Path]:
-    """Image files directly inside ``folder``, in numeric-stem order."""
-    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
-    return sorted(files, key=natural_key)
-
-
-def load_image(path: str | os.PathLike, hint: str = "Re-download the dataset or replace this file.") -> np.ndarray:
-    """Decode an image file to an ``(H, W, 3)`` uint8 RGB array.
-
-    Decoding uses Pillow, as VPR_Tutorial does, so pixel values match upstream.
-    ``hint`` ends the error message for a file that cannot be read.
-
-    Raises
-    ------
-    DatasetError
-        If the file is missing, not an image, or truncated; the message names it.
-    """
-    path = Path(path)
-    try:
-        with Image.open(path) as img:
-            img.load()
-            return np.asarray(img.convert("RGB"))
-    except FileNotFoundError:
-        raise DatasetError(f"image file not found: {path}") from None
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-        raise DatasetError(f"cannot read image {path}: {exc}. {hint}".rstrip()) from None
 
 
 # --------------------------------------------------------------------- ground truth
@@ -220,10 +182,10 @@ class RenderedSource:
     url: str = "rendered locally by nvslib.scenes (no download)"
 
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
-        from .scenes import write_street_dataset
+        from .scenes import write_street_images
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
-            write_street_dataset(Path(tmp) / "tree", n=self.n)
+            write_street_images(Path(tmp) / "tree", n=self.n)
             _move_into_place(Path(tmp) / "tree", target, spec)
 
 
@@ -695,3 +657,43 @@ def vprbench_matrix(method: str, root: str | os.PathLike | None = None) -> np.nd
                            f"{VPRBENCH_PRECOMPUTED}{method}/precomputed_data_corrected.npy into that folder")
     data = np.load(path, allow_pickle=True, encoding="latin1")
     return np.array([np.asarray(row, float).ravel() for row in data[3]]).T
+
+
+# ------------------------------------------------------------------ the rendered street's traverses
+
+
+def write_street_dataset(folder: str | os.PathLike, n: int = 200, lateral: float | None = None,
+                         yaw_deg: float | None = None) -> Dataset:
+    """Render (:func:`nvslib.scenes.write_street_images`) and load a two-traverse dataset of the rendered
+    street in ``folder``: ``n`` places, the query traverse ``lateral`` metres right of the reference one and
+    turned ``yaw_deg`` (default: the registered dataset's 0.25 m and 2 degrees). Ground truth: ``gt_hard``
+    = same index, ``gt_soft`` = +/-8 rows (the rule used for the real datasets)."""
+    from . import scenes
+
+    paths = scenes.write_street_images(folder, n, scenes.QUERY_LATERAL if lateral is None else lateral,
+                                       scenes.QUERY_YAW if yaw_deg is None else yaw_deg)
+    hard = np.eye(n, dtype=bool)
+    return Dataset("rendered", paths["reference"], paths["query"], hard, dilate_rows(hard), scene=DATASETS["rendered"].scene)
+
+
+def street_dataset(query_lateral: float = 0.25, n: int = 200) -> Dataset:
+    """The rendered street with its query traverse ``query_lateral`` metres right of the centre line (turned
+    2 degrees, as the registered dataset's), rendered once into the cache; the references are the
+    registered dataset's own files."""
+    from . import scenes
+
+    registered = load("rendered")
+    if query_lateral == scenes.QUERY_LATERAL and n == registered.n_reference:
+        return registered
+    folder = cache_dir() / "datasets" / f"{registered.reference_paths[0].parent.parent.name}-query{query_lateral:g}m-{n}"
+    if not (folder / "query" / f"{n - 1:04d}.png").is_file():
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".render-") as tmp:
+            tree = Path(tmp) / "tree"
+            source = registered.reference_paths[0].parent.parent
+            shutil.copytree(source / "reference", tree / "reference")
+            shutil.copytree(source / "depth" / "reference", tree / "depth" / "reference")
+            scenes.write_street_images(tree, n=n, lateral=query_lateral)
+            shutil.rmtree(folder, ignore_errors=True)
+            tree.rename(folder)
+    return write_street_dataset(folder, n=n, lateral=query_lateral)

@@ -23,7 +23,6 @@ from .determinism import fixed_threads
 from .features import describe_paths
 from .paths import cache_dir
 from .synthesis import LEVELS, Synthesizer, Viewpoint, save_view, viewpoint_for
-from .synthesis.base import FarPlace
 
 METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
@@ -165,15 +164,12 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
         raise ConfigError(f"target must be 'query' or 'reference', got {target!r}")
     paths = dataset.paths(target)
     sources, viewpoints = injection_plan(len(paths), k, level, seed, preset)
-    if isinstance(synthesizer, FarPlace):  # a control made of real images, not a view synthesizer
-        new_paths = [paths[synthesizer.pick(len(paths), int(s))] for s in sources]
-    else:
-        bound = synthesizer.for_dataset(dataset) if k else synthesizer
-        new_paths = [
-            synthesize_cached(bound, paths[s], vp, view_seed(seed, slot))
-            for slot, (s, vp) in enumerate(tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
-                                                unit="view", disable=not progress or k == 0))
-        ]
+    bound = synthesizer.for_dataset(dataset) if k else synthesizer
+    new_paths = [
+        bound.real_view(paths, int(s)) or synthesize_cached(bound, paths[s], vp, view_seed(seed, slot))
+        for slot, (s, vp) in enumerate(tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
+                                            unit="view", disable=not progress or k == 0))
+    ]
     if target == "query":
         ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
         hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[:, sources]], axis=1)
@@ -227,7 +223,7 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
               preset: str, fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
     results = ArrayCache("grid")  # one small array per configuration row
     rows, todo = [], []
-    resolved = synthesizer if isinstance(synthesizer, FarPlace) else synthesizer.for_dataset(dataset)
+    resolved = synthesizer.for_dataset(dataset)
     for k in ks:
         key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
                            "synth_name": synthesizer.name, "target": cell.target, "k": k,

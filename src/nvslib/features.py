@@ -16,7 +16,7 @@ import numpy as np
 from .progress import tqdm
 
 from .cache import ArrayCache, file_hash
-from .datasets import load_image
+from .images import load_image
 from .descriptors.base import Descriptor
 from .determinism import fixed_threads
 

@@ -104,7 +104,7 @@ def cached_count(descriptor, paths) -> int:
 
 def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
     """One :class:`Line` per (chapter, dataset present, descriptor usable)."""
-    from .datasets import load_image
+    from .images import load_image
 
     lines = []
     for chapter in chapters:

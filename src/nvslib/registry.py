@@ -20,6 +20,7 @@ class Configurable:
     label: ClassVar[str] = ""  # short display name (table columns); the name when empty
     kind: ClassVar[str] = "component"
     defaults: ClassVar[dict[str, Any]] = {}
+    choices: ClassVar[dict[str, tuple]] = {}  # option -> its allowed values, checked on construction
     version: ClassVar[int] = 1  # bump when results change, to invalidate caches
     cache_irrelevant: ClassVar[tuple[str, ...]] = ()  # options that change speed or memory only
 
@@ -29,6 +30,10 @@ class Configurable:
             allowed = ", ".join(sorted(self.defaults)) or "none"
             raise ConfigError(f"{self.kind} {self.name!r} has no option {', '.join(unknown)}; allowed: {allowed}")
         self.config: dict[str, Any] = {**self.defaults, **options}
+        for option, allowed in self.choices.items():
+            if self.config[option] not in allowed:
+                raise ConfigError(f"{self.kind} {self.name!r}: {option} must be one of {', '.join(map(str, allowed))}, "
+                                  f"got {self.config[option]!r}")
 
     @property
     def config_hash(self) -> str:

@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .datasets import Dataset, dilate_rows
 
 
 @dataclass(frozen=True)
@@ -303,21 +302,21 @@ def place_pose(index: int, lateral: float = 0.0, yaw_deg: float = 0.0, street: S
     return traverse_pose(index * STEP, lateral, yaw_deg, street)
 
 
-def write_street_dataset(folder: str | Path, n: int = 200, lateral: float = QUERY_LATERAL, yaw_deg: float = QUERY_YAW,
-                         shape: tuple[int, int] = SHAPE, street: Street = STREET) -> Dataset:
-    """Write and load a two-traverse dataset of the rendered street.
+def write_street_images(folder: str | Path, n: int = 200, lateral: float = QUERY_LATERAL, yaw_deg: float = QUERY_YAW,
+                        shape: tuple[int, int] = SHAPE, street: Street = STREET) -> dict[str, list[Path]]:
+    """Render a two-traverse dataset of the street into ``folder``; returns the image paths per side.
 
     Reference image ``i`` is taken at place ``i`` (``i * STEP`` metres down the
-    centre line); query ``i`` at the same place, ``lateral`` metres to the right
-    and turned by ``yaw_deg``. Each image's true depth is written beside it
-    (``depth/<side>/<i>.npy``, :func:`true_depth`). Ground truth: ``gt_hard`` =
-    same index, ``gt_soft`` = +/-8 (the rule used for the real datasets).
+    centre line), query ``i`` at the same place, ``lateral`` metres to the right
+    and turned by ``yaw_deg``; each image's true depth is written beside it
+    (``depth/<side>/<i>.npy``, :func:`true_depth`). Images already there are kept.
+    :func:`nvslib.datasets.write_street_dataset` gives the :class:`~nvslib.datasets.Dataset`.
     """
     from .synthesis import DEFAULT_FOVY_DEG, intrinsics
 
     folder = Path(folder)
     K = intrinsics(shape[1], shape[0], DEFAULT_FOVY_DEG)
-    paths = {"reference": [], "query": []}
+    paths: dict[str, list[Path]] = {"reference": [], "query": []}
     for side, (x, yaw) in {"reference": (0.0, 0.0), "query": (lateral, yaw_deg)}.items():
         (folder / side).mkdir(parents=True, exist_ok=True)
         (folder / "depth" / side).mkdir(parents=True, exist_ok=True)
@@ -328,37 +327,7 @@ def write_street_dataset(folder: str | Path, n: int = 200, lateral: float = QUER
                 np.save(folder / "depth" / side / f"{i:04d}.npy", depth.astype(np.float32))
                 Image.fromarray(image).save(path)
             paths[side].append(path)
-    hard = np.eye(n, dtype=bool)
-    return Dataset("rendered", paths["reference"], paths["query"], hard, dilate_rows(hard))
-
-
-def street_dataset(query_lateral: float = QUERY_LATERAL, n: int = 200) -> Dataset:
-    """The rendered street with its query traverse ``query_lateral`` metres right of the centre line (turned
-    2 degrees, as the registered dataset's), rendered once into the cache; the references are the
-    registered dataset's own files."""
-    import shutil
-    import tempfile
-
-    from . import datasets
-    from .paths import cache_dir
-
-    registered = datasets.load("rendered")
-    if query_lateral == QUERY_LATERAL and n == registered.n_reference:
-        return registered
-    folder = cache_dir() / "datasets" / f"{registered.reference_paths[0].parent.parent.name}-query{query_lateral:g}m-{n}"
-    if not (folder / "query" / f"{n - 1:04d}.png").is_file():
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".render-") as tmp:
-            tree = Path(tmp) / "tree"
-            source = registered.reference_paths[0].parent.parent
-            shutil.copytree(source / "reference", tree / "reference")
-            shutil.copytree(source / "depth" / "reference", tree / "depth" / "reference")
-            write_street_dataset(tree, n=n, lateral=query_lateral)
-            shutil.rmtree(folder, ignore_errors=True)
-            tree.rename(folder)
-    written = write_street_dataset(folder, n=n, lateral=query_lateral)
-    return datasets.Dataset("rendered", written.reference_paths, written.query_paths, written.gt_hard, written.gt_soft,
-                            scene=registered.scene)
+    return paths
 
 
 def true_depth(image_path: str | Path) -> np.ndarray:

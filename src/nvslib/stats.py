@@ -65,3 +65,73 @@ def verdict(low: float, high: float, expected: str) -> str:
     if low > 0.01 or high < -0.01:
         return "contradicted"
     return "not distinguishable from zero" if low <= 0 <= high else "inconclusive"
+
+
+CONCLUSIONS = ("1. small injections with small viewpoint change improve AUC", "2. viewpoint magnitude has little impact",
+               "3. more injected views degrade AUC", "4. imagery matters more than injection share",
+               "5. PatchNetVLAD is best in AUC and tolerance")
+
+
+def paper_conclusions(grid: pd.DataFrame, query_counts: dict[str, int], ks, levels) -> pd.DataFrame:
+    """The paper's five conclusions tested on a seeded injection grid (:func:`nvslib.experiment.run_grid`).
+
+    Per dataset: (1) the change at the smallest k and the small level is positive; (2) the change at
+    the largest k differs little (within +/-0.01) between the paper's Table IV pair of levels (medium,
+    large); (3) the change at the largest k is below the change at the smallest k (largest level).
+    Over datasets: (4) the change at the largest k does not follow the injected share (|Spearman r| <
+    0.5; needs three datasets); (5) Patch-NetVLAD has the highest base AUC and a drop no worse than
+    the median descriptor's. ``query_counts`` gives each dataset's number of queries. One row per test
+    with its mean, 95% bootstrap interval over seeds and :func:`verdict`.
+    """
+    from scipy.stats import spearmanr
+
+    per_seed = grid.groupby(["dataset", "k", "level", "seed"])["delta_auc"].mean().reset_index()
+    rows = []
+
+    def row(claim, dataset, values, expected, what):
+        low, high = bootstrap_ci(values)
+        return {"conclusion": claim, "dataset": dataset, "tested as": what, "mean": np.mean(values) if len(values) else np.nan,
+                "ci_low": low, "ci_high": high, "verdict": verdict(low, high, expected)}
+
+    kmin, kmax = min(ks), max(ks)
+    for ds in sorted(per_seed.dataset.unique()):
+        p = per_seed[per_seed.dataset == ds].set_index(["k", "level", "seed"])["delta_auc"]
+        lv_small = "small" if "small" in levels else levels[0]
+        rows.append(row(CONCLUSIONS[0], ds, p.loc[(kmin, lv_small)].values, "positive", f"change at k={kmin}, {lv_small}"))
+        if len(levels) > 1:
+            a, b = ("medium", "large") if {"medium", "large"} <= set(levels) else (levels[0], levels[-1])  # Table IV's pair
+            rows.append(row(CONCLUSIONS[1], ds, (p.loc[(kmax, b)] - p.loc[(kmax, a)]).values, "zero", f"{b} minus {a}, k={kmax}"))
+        else:
+            rows.append({"conclusion": CONCLUSIONS[1], "dataset": ds, "verdict": "needs two levels"})
+        if kmax > kmin:
+            diff = (p.loc[(kmax, levels[-1])] - p.loc[(kmin, levels[-1])]).values
+            rows.append(row(CONCLUSIONS[2], ds, diff, "negative", f"k={kmax} minus k={kmin}, {levels[-1]}"))
+    if len(query_counts) >= 3:
+        at_max = per_seed[per_seed.k == kmax].groupby("dataset")["delta_auc"].mean()
+        r = spearmanr([kmax / query_counts[d] for d in at_max.index], at_max.values).statistic
+        rows.append({"conclusion": CONCLUSIONS[3], "dataset": "all", "tested as": f"Spearman r(share, change) = {r:.2f}",
+                     "verdict": "supported" if abs(r) < 0.5 else ("contradicted" if r <= -0.8 else "inconclusive")})
+    else:
+        rows.append({"conclusion": CONCLUSIONS[3], "dataset": "all",
+                     "verdict": f"needs at least three datasets ({len(query_counts)} present)"})
+    descriptors = set(grid.descriptor)
+    if "patchnetvlad" in descriptors and len(descriptors) > 1:
+        base_auc = grid.groupby("descriptor")["base_auc"].mean()
+        drop = grid[grid.k == kmax].groupby("descriptor")["delta_auc"].mean()
+        best = base_auc.idxmax() == "patchnetvlad" and drop["patchnetvlad"] >= drop.median()
+        rows.append({"conclusion": CONCLUSIONS[4], "dataset": "all", "tested as": "highest base AUC and a drop no worse than the median",
+                     "verdict": "supported" if best else "contradicted"})
+    else:
+        rows.append({"conclusion": CONCLUSIONS[4], "dataset": "all", "verdict": "PatchNetVLAD not run (weights not present)"})
+    return pd.DataFrame(rows, columns=["conclusion", "dataset", "tested as", "mean", "ci_low", "ci_high", "verdict"])
+
+
+def conclusions_display(conclusions: pd.DataFrame) -> pd.DataFrame:
+    """:func:`paper_conclusions` as the book shows it: the test in words, the change with its interval, the verdict."""
+    return pd.DataFrame({
+        "conclusion (tested as)": [c + (f" ({t})" if isinstance(t, str) else "") for c, t in zip(conclusions["conclusion"], conclusions["tested as"])],
+        "dataset": conclusions["dataset"],
+        "change [95% CI]": [f"{m:+.4f} [{lo:+.4f}, {hi:+.4f}]" if np.isfinite(m) else "" for m, lo, hi in
+                            zip(conclusions["mean"].astype(float), conclusions["ci_low"].astype(float), conclusions["ci_high"].astype(float))],
+        "verdict": conclusions["verdict"],
+    })

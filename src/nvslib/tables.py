@@ -182,6 +182,16 @@ def paper_table(table: str, target: str = "none", k: int = 0, level: str = "none
     return out.reindex(index=order, columns=descriptor_order(out.columns))
 
 
+def paper_reference_table(k: int, level: str) -> tuple[pd.DataFrame | None, str]:
+    """The paper's table of ``k`` generated references at ``level`` and its name, or ``None`` and why not:
+    the supplementary tables hold 50 and 100 views at every level, Table III 10 views at the small level."""
+    if k in (50, 100):
+        return paper_table("S", "reference", k, level), f"supplementary table, {k} views, {level}"
+    if k == 10 and level == "small":
+        return paper_table("III", "reference", 10, "small"), "Table III, reference injection"
+    return None, "the paper has no reference injection of this size"
+
+
 def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
     """Columns ``(descriptor, 'this build' | 'paper')``, one group per descriptor the paper reports.
 

@@ -144,7 +144,7 @@ class DenseVLAD(Descriptor):
         """This descriptor with its vocabulary learned from ``dataset``'s reference images (cached on disk)."""
         if self._centroids is not None:
             return self
-        from ..datasets import load_image
+        from ..images import load_image
 
         c = self.config
         recipe = {k: c[k] for k in ("n_words", "step", "max_side", "seed", "training_images", "max_training_descriptors")}

@@ -10,7 +10,7 @@ and bundled (summed) into one holistic vector. This follows VPR_Tutorial's
 
 The aggregation accepts any local features. ``hdc-sift`` (registered here) uses
 OpenCV SIFT (at most 200 keypoints, the DELF budget VPR_Tutorial uses) and needs
-no weights; ``hdc-delf`` (in :mod:`nvslib.descriptors.learned`) feeds it DELF.
+no weights; ``hdc-delf`` (:mod:`nvslib.descriptors.delf`) feeds it DELF.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 import numpy as np
 from PIL import Image
@@ -81,6 +81,18 @@ class Synthesizer(Configurable):
         """This synthesizer configured for the images of ``dataset`` (default: unchanged)."""
         return self
 
+    def real_view(self, paths: Sequence[Path], source: int) -> Path | None:
+        """A real image to use as the view of ``paths[source]`` instead of synthesising one (a control that
+        injects other real images); ``None`` (the default): synthesise."""
+        return None
+
+    def with_frame(self, mask: np.ndarray | None, **options) -> "Synthesizer":
+        """A copy of this synthesizer (with ``options`` changed) bound to the camera frame ``mask``
+        (``None``: no frame); the one place a synthesizer's frame is set."""
+        bound = type(self)(**{**self.config, **options})
+        bound._frame_mask = mask
+        return bound
+
     def unavailable_reason(self) -> str | None:
         """Why this synthesizer cannot run on this machine (a missing install, no GPU), or ``None``."""
         return None
@@ -89,6 +101,18 @@ class Synthesizer(Configurable):
     def frame_mask(self) -> np.ndarray | None:
         """The picture area of the camera this synthesizer is configured for (None: no frame)."""
         return getattr(self, "_frame_mask", None)
+
+
+def dataset_frame_mask(dataset) -> np.ndarray | None:
+    """The picture area of ``dataset``'s camera, detected once over its images when its scene declares a
+    frame; ``None`` when it declares none or the frame covers every pixel."""
+    scene = getattr(dataset, "scene", None)
+    if scene is None or not scene.frame:
+        return None
+    from .frame import dataset_frame
+
+    mask = dataset_frame([*dataset.reference_paths, *dataset.query_paths])
+    return None if mask.all() else mask
 
 
 def save_view(view: View, path: str | Path) -> Path:
@@ -117,8 +141,8 @@ class Identity(Synthesizer):
 class FarPlace(Synthesizer):
     """Control: instead of a view of the source, inject a real image of a *different*
     place (the one half the route away, index ``(i + n // 2) % n``), labelled with
-    the source's ground truth. It needs the dataset, so it works through
-    :func:`nvslib.experiment.inject` only."""
+    the source's ground truth (:meth:`real_view`). It needs the dataset's other
+    images, so it works through :func:`nvslib.experiment.inject` only."""
 
     name = "far-place"
     summary = "control: a real image half the route away, given the source's ground truth"
@@ -126,6 +150,9 @@ class FarPlace(Synthesizer):
     @staticmethod
     def pick(n_images: int, source: int) -> int:
         return (source + n_images // 2) % n_images
+
+    def real_view(self, paths, source):
+        return paths[self.pick(len(paths), source)]
 
     def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
         raise ConfigError("'far-place' picks another image of the dataset; use it through nvslib.experiment.inject")

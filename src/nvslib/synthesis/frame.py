@@ -67,7 +67,7 @@ def dataset_frame(paths: list, max_images: int = 60, **options) -> np.ndarray:
 
     Cached on disk by the files' content and the options, so it is detected once per dataset.
     """
-    from ..datasets import load_image
+    from ..images import load_image
 
     paths = list(paths)
     chosen = [paths[i] for i in np.unique(np.linspace(0, len(paths) - 1, min(max_images, len(paths))).round().astype(int))]

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from .base import SYNTHESIZERS, Synthesizer, View, check_depth, check_image
+from .base import SYNTHESIZERS, Synthesizer, View, check_depth, check_image, dataset_frame_mask
 from .camera import DEFAULT_FOVY_DEG, Viewpoint, opengl_projection, opengl_relative_view
 from .depth import ZOEDEPTH_DEFAULT
 
@@ -121,15 +121,11 @@ class GenWarpSynthesizer(Synthesizer):
 
     def for_dataset(self, dataset) -> "GenWarpSynthesizer":
         """This synthesizer, keeping the frame of ``dataset``'s camera when its scene declares one."""
-        scene = getattr(dataset, "scene", None)
-        if scene is None or not scene.frame:
+        mask = dataset_frame_mask(dataset)
+        if mask is None:
             return self
-        from .frame import dataset_frame
-
-        bound = GenWarpSynthesizer(**self.config)
+        bound = self.with_frame(mask)
         bound._model, bound._depth_model = self._model, self._depth_model
-        mask = dataset_frame([*dataset.reference_paths, *dataset.query_paths])
-        bound._frame_mask = None if mask.all() else mask
         return bound
 
     def unavailable_reason(self) -> str | None:

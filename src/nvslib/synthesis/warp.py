@@ -41,7 +41,7 @@ import numpy as np
 from ..errors import ConfigError
 from . import depth as depth_sources
 from . import raster
-from .base import SYNTHESIZERS, Synthesizer, View, check_depth, check_image
+from .base import SYNTHESIZERS, Synthesizer, View, check_depth, check_image, dataset_frame_mask
 from .camera import DEFAULT_FOVY_DEG, Viewpoint, intrinsics, relative_pose
 from .frame import detect_frame, mask_hash
 
@@ -256,16 +256,13 @@ class Warp(Synthesizer):
     defaults = {"depth": "scene", "depth_options": {}, "frame": "scene", "renderer": "mesh",
                 "fovy_deg": DEFAULT_FOVY_DEG, "inpaint": "pushpull", "inpaint_radius": 3,
                 "discontinuity": 0.2, "max_stretch": 2.0, "depth_tolerance": 0.05}
+    choices = {"inpaint": HOLE_FILLING, "renderer": tuple(RENDERERS)}
 
     def __init__(self, **options):
         super().__init__(**options)
         c = self.config
-        if c["inpaint"] not in HOLE_FILLING:
-            raise ConfigError(f"inpaint must be one of {', '.join(HOLE_FILLING)}, got {c['inpaint']!r}")
         if c["depth"] != "scene":
             depth_sources.check_source(c["depth"])
-        if c["renderer"] not in RENDERERS:
-            raise ConfigError(f"renderer must be one of {', '.join(RENDERERS)}, got {c['renderer']!r}")
         if not (c["frame"] in FRAME_CHOICES or str(c["frame"]).startswith("mask:")):
             raise ConfigError(f"frame must be one of {', '.join(FRAME_CHOICES)}, got {c['frame']!r}")
         if not isinstance(c["depth_options"], dict):
@@ -281,23 +278,16 @@ class Warp(Synthesizer):
         detected once over the dataset's images when the scene declares a frame.
         The resolved values enter the configuration (and so every cache key).
         """
-        from .frame import dataset_frame
-
         scene = getattr(dataset, "scene", None)
-        options = dict(self.config)
-        if options["depth"] == "scene" and scene is not None:
+        options = {}
+        if self.config["depth"] == "scene" and scene is not None:
             options["depth"] = scene.depth
-            options["depth_options"] = {**scene.depth_options, **options["depth_options"]}
+            options["depth_options"] = {**scene.depth_options, **self.config["depth_options"]}
         mask = None
-        if options["frame"] == "scene":
-            if scene is not None and scene.frame:
-                mask = dataset_frame([*dataset.reference_paths, *dataset.query_paths])
-                options["frame"] = f"mask:{mask_hash(mask)}" if not mask.all() else "none"
-            else:
-                options["frame"] = "none"
-        bound = Warp(**options)
-        bound._frame_mask = mask if (mask is not None and not mask.all()) else None
-        return bound
+        if self.config["frame"] == "scene":
+            mask = dataset_frame_mask(dataset)
+            options["frame"] = "none" if mask is None else f"mask:{mask_hash(mask)}"
+        return self.with_frame(mask, **options)
 
     def _frame(self, image: np.ndarray) -> np.ndarray | None:
         frame = self.config["frame"]
