@@ -1,4 +1,5 @@
 # One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters.
+# part: paper (the paper's tables and figures) or beyond; the profiles (nvslib.book.PROFILES) read it.
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
 defaults: &defaults
   datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
@@ -11,17 +12,20 @@ seeded: &seeded
   descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, hdc-sift, megaloc, boq, salad]
 chapters:
   - name: baseline
+    part: paper
     notebook: notebooks/01_baseline.ipynb
     output: book/results/01_baseline.ipynb
     parameters:
       <<: *defaults
   - name: inclusion
+    part: paper
     notebook: notebooks/02_inclusion.ipynb
     output: book/results/02_inclusion.ipynb
     parameters:
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       ks: [10, 50, 100]
   - name: query_vs_reference
+    part: paper
     notebook: notebooks/03_query_vs_reference.ipynb
     output: book/results/03_query_vs_reference.ipynb
     parameters:
@@ -33,6 +37,7 @@ chapters:
       seeds: [0]
       preset: paper
   - name: grid
+    part: paper
     notebook: notebooks/04_grid.ipynb
     output: book/results/04_grid.ipynb
     parameters:
@@ -44,6 +49,7 @@ chapters:
       seeds: [0]
       preset: paper
   - name: reference_grid
+    part: paper
     notebook: notebooks/12_reference_grid.ipynb
     output: book/results/12_reference_grid.ipynb
     parameters:
@@ -55,6 +61,7 @@ chapters:
       seeds: [0]
       preset: paper
   - name: novel_views
+    part: paper
     notebook: notebooks/05_novel_views.ipynb
     output: book/results/05_novel_views.ipynb
     parameters:
@@ -65,6 +72,7 @@ chapters:
       seed: 0
       levels: [small, medium, large]
   - name: pr_curves
+    part: paper
     notebook: notebooks/06_pr_curves.ipynb
     output: book/results/06_pr_curves.ipynb
     parameters:
@@ -75,6 +83,7 @@ chapters:
       level: large
       seed: 0
   - name: descriptors
+    part: paper
     notebook: notebooks/07_descriptors.ipynb
     output: book/results/07_descriptors.ipynb
     parameters:
@@ -82,6 +91,7 @@ chapters:
                          megaloc, boq, salad]
       datasets: [corridor]
   - name: uncertainty
+    part: beyond
     notebook: notebooks/08_uncertainty.ipynb
     output: book/results/08_uncertainty.ipynb
     parameters:
@@ -93,6 +103,7 @@ chapters:
       levels: [small, medium, large]
       seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
   - name: controls
+    part: beyond
     notebook: notebooks/09_controls.ipynb
     output: book/results/09_controls.ipynb
     parameters:
@@ -104,6 +115,7 @@ chapters:
       level: medium
       seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
   - name: wide_viewpoints
+    part: beyond
     notebook: notebooks/10_wide_viewpoints.ipynb
     output: book/results/10_wide_viewpoints.ipynb
     parameters:
@@ -115,6 +127,7 @@ chapters:
       angles: [0, 5, 10, 20, 30, 45]
       seeds: [0, 1, 2, 3, 4]
   - name: fidelity
+    part: beyond
     notebook: notebooks/11_fidelity.ipynb
     output: book/results/11_fidelity.ipynb
     parameters:
@@ -123,6 +136,7 @@ chapters:
       angles: [5, 10, 20, 30, 45]
       datasets: [gardenspoint]
   - name: why_auc_moves
+    part: beyond
     notebook: notebooks/13_why_auc_moves.ipynb
     output: book/results/13_why_auc_moves.ipynb
     parameters:
@@ -138,6 +152,7 @@ chapters:
       synthesizer_options: {}
       n_examples: 6
   - name: extra_views
+    part: beyond
     notebook: notebooks/14_extra_views.ipynb
     output: book/results/14_extra_views.ipynb
     parameters:

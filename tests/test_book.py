@@ -139,7 +139,7 @@ def test_book_pages_carry_no_logs_warnings_or_progress(tmp_path, monkeypatch):
     """A chapter built by the book runner: warnings and library logs go to its log file, not the page."""
     pytest.importorskip("papermill")
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
-    book.run_chapters(tiny_spec(tmp_path), jobs=1, force=True)
+    book.run_chapters(book.chapters_of(tiny_spec(tmp_path)), jobs=1, force=True)
     nb = json.loads((tmp_path / "results" / "02_inclusion.ipynb").read_text())
     streams = [o for c in nb["cells"] for o in c.get("outputs", []) if o.get("output_type") == "stream" and o["name"] == "stderr"]
     assert streams == []
@@ -156,13 +156,13 @@ def test_an_unchanged_chapter_is_not_re_executed(tmp_path, monkeypatch):
     saved = record.read_text() if record.is_file() else None
     try:
         spec = tiny_spec(tmp_path, name="inclusion-test")
-        first = book.run_chapters(spec, jobs=1)
+        first = book.run_chapters(book.chapters_of(spec), jobs=1)
         output = tmp_path / "results" / "02_inclusion.ipynb"
         stamp = output.stat().st_mtime_ns
-        second = book.run_chapters(spec, jobs=1)
+        second = book.run_chapters(book.chapters_of(spec), jobs=1)
         assert not first[0].get("skipped") and second[0].get("skipped")
         assert output.stat().st_mtime_ns == stamp
-        changed = book.run_chapters(tiny_spec(tmp_path, name="inclusion-test", parameters={"datasets": ["corridor"], "ks": [10]}), jobs=1)
+        changed = book.run_chapters(book.chapters_of(tiny_spec(tmp_path, name="inclusion-test", parameters={"datasets": ["corridor"], "ks": [10]})), jobs=1)
         assert not changed[0].get("skipped")  # new parameters: executed again
     finally:
         if saved is None:
@@ -176,6 +176,6 @@ def test_book_chapters_draw_their_figures_whatever_the_shell_backend(tmp_path, m
     monkeypatch.setenv("MPLBACKEND", "Agg")  # as CI and many headless shells set it
     spec = tiny_spec(tmp_path, name="fidelity-test", notebook="11_fidelity",
                      parameters={"descriptors_used": ["sad"], "positions": [0.0], "angles": [5], "datasets": []})
-    book.run_chapters(spec, jobs=1, force=True)
+    book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
     nb = json.loads((tmp_path / "results" / "11_fidelity.ipynb").read_text())
     assert any("image/png" in o.get("data", {}) for c in nb["cells"] for o in c.get("outputs", []))

@@ -149,7 +149,7 @@ def test_a_chapter_parameter_of_the_wrong_type_is_one_clear_error(tmp_path):
         "name": "grid", "notebook": "notebooks/04_grid.ipynb", "output": str(tmp_path / "out" / "04_grid.ipynb"),
         "parameters": {"datasets": [], "ks": "ten"}}]}))
     with pytest.raises(NvslibError, match="1 chapter\\(s\\) failed: grid"):
-        book.run_chapters(spec, jobs=1, force=True)
+        book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
     assert not (tmp_path / "out" / "04_grid.ipynb").exists()  # no half-executed chapter in the book
 
 

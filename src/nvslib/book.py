@@ -26,7 +26,88 @@ from . import datasets as datasets_module
 from . import descriptors as descriptors_module
 from .errors import NvslibError
 
-REPO = Path(__file__).resolve().parents[2]
+ROOT_ENV = "NVSLIB_BOOK_ROOT"  # the book folder (``_toc.yml``, ``book/``, ``notebooks/``); chapters' kernels inherit it
+PROFILE_ENV = "NVSLIB_PROFILE"
+BUDGET_ENV = "NVSLIB_BUDGET_MIN"
+DEFAULT_BUDGET_MIN = 120.0
+
+
+def book_root() -> Path:
+    """The book folder: ``$NVSLIB_BOOK_ROOT`` (``--root``), else this source checkout, else the working directory."""
+    if os.environ.get(ROOT_ENV):
+        return Path(os.environ[ROOT_ENV]).expanduser().resolve()
+    checkout = Path(__file__).resolve().parents[2]
+    return checkout if (checkout / "_toc.yml").is_file() else Path.cwd()
+
+
+# ------------------------------------------------------------------ profiles
+
+PROFILES = {
+    "full": "every chapter with every registered descriptor whose weights are present",
+    "paper": "the paper's tables and figures with the paper's descriptors and the weight-free ones; "
+             "the beyond-the-paper chapters with the weight-free descriptors",
+    "quick": "a first look: the fast weight-free descriptors (SAD, HOG, HDC-SIFT), two seeds, smaller sweeps",
+}
+PROFILE_ORDER = ("full", "paper", "quick")  # largest first: the default is the first whose estimate fits the budget
+QUICK_DESCRIPTORS = ("sad", "hog", "hdc-sift")
+QUICK_LIMITS = {"seeds": 2, "positions": 2, "query_offsets": 2}  # list parameters cut to their first values
+QUICK_VALUES = {"places": 60, "per_place": 2}
+
+
+def weight_free() -> list[str]:
+    """The registered descriptors that need no downloaded weights."""
+    return [n for n in descriptors_module.available() if not descriptors_module.get(n).weights]
+
+
+def apply_profile(chapters: list[dict], profile: str) -> list[dict]:
+    """The chapters with their descriptor lists (and, for ``quick``, sizes) set by ``profile``."""
+    import copy
+
+    from .tables import PAPER_DESCRIPTORS
+
+    if profile not in PROFILES:
+        raise NvslibError(f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
+    out = copy.deepcopy(chapters)
+    free = weight_free()
+    for chapter in out:
+        p = chapter.setdefault("parameters", {})
+        if "descriptors_used" not in p:
+            continue
+        if profile == "full":
+            p["descriptors_used"] = descriptors_module.available()
+        elif profile == "paper":
+            keep = set(free) | (set(PAPER_DESCRIPTORS) if chapter.get("part") == "paper" else set())
+            p["descriptors_used"] = [n for n in p["descriptors_used"] if n in keep]
+        else:
+            p["descriptors_used"] = [n for n in p["descriptors_used"] if n in QUICK_DESCRIPTORS] or list(QUICK_DESCRIPTORS[:1])
+    if profile == "quick":
+        for chapter in out:
+            p = chapter["parameters"]
+            for key, n in QUICK_LIMITS.items():
+                if isinstance(p.get(key), list):
+                    p[key] = p[key][:n]
+            p.update({k: v for k, v in QUICK_VALUES.items() if k in p})
+    return out
+
+
+def chapters_of(spec: Path, only: list[str] | None = None, profile: str | None = None) -> list[dict]:
+    """The chapters of ``spec`` (all, or those named in ``only``) under ``profile`` (``None``: as written)."""
+    chapters = yaml.safe_load(spec.read_text())["chapters"]
+    if only:
+        unknown = set(only) - {c["name"] for c in chapters}
+        if unknown:
+            raise NvslibError(f"no chapter named {', '.join(sorted(unknown))} in {spec}; chapters: {', '.join(c['name'] for c in chapters)}")
+        chapters = [c for c in chapters if c["name"] in only]
+    return chapters if profile is None else apply_profile(chapters, profile)
+
+
+def inputs_of(chapters: list[dict]) -> tuple[list[str], list[str]]:
+    """The datasets and descriptors the chapters ask for."""
+    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
+                   {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
+    used = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
+                  {c["parameters"]["descriptor_name"] for c in chapters if "descriptor_name" in c.get("parameters", {})})
+    return names, used
 
 
 def reproducible_output() -> None:
@@ -237,6 +318,12 @@ def what_made_this(loaded, missing_datasets, used_descriptors, missing_descripto
         if spec is not None and not spec.in_paper:
             body += (f" <i>{escape(spec.title)}</i> is not a paper dataset ({escape(spec.citation)}); it stays out of "
                      "every comparison with the paper.")
+    profile = os.environ.get(PROFILE_ENV)
+    if profile in PROFILES:
+        body += f" <b>Profile:</b> <code>{escape(profile)}</code>"
+        body += (" (every registered descriptor whose weights are present)." if profile == "full" else
+                 f": this chapter runs fewer descriptors than the <code>full</code> profile ({escape(PROFILES[profile])}); "
+                 "<code>make book BOOK_ARGS=\"--profile full\"</code> runs them all.")
     missing = [f"<li>dataset <code>{escape(n)}</code> (shown as n/a): {_short_reason(n, why)}</li>" for n, why in missing_datasets.items()]
     missing += [f"<li>descriptor <code>{escape(n)}</code> (shown as n/a): {escape(why)}</li>" for n, why in missing_descriptors.items()]
     missing += [f"<li>{escape(n)} (not run): {escape(why)}</li>" for n, why in (missing_other or {}).items()]
@@ -311,7 +398,7 @@ def chapter_fingerprint(chapter: dict, code: str, data: dict[str, str], weights:
     """What a chapter's output depends on: its notebook, parameters, the library, data and weights present."""
     import hashlib
 
-    payload = {"notebook": hashlib.sha256((REPO / chapter["notebook"]).read_bytes()).hexdigest(),
+    payload = {"notebook": hashlib.sha256((book_root() / chapter["notebook"]).read_bytes()).hexdigest(),
                "parameters": chapter.get("parameters", {}), "code": code, "data": data, "weights": weights,
                "env": {k: os.environ.get(k, "") for k in ("NVSLIB_GENWARP", "NVSLIB_OFFLINE")}}
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
@@ -329,13 +416,13 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     os.environ["NVSLIB_BUILD_LOG"] = str(log)
     with open(log, "a") as stream:  # the kernel's own stderr chatter goes to the chapter's log, not the console
         os.dup2(stream.fileno(), 2)
-    source, output = REPO / chapter["notebook"], REPO / chapter["output"]
+    source, output = book_root() / chapter["notebook"], book_root() / chapter["output"]
     output.parent.mkdir(parents=True, exist_ok=True)
     tmp = output.with_name(f".{output.stem}.running.ipynb")
     start = time.perf_counter()
     try:
         papermill.execute_notebook(str(source), str(tmp), parameters=chapter.get("parameters", {}), kernel_name="python3",
-                                   progress_bar=False, log_output=False, cwd=str(REPO))
+                                   progress_bar=False, log_output=False, cwd=str(book_root()))
     except papermill.PapermillExecutionError as exc:
         return {"chapter": chapter["name"], "ok": False, "seconds": time.perf_counter() - start,
                 "error": f"{exc.ename}: {exc.evalue} (cell {exc.exec_count})", "log": str(log)}
@@ -344,8 +431,8 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
 
-def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = None, force: bool = False) -> list[dict]:
-    """Execute the chapters of ``spec`` that changed since the last build, ``jobs`` at a time.
+def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = False) -> list[dict]:
+    """Execute the chapters (from :func:`chapters_of`) that changed since the last build, ``jobs`` at a time.
 
     A chapter is skipped when its notebook, parameters, the library's code, the
     datasets and weights present are those of its last successful run (recorded
@@ -356,19 +443,10 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
 
     from .descriptors.weights import WEIGHTS, is_present
 
-    chapters = yaml.safe_load(spec.read_text())["chapters"]
-    if only:
-        unknown = set(only) - {c["name"] for c in chapters}
-        if unknown:
-            raise NvslibError(f"no chapter named {', '.join(sorted(unknown))} in {spec}; chapters: {', '.join(c['name'] for c in chapters)}")
-        chapters = [c for c in chapters if c["name"] in only]
-    record_path = REPO / "book" / "results" / ".build.json"
+    record_path = book_root() / "book" / "results" / ".build.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else {}
-    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
-                   {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
-    descriptor_names = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
-                              {c["parameters"]["descriptor_name"] for c in chapters if "descriptor_name" in c.get("parameters", {})})
-    unavailable = REPO / "_build" / "logs" / "unavailable.json"
+    names, descriptor_names = inputs_of(chapters)
+    unavailable = book_root() / "_build" / "logs" / "unavailable.json"
     fetch_inputs(names, descriptor_names, unavailable)
     os.environ[UNAVAILABLE_ENV] = str(unavailable)  # the chapters' kernels inherit it: nothing is tried twice
     code, data = source_fingerprint(), data_fingerprint(names)
@@ -377,7 +455,7 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
     for chapter in chapters:
         fingerprint = chapter_fingerprint(chapter, code, data, weights)
         previous = record.get(chapter["name"], {})
-        if not force and previous.get("fingerprint") == fingerprint and (REPO / chapter["output"]).is_file():
+        if not force and previous.get("fingerprint") == fingerprint and (book_root() / chapter["output"]).is_file():
             print(f"[book] {chapter['name']}: unchanged, kept", flush=True)
             done.append({"chapter": chapter["name"], "ok": True, "seconds": 0.0, "skipped": True})
         else:
@@ -385,7 +463,7 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
     pending.sort(key=lambda cf: -record.get(cf[0]["name"], {}).get("seconds", 0.0))
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(pending) or 1))
     threads = max(1, (os.cpu_count() or 1) // jobs)
-    log_dir = REPO / "_build" / "logs"
+    log_dir = book_root() / "_build" / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
     failures = []
     if pending:
@@ -413,31 +491,37 @@ def run_chapters(spec: Path, only: list[str] | None = None, jobs: int | None = N
     return done
 
 
-def plan_text(spec: Path, only: list[str] | None = None, jobs: int | None = None) -> str:
-    """The cost plan of the chapters in ``spec`` (see :mod:`nvslib.plan`), calibrating descriptors as needed."""
+def plan_lines(chapters: list[dict]):
+    """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed;
+    nothing is downloaded (the rendered street is made, once, as the build would)."""
     from . import plan
 
-    chapters = [c for c in yaml.safe_load(spec.read_text())["chapters"] if not only or c["name"] in only]
-    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
-                   {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
-    used = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
-                  {c["parameters"]["descriptor_name"] for c in chapters if "descriptor_name" in c.get("parameters", {})})
-    loaded, _ = load_datasets([n for n in names if n != "rendered"], download=False)  # --plan never downloads
+    names, used = inputs_of(chapters)
+    loaded, _ = load_datasets([n for n in names if n != "rendered"], download=False)
     if "rendered" in names:
-        loaded += load_datasets(["rendered"])[0]  # made here, once, as the build would
+        loaded += load_datasets(["rendered"])[0]
     usable, _ = load_descriptors(used)
-    lines = plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(chapters) or 1))
-    return plan.format_plan(lines, jobs)
+    return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
 
 
-def write_build_summary(spec: Path, out: Path) -> None:
-    """``book/results/build.md``, included by the first page: which datasets and descriptors this build computed."""
-    from .descriptors.weights import is_present
+def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: float) -> tuple[str, dict[str, float]]:
+    """The largest profile whose estimated chapter time (on ``jobs`` chapters at a time) fits ``budget_min``
+    minutes, and every profile's estimate; ``quick`` when none fits."""
+    from . import plan
 
-    chapters = yaml.safe_load(spec.read_text())["chapters"]
-    names = {n for c in chapters for n in c.get("parameters", {}).get("datasets", [])}
-    used = {n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])}
+    estimates = {}
+    for profile in PROFILE_ORDER:
+        lines = plan_lines(chapters_of(spec, only, profile))
+        estimates[profile] = plan.wall_minutes(lines, jobs)
+        if estimates[profile] <= budget_min:
+            return profile, estimates
+    return PROFILE_ORDER[-1], estimates
+
+
+def write_build_summary(chapters: list[dict], profile: str, out: Path) -> None:
+    """``book/results/build.md``, included by the first page: the profile, and which datasets and descriptors
+    this build computed."""
+    names, used = (set(x) for x in inputs_of(chapters))
     rows = []
     for name, ds in datasets_module.DATASETS.items():
         if name not in names:
@@ -454,7 +538,8 @@ def write_build_summary(spec: Path, out: Path) -> None:
     order = [n for n in descriptors_module.available() if n in used]
     computed = [n for n in order if descriptors_module.get(n).weights_present()]
     absent = [n for n in order if n not in computed]
-    text = ["Datasets in this build:", "", "| dataset | this build |", "|---|---|", *rows, "",
+    text = [f"Profile: **{profile}** ({PROFILES[profile]}); `make book BOOK_ARGS=\"--profile full\"` chooses another.", "",
+            "Datasets in this build:", "", "| dataset | this build |", "|---|---|", *rows, "",
             f"Descriptors computed: {', '.join(f'`{n}`' for n in computed) or 'none'}."]
     if absent:
         text.append(f"Descriptors not computed (their published weights are not on this machine; `n/a` cells): "
@@ -467,27 +552,50 @@ def write_build_summary(spec: Path, out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Execute the chapters and build the HTML book")
-    parser.add_argument("--spec", default=str(REPO / "book" / "chapters.yml"))
+    parser.add_argument("--root", default=None, help="the book folder (default: this checkout, else the working directory)")
+    parser.add_argument("--spec", default=None, help="the chapter list (default: <root>/book/chapters.yml)")
     parser.add_argument("--only", nargs="*", help="run only these chapters (by name)")
     parser.add_argument("--jobs", type=int, default=None, help="chapters at a time (default: one per core)")
+    parser.add_argument("--profile", choices=[*PROFILES, "auto"], default=os.environ.get(PROFILE_ENV, "auto"),
+                        help="what to compute (default auto: the largest profile whose estimate fits the budget)")
+    parser.add_argument("--budget", type=float, default=float(os.environ.get(BUDGET_ENV, DEFAULT_BUDGET_MIN)),
+                        help=f"minutes of chapter time the auto profile may plan for (default {DEFAULT_BUDGET_MIN:g})")
     parser.add_argument("--force", action="store_true", help="re-execute chapters even when unchanged")
     parser.add_argument("--no-html", action="store_true", help="execute the chapters but skip jupyter-book")
     parser.add_argument("--plan", action="store_true",
                         help="print what the build will describe and an estimated time on this machine, then stop")
     args = parser.parse_args(argv)
+    if args.root:
+        os.environ[ROOT_ENV] = str(Path(args.root).expanduser().resolve())
+    spec = Path(args.spec) if args.spec else book_root() / "book" / "chapters.yml"
+    if not spec.is_file():
+        print(f"[book] error: no chapter list at {spec}; pass --root with the book folder (the one holding _toc.yml)",
+              file=sys.stderr)
+        return 2
     present = datasets_module.available()
     print("[book] datasets present: " + ", ".join(f"{n}={'yes' if p else 'no'}" for n, p in present.items()), flush=True)
     print(f"[book] data root: {datasets_module.data_root()}", flush=True)
     try:
-        print(plan_text(Path(args.spec), args.only, args.jobs), flush=True)
+        from . import plan
+
+        jobs = max(1, args.jobs or os.cpu_count() or 1)
+        profile = args.profile
+        if profile == "auto":
+            profile, estimates = choose_profile(spec, args.only, jobs, args.budget)
+            print("[plan] estimates: " + ", ".join(f"{p} {m:.0f} min" for p, m in estimates.items()) +
+                  f"; budget {args.budget:g} min on {jobs} chapters at a time -> profile {profile}", flush=True)
+        chapters = chapters_of(spec, args.only, profile)
+        print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
+        print(plan.format_plan(plan_lines(chapters), min(jobs, len(chapters) or 1)), flush=True)
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2
     if args.plan:
         return 0
+    os.environ[PROFILE_ENV] = profile  # the chapters' provenance boxes name it
     start = time.perf_counter()
     try:
-        timings = run_chapters(Path(args.spec), args.only, args.jobs, args.force)
+        timings = run_chapters(chapters, args.jobs, args.force)
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2
@@ -497,12 +605,12 @@ def main(argv: list[str] | None = None) -> int:
         total = sum(t["seconds"] for t in executed)
         print(f"[book] {len(executed)} chapters executed: {total:.1f} s of chapter time in {chapters_time:.1f} s "
               f"({total / max(chapters_time, 1e-9):.2f}x)")
-    write_build_summary(Path(args.spec), REPO / "book" / "results" / "build.md")
+    write_build_summary(chapters, profile, book_root() / "book" / "results" / "build.md")
     if not args.no_html:
         jb = Path(sys.executable).parent / "jupyter-book"
         t0 = time.perf_counter()
-        subprocess.run([str(jb), "build", str(REPO), "--quiet"], check=True)
-        print(f"[book] jupyter-book {time.perf_counter() - t0:.1f} s; HTML: {REPO / '_build' / 'html' / 'index.html'}")
+        subprocess.run([str(jb), "build", str(book_root()), "--quiet"], check=True)
+        print(f"[book] jupyter-book {time.perf_counter() - t0:.1f} s; HTML: {book_root() / '_build' / 'html' / 'index.html'}")
     print(f"[book] total {time.perf_counter() - start:.1f} s")
     return 0
 

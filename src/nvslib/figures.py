@@ -234,7 +234,8 @@ def augmentation_curves(change, title: str = ""):
     for ax, name in zip(axes[0], names):
         part = change[change.descriptor == name].sort_values("query_lateral")
         base = part.drop_duplicates("query_lateral")
-        ax.plot(base.query_lateral, base.base, color=ARM_COLOURS["base"], lw=2.5, marker="s", ms=4, label="base (no views)")
+        ax.plot(base.query_lateral, base.base, color=ARM_COLOURS["base"], lw=3, marker="s", ms=5, zorder=4,
+                label="base (no views; duplicates lie on it)")
         for arm, line in part.groupby("arm", sort=False):
             colour = _arm_colour(arm)
             ax.plot(line.query_lateral, line["with views"], color=colour, ls=styles[arm], marker="o", ms=3.5, label=arm)
@@ -250,8 +251,10 @@ def augmentation_curves(change, title: str = ""):
 
 
 def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, rule: str = "max", n: int = 3):
-    """Queries an arm turned right and turned wrong (first seed): the query, the base's top-1 place and
-    the arm's top-1 place (reference images), framed green when right, red when wrong."""
+    """Queries an arm turned right and turned wrong (first seed): the query, the base's answer and the
+    arm's answer (the place recall@1 takes, shown by its reference image), framed green when it is the
+    true place, red when not. Query indices are those of queries with a true match (all, on the datasets
+    of the chapter)."""
     from .augment import query_changes
 
     seed = results.seed.min()
@@ -265,8 +268,8 @@ def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, 
     for row, (kind, q) in zip(axes, picks):
         for ax, (image, good, title) in zip(row, [
                 (dataset.query_image(int(q)), None, f"{kind}: query {q}"),
-                (dataset.reference_image(int(base_top[q])), bool(dataset.gt_soft[base_top[q], q]), f"base: place {base_top[q]}"),
-                (dataset.reference_image(int(arm_top[q])), bool(dataset.gt_soft[arm_top[q], q]), f"with views: place {arm_top[q]}")]):
+                (dataset.reference_image(int(base_top[q])), bool(dataset.gt_hard[base_top[q], q]), f"base: place {base_top[q]}"),
+                (dataset.reference_image(int(arm_top[q])), bool(dataset.gt_hard[arm_top[q], q]), f"with views: place {arm_top[q]}")]):
             ax.imshow(image if good is None else framed(image, MATCH_COLOURS["true" if good else "false"]))
             ax.set_title(title, fontsize=8)
             ax.axis("off")

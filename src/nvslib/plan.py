@@ -37,8 +37,16 @@ class Line:
         return (self.images - self.cached) * self.seconds_per_image
 
 
+AUGMENT_ARMS = 3  # the extra-views chapter's arms on a real dataset: synthetic (prior), duplicates, far places
+
+
 def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
-    """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views)."""
+    """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views),
+    or, for the extra-views chapter (``per_place``), the views it adds to the references."""
+    if "per_place" in parameters:
+        places = min(parameters.get("places", n_query), n_query)
+        arms = AUGMENT_ARMS + len(parameters.get("learned_depth", []))
+        return places * parameters["per_place"] * len(parameters.get("seeds", [0])) * arms
     ks = parameters.get("ks", parameters.get("grid_ks", [parameters.get("k", 0)]))
     k = min(max(ks or [0]), n_query)
     if not k:
@@ -130,6 +138,11 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
                 lines.append(Line(chapter["name"], name, d, len(base) + views, cached_count(descriptor, base),
                                   seconds_per_image(descriptor, shape)))
     return lines
+
+
+def wall_minutes(lines: list[Line], jobs: int) -> float:
+    """Estimated minutes of descriptor and view time, spread over ``jobs`` chapters at a time."""
+    return sum(line.seconds for line in lines) / 60 / max(jobs, 1)
 
 
 def format_plan(lines: list[Line], jobs: int) -> str:
