@@ -129,7 +129,7 @@ class Exact:
     """The exact image from the moved camera (the rendered street's oracle): ``render(index, motion)``."""
 
     render: Callable[[int, Motion], np.ndarray]
-    label: str = "oracle (exact views)"
+    label: str = "oracle"
 
     def key(self) -> str:
         return "exact"
@@ -142,7 +142,7 @@ class Exact:
 class Duplicates:
     """The reference image itself, once per motion: what pooling over a place's views does alone."""
 
-    label: str = "duplicates (the reference itself)"
+    label: str = "duplicates"
 
     def key(self) -> str:
         return "duplicates"
@@ -156,7 +156,7 @@ class OtherPlaces:
     """A real reference image of a far place (:meth:`FarPlace.pick`, shifted by the view's slot so that
     a place's views are different far places): distractors added as views of the place."""
 
-    label: str = "far places (real images of other places)"
+    label: str = "far places"
 
     def key(self) -> str:
         return "far-place"

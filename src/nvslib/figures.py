@@ -204,10 +204,11 @@ def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float
     from .fidelity import stereo_view
 
     view, mask = stereo_view(pair, depth)
-    error = np.abs(view.astype(float) - pair.right).mean(axis=2)
+    error = np.clip(np.abs(view.astype(float) - pair.right).mean(axis=2), 0, 64)
     error[~mask] = 0
+    error[0, 0] = 64  # a fixed colour scale: 0 (black) to 64 grey levels and more (white)
     panels = [(pair.left, "left image (source)"), (view, f"right view synthesised, {label}"),
-              (pair.right, "real right image"), (error, "|synthesised - real| (grey levels, 0-255 scaled)")]
+              (pair.right, "real right image"), (error, "|synthesised - real|, 0-64 grey levels")]
     panels += [(stereo_view(pair, depth, f)[0], f"{f:g} of the baseline ({f * pair.baseline * 100:.0f} cm)")
                for f in fractions]
     panels.append((stereo_view(pair, depth, fill=True)[0], "right view, holes filled (pull-push)"))
