@@ -2,9 +2,10 @@
 
 Two chapters (Table I and the injection grid) on Corridor with the weight-free descriptors, in a
 cold cache: the plan's estimate of descriptor and view time (``nvslib.plan``, from its per-descriptor
-calibration) against the measured wall time of the chapters run one at a time. The measured time
-also holds what the plan leaves out (kernel start, matching, statistics), so the ratio is the plan's
-whole error for a build of this shape; the acceptance bound is 30%.
+calibration of describing and matching, and each chapter's start) against the measured wall time of
+the chapters run one at a time. The measured time also holds what the plan leaves out (statistics,
+writing the notebook), so the ratio is the plan's whole error for a build of this shape; the
+acceptance bound is 30%.
 
 Run: .venv/bin/python benchmarks/plan.py
 """
@@ -37,7 +38,7 @@ def main():
         spec = Path(tmp) / "chapters.yml"
         spec.write_text(yaml.safe_dump({"chapters": chapters}))
         lines = book.plan_lines(book.chapters_of(spec))
-        estimate = sum(line.seconds for line in lines)
+        estimate = plan.total_seconds(lines)
         start = time.perf_counter()
         book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
         measured = time.perf_counter() - start

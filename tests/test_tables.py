@@ -46,3 +46,17 @@ def test_reproduction_check_states_its_result():
     missing = tables.reproduction_check(pd.DataFrame())
     assert not missing.ran and "not run" in missing.message
     missing.raise_if_failed()
+
+
+def test_the_plan_counts_views_pairs_and_chapter_starts():
+    from nvslib import plan
+
+    grid = {"ks": [10, 50, 100], "levels": ["medium", "large"], "seeds": [0, 1, 2]}
+    assert plan.injected_views("grid", grid, 200) == 3 * 2 * 100  # the largest k of each draw
+    assert plan.injected_views("query_vs_reference", {"k": 10, "level": "small", "seeds": [0]}, 200) == 2 * 10
+    assert plan.injected_views("extra_views", {"places": 60, "per_place": 2, "seeds": [0, 1], "learned_depth": []}, 111) == 60 * 2 * 2 * 3
+    lines = [plan.Line("a", "corridor", "sad", 100, 40, 0.5, pairs=1000, seconds_per_pair=0.01),
+             plan.Line("a", "corridor", "hog", 10, 0, 1.0), plan.Line("b", "corridor", "sad", 0, 0, 0.5)]
+    assert lines[0].seconds == 60 * 0.5 + 10
+    assert plan.total_seconds(lines) == 30 + 10 + 10 + 2 * plan.CHAPTER_OVERHEAD_S
+    assert "pairs to score" in plan.format_plan(lines, 2)

@@ -23,6 +23,9 @@ CALIBRATION_IMAGES = 3
 INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the query and the reference set
 
 
+CHAPTER_OVERHEAD_S = 3.0  # a kernel's start and imports: a chapter with nothing to compute took 2.8-2.9 s here
+
+
 @dataclass(frozen=True)
 class Line:
     chapter: str
@@ -31,10 +34,12 @@ class Line:
     images: int
     cached: int
     seconds_per_image: float
+    pairs: int = 0  # (reference, query) pairs scored: the base matrix and every view's new row or column
+    seconds_per_pair: float = 0.0
 
     @property
     def seconds(self) -> float:
-        return (self.images - self.cached) * self.seconds_per_image
+        return (self.images - self.cached) * self.seconds_per_image + self.pairs * self.seconds_per_pair
 
 
 AUGMENT_ARMS = 3  # the extra-views chapter's arms on a real dataset: synthetic (prior), duplicates, far places
@@ -76,6 +81,33 @@ def seconds_per_image(descriptor, shape: tuple[int, int]) -> float:
     from .cache import atomic_write
 
     atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_image": value, "shape": list(shape)})))
+    return value
+
+
+MATCH_BLOCK = 24  # calibration features tiled to a 24 x 24 block: per-pair cost without per-call overhead
+
+
+def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
+    """Seconds to score one (reference, query) pair with ``descriptor``'s own matching (a cosine for a holistic
+    descriptor, region or patch matching for CoHOG and Patch-NetVLAD), measured once on a block of
+    calibration features and cached."""
+    from .cache import atomic_write, stable_hash
+    from .paths import cache_dir
+
+    threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
+    key = stable_hash({"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape),
+                       "threads": threads, "block": MATCH_BLOCK})
+    path = cache_dir() / "calibration" / f"match-{descriptor.name}-{key}.json"
+    if path.is_file():
+        return json.loads(path.read_text())["seconds_per_pair"]
+    rng = np.random.default_rng(1)
+    features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+    block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
+    descriptor.pairwise_similarity(block[:2], block[:2])  # warm-up
+    start = time.perf_counter()
+    descriptor.pairwise_similarity(block, block)
+    value = (time.perf_counter() - start) / MATCH_BLOCK**2
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_pair": value})))
     return value
 
 
@@ -135,14 +167,20 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
                 if d not in usable:
                     continue
                 descriptor = usable[d].for_dataset(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
+                pairs = ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query)
                 lines.append(Line(chapter["name"], name, d, len(base) + views, cached_count(descriptor, base),
-                                  seconds_per_image(descriptor, shape)))
+                                  seconds_per_image(descriptor, shape), pairs, seconds_per_pair(descriptor, shape)))
     return lines
 
 
+def total_seconds(lines: list[Line]) -> float:
+    """Describing, views and matching of every line, and each chapter's start."""
+    return sum(line.seconds for line in lines) + CHAPTER_OVERHEAD_S * len({line.chapter for line in lines})
+
+
 def wall_minutes(lines: list[Line], jobs: int) -> float:
-    """Estimated minutes of descriptor and view time, spread over ``jobs`` chapters at a time."""
-    return sum(line.seconds for line in lines) / 60 / max(jobs, 1)
+    """Estimated minutes of chapter time, spread over ``jobs`` chapters at a time."""
+    return total_seconds(lines) / 60 / max(jobs, 1)
 
 
 def format_plan(lines: list[Line], jobs: int) -> str:
@@ -152,14 +190,15 @@ def format_plan(lines: list[Line], jobs: int) -> str:
     if not lines:
         return "[plan] nothing to describe (no dataset present)"
     frame = pd.DataFrame([{"chapter": l.chapter, "dataset": l.dataset, "descriptor": l.descriptor, "images": l.images,
-                           "cached": l.cached, "s/image": l.seconds_per_image, "estimate (min)": l.seconds / 60} for l in lines])
-    by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "estimate (min)"]].sum()
-    total = frame["estimate (min)"].sum()
+                           "cached": l.cached, "s/image": l.seconds_per_image, "pairs": l.pairs,
+                           "match (min)": l.pairs * l.seconds_per_pair / 60, "estimate (min)": l.seconds / 60} for l in lines])
+    by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "pairs", "estimate (min)"]].sum()
+    total = total_seconds(lines) / 60
     text = [by_chapter.to_string(float_format=lambda v: f"{v:.1f}"), "",
-            frame.groupby("descriptor", sort=False)[["images", "cached", "s/image", "estimate (min)"]]
-            .agg({"images": "sum", "cached": "sum", "s/image": "mean", "estimate (min)": "sum"})
+            frame.groupby("descriptor", sort=False)[["images", "cached", "s/image", "match (min)", "estimate (min)"]]
+            .agg({"images": "sum", "cached": "sum", "s/image": "mean", "match (min)": "sum", "estimate (min)": "sum"})
             .to_string(float_format=lambda v: f"{v:.3f}"), "",
-            f"[plan] describing: at most {frame['images'].sum():,} images ({frame['cached'].sum():,} of them cached), "
-            f"about {total:.0f} min of descriptor and view time, {total / max(jobs, 1):.0f} min on {jobs} chapters at a time "
-            "(matching, statistics and Jupyter Book come on top)"]
+            f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached) and "
+            f"{frame['pairs'].sum():,} pairs to score: about {total:.0f} min of chapter time, {total / max(jobs, 1):.0f} min "
+            f"on {jobs} chapters at a time (statistics and Jupyter Book come on top)"]
     return "\n".join(text)
