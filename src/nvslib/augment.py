@@ -232,6 +232,30 @@ def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rul
     return best_two.mean(axis=1)
 
 
+def pairwise_parts(augmented: Augmented, descriptor: Descriptor,
+                   progress: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """The descriptor's pairwise scores of the references and of the views against the queries
+    (``None`` without views); ``descriptor`` already configured for the dataset."""
+    dataset = augmented.dataset
+    ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference")
+    qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
+    with fixed_threads():
+        S = np.asarray(descriptor.pairwise_similarity(ref, qry), dtype=np.float64)
+        if not augmented.view_paths:
+            return S, None
+        views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views")
+        return S, np.asarray(descriptor.pairwise_similarity(views, qry), dtype=np.float64)
+
+
+def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple[np.ndarray, np.ndarray | None],
+                      rule: str = "max") -> np.ndarray:
+    """:func:`place_similarity` from :func:`pairwise_parts` (one scoring serves every pooling rule)."""
+    S, S_views = parts
+    if S_views is not None:
+        S = pool(S_views, augmented.view_places, S, rule)
+    return np.asarray(descriptor.finalize_similarity(S), dtype=np.float64)
+
+
 def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "max",
                      progress: bool = False) -> np.ndarray:
     """``(n_places, n_query)`` similarity of the augmented database (``Augmented(dataset)``: no views).
@@ -240,16 +264,8 @@ def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "
     step (Patch-NetVLAD's per-query z-score) is applied to the pooled matrix, so
     duplicate views leave every score as it was.
     """
-    dataset = augmented.dataset
-    d = descriptor.for_dataset(dataset)
-    ref = describe_paths(d, dataset.reference_paths, progress=progress, label="reference")
-    qry = describe_paths(d, dataset.query_paths, progress=progress, label="query")
-    with fixed_threads():
-        S = np.asarray(d.pairwise_similarity(ref, qry), dtype=np.float64)
-        if augmented.view_paths:
-            views = describe_paths(d, list(augmented.view_paths), progress=progress, label="views")
-            S = pool(np.asarray(d.pairwise_similarity(views, qry), dtype=np.float64), augmented.view_places, S, rule)
-    return np.asarray(d.finalize_similarity(S), dtype=np.float64)
+    d = descriptor.for_dataset(augmented.dataset)
+    return pooled_similarity(augmented, d, pairwise_parts(augmented, d, progress), rule)
 
 
 def top1_correct(S: np.ndarray, dataset: Dataset) -> np.ndarray:
@@ -286,8 +302,10 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
             motions = draw_motions(dataset.n_reference, spec, seed)
             for source in sources:
                 augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
+                bound = d.for_dataset(dataset)
+                parts = pairwise_parts(augmented, bound)  # scored once, pooled by every rule
                 for rule in rules:
-                    S = place_similarity(augmented, d, rule)
+                    S = pooled_similarity(augmented, bound, parts, rule)
                     rows.append({"descriptor": d.name, "arm": source.label, "rule": rule, "seed": seed,
                                  **scores(S, dataset), "correct": top1_correct(S, dataset), "top1": top1(S, dataset)})
     return pd.DataFrame(rows)

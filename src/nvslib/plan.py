@@ -62,26 +62,33 @@ def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
     return seeds * variants * INJECTED_SETS.get(chapter, 1) * k
 
 
-def seconds_per_image(descriptor, shape: tuple[int, int]) -> float:
-    """Seconds to describe one image of ``shape`` (H, W) with ``descriptor``, measured once and cached."""
-    from .cache import stable_hash
+def _calibrated(stem: str, fields: dict, quantity: str, measure) -> float:
+    """``measure()`` once per (``fields``, thread count), cached in ``<cache>/calibration/<stem>-<key>.json``."""
+    from .cache import atomic_write, stable_hash
     from .paths import cache_dir
 
     threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
-    key = stable_hash({"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "threads": threads})
-    path = cache_dir() / "calibration" / f"{descriptor.name}-{key}.json"
+    path = cache_dir() / "calibration" / f"{stem}-{stable_hash({**fields, 'threads': threads})}.json"
     if path.is_file():
-        return json.loads(path.read_text())["seconds_per_image"]
-    rng = np.random.default_rng(0)
-    images = [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES + 1)]
-    descriptor.describe(images[:1])  # warm-up: lazy model loading, first-call allocation
-    start = time.perf_counter()
-    descriptor.describe(images[1:])
-    value = (time.perf_counter() - start) / CALIBRATION_IMAGES
-    from .cache import atomic_write
-
-    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_image": value, "shape": list(shape)})))
+        return json.loads(path.read_text())[quantity]
+    value = measure()
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({quantity: value})))
     return value
+
+
+def seconds_per_image(descriptor, shape: tuple[int, int]) -> float:
+    """Seconds to describe one image of ``shape`` (H, W) with ``descriptor``, measured once and cached."""
+
+    def measure() -> float:
+        rng = np.random.default_rng(0)
+        images = [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES + 1)]
+        descriptor.describe(images[:1])  # warm-up: lazy model loading, first-call allocation
+        start = time.perf_counter()
+        descriptor.describe(images[1:])
+        return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape)}
+    return _calibrated(descriptor.name, fields, "seconds_per_image", measure)
 
 
 MATCH_BLOCK = 24  # calibration features tiled to a 24 x 24 block: per-pair cost without per-call overhead
@@ -91,46 +98,35 @@ def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
     """Seconds to score one (reference, query) pair with ``descriptor``'s own matching (a cosine for a holistic
     descriptor, region or patch matching for CoHOG and Patch-NetVLAD), measured once on a block of
     calibration features and cached."""
-    from .cache import atomic_write, stable_hash
-    from .paths import cache_dir
 
-    threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
-    key = stable_hash({"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape),
-                       "threads": threads, "block": MATCH_BLOCK})
-    path = cache_dir() / "calibration" / f"match-{descriptor.name}-{key}.json"
-    if path.is_file():
-        return json.loads(path.read_text())["seconds_per_pair"]
-    rng = np.random.default_rng(1)
-    features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
-    block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
-    descriptor.pairwise_similarity(block[:2], block[:2])  # warm-up
-    start = time.perf_counter()
-    descriptor.pairwise_similarity(block, block)
-    value = (time.perf_counter() - start) / MATCH_BLOCK**2
-    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_pair": value})))
-    return value
+    def measure() -> float:
+        rng = np.random.default_rng(1)
+        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+        block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
+        descriptor.pairwise_similarity(block[:2], block[:2])  # warm-up
+        start = time.perf_counter()
+        descriptor.pairwise_similarity(block, block)
+        return (time.perf_counter() - start) / MATCH_BLOCK**2
+
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK}
+    return _calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
 
 
 def seconds_per_view(synthesizer, dataset) -> float:
     """Seconds to synthesise one view of ``dataset`` (a medium-level viewpoint), measured once and cached."""
-    from .cache import atomic_write, stable_hash
-    from .paths import cache_dir
     from .synthesis import Viewpoint
 
-    threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
-    key = stable_hash({"synthesizer": synthesizer.config_hash, "dataset": dataset.name, "n": dataset.n_query, "threads": threads})
-    path = cache_dir() / "calibration" / f"view-{synthesizer.name}-{key}.json"
-    if path.is_file():
-        return json.loads(path.read_text())["seconds_per_view"]
-    bound = synthesizer.for_dataset(dataset)
-    image = dataset.query_image(0)
-    bound.synthesize(image, Viewpoint(5.0, 5.0, 0.1), seed=0)  # warm-up: compilation, priors
-    start = time.perf_counter()
-    for i in range(CALIBRATION_IMAGES):
-        bound.synthesize(image, Viewpoint(6.0 + i, 7.0, 0.15), seed=i)
-    value = (time.perf_counter() - start) / CALIBRATION_IMAGES
-    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({"seconds_per_view": value})))
-    return value
+    def measure() -> float:
+        bound = synthesizer.for_dataset(dataset)
+        image = dataset.query_image(0)
+        bound.synthesize(image, Viewpoint(5.0, 5.0, 0.1), seed=0)  # warm-up: compilation, priors
+        start = time.perf_counter()
+        for i in range(CALIBRATION_IMAGES):
+            bound.synthesize(image, Viewpoint(6.0 + i, 7.0, 0.15), seed=i)
+        return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    fields = {"synthesizer": synthesizer.config_hash, "dataset": dataset.name, "n": dataset.n_query}
+    return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
 
 
 def cached_count(descriptor, paths) -> int:
