@@ -10,6 +10,9 @@ STAMP  := $(VENV)/.installed
 
 # patchnetvlad is the tests' reference implementation, installed without its declared
 # requirements (opencv-python and faiss would clash with opencv-python-headless).
+# TensorFlow for hdc-delf: the CPU build (1.6 GB, about 30 s), and tensorflow-hub and tf-keras without their
+# declared requirement `tensorflow` (the full build; tensorflow-cpu provides the same module). This is the
+# `tf` extra of pyproject.toml, installed the light way.
 # tests/ijg_jpeg.py builds the tests' reference JPEG decoder (IJG libjpeg 9, as VPR-Bench's
 # OpenCV); without a C compiler it says so and the tests that need it skip.
 $(STAMP): pyproject.toml constraints.txt Makefile
@@ -17,6 +20,8 @@ $(STAMP): pyproject.toml constraints.txt Makefile
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt -e ".[torch,depth,dask,book,test]"
 	$(PY) -m pip install -q -c constraints.txt --no-deps "patchnetvlad==0.1.8"
+	$(PY) -m pip install -q -c constraints.txt tensorflow-cpu "setuptools<81"
+	$(PY) -m pip install -q -c constraints.txt --no-deps tensorflow-hub tf-keras
 	$(PY) tests/ijg_jpeg.py $(VENV)/opt/ijg-libjpeg9
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)

@@ -7,6 +7,8 @@ goes through nvslib's loader (weights_only, strict keys).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -121,13 +123,9 @@ def test_unknown_patchnetvlad_model():
         descriptors.get("netvlad", model="tokyo")
 
 
-def test_hdc_delf_without_tensorflow_says_what_to_install():
-    pytest.importorskip("torch")
-    try:
-        import tensorflow_hub  # noqa: F401
-        pytest.skip("tensorflow-hub is installed")
-    except ImportError:
-        pass
+def test_hdc_delf_without_tensorflow_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "tensorflow", None)  # as if TensorFlow were not installed
+    monkeypatch.setitem(sys.modules, "tensorflow_hub", None)
     with pytest.raises(ConfigError, match=r"pip install 'nvslib\[tf\]'"):
         descriptors.get("hdc-delf").describe(images(1))
 

@@ -247,3 +247,25 @@ def test_first_online_run_from_the_wheel(wheel_venv, mirror, tmp_path):
     assert (tmp_path / "torch" / "hub" / "checkpoints" / WEIGHTS["cosplace"].filename).is_file()
     assert 0.0 <= json.loads(out.stdout.strip().splitlines()[-1])["auc"] <= 1.0
     np.testing.assert_equal(out.stderr.count("Traceback"), 0)
+
+
+@pytest.mark.torch
+def test_hdc_delf_from_the_wheel_downloads_and_loads_through_tensorflow_hub(wheel_venv, mirror, tmp_path):
+    """The mirror serves a self-made SavedModel with DELF's signature as TF Hub's compressed archive at
+    ``tfhub.dev/google/delf/1``; the installed wheel's ``evaluate --descriptor hdc-delf`` downloads it, unpacks
+    it into the weights folder and runs it through ``tensorflow_hub.load``."""
+    pytest.importorskip("tensorflow_hub", reason="the tf extra (make setup installs it)")
+    from delf_standin import delf_standin_archive
+
+    www, url = mirror
+    target = mirror_path(www, WEIGHTS["delf"].url)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    target.write_bytes(delf_standin_archive(tmp_path / "scratch"))
+    env = {"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache"),
+           "NVSLIB_WEIGHTS": str(tmp_path / "weights"), "TF_CPP_MIN_LOG_LEVEL": "2"}
+    out = run_installed(wheel_venv, "evaluate", "--dataset", "essex3in1", "--descriptor", "hdc-delf", "--json", env=env)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "weights" / WEIGHTS["delf"].filename / "saved_model.pb").is_file()
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["n_query"] == N and 0.0 <= result["auc"] <= 1.0
+    assert "Traceback" not in out.stderr

@@ -410,3 +410,39 @@ def test_hdc_aggregation_equals_vpr_tutorial_on_fixed_local_features():
     ours = np.stack([hdc_aggregate(LocalFeatures(d["descriptors"], d["keypoints"], d["imheight"], d["imwidth"])) for d in images])
     np.testing.assert_allclose(ours, upstream, rtol=1e-4, atol=1e-3)
     assert_features_equal(ours, upstream)
+
+
+# ------------------------------------------------------------------ HDC-DELF through tensorflow_hub
+
+
+def delf_upstream(folder, images):
+    """VPR_Tutorial's ``DELF`` extractor (``feature_extractor_local.py``) then ``HDC``, with ``hub.load`` of a
+    local folder in place of ``https://tfhub.dev/google/delf/1``."""
+    import tensorflow as tf
+    import tensorflow_hub as hub
+
+    delf = hub.load(str(folder)).signatures["default"]
+    Ds = []
+    for img in images:
+        out = delf(image=tf.image.convert_image_dtype(img, tf.float32), score_threshold=tf.constant(0.0),
+                   image_scales=tf.constant([1.0]), max_feature_num=tf.constant(200))
+        Ds.append({"descriptors": np.array(out["features"]), "keypoints": np.array(out["locations"]),
+                   "imheight": np.array(img.shape[0]), "imwidth": np.array(img.shape[1])})
+    return hdc_upstream(Ds)
+
+
+def test_hdc_delf_equals_vpr_tutorial_on_a_self_made_delf_savedmodel(weights_dir, uint8_images):
+    """End to end from uint8 Corridor images: nvslib's ``hdc-delf`` loads a SavedModel with DELF's signature
+    through ``tensorflow_hub`` from its weights folder and equals VPR_Tutorial's DELF + HDC on the same model."""
+    pytest.importorskip("tensorflow_hub", reason="the tf extra (make setup installs it)")
+    from delf_standin import save_delf_standin
+
+    folder = save_delf_standin(weights_dir / WEIGHTS["delf"].filename)
+    d = descriptors.get("hdc-delf")
+    assert d.weights_present()
+    ours = d.describe(uint8_images)
+    upstream = delf_upstream(folder, uint8_images)
+    assert ours.shape == (5, 4096)
+    assert_features_equal(ours, upstream)
+    similarity = ours @ ours.T
+    assert not np.allclose(similarity, 1.0)  # the features depend on the image

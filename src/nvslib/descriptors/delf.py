@@ -9,12 +9,14 @@ CVPR 2021. Upstream: stschubert/VPR_Tutorial ``feature_extraction/feature_extrac
 
 from __future__ import annotations
 
+import os
+import warnings
+
 import numpy as np
 
 from ..errors import ConfigError
 from .base import Descriptor, l2_normalize, register
 from .hdc import LocalFeatures, hdc_aggregate
-from .weights import WEIGHTS
 
 
 @register
@@ -32,17 +34,19 @@ class HDCDELF(Descriptor):
 
     def _load(self):
         if self._delf is None:
+            os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")  # TensorFlow's start-up log is not the user's business
             try:
                 import tensorflow  # noqa: F401
-                import tensorflow_hub as hub
+
+                with warnings.catch_warnings():  # tensorflow-hub 0.16 imports the deprecated pkg_resources
+                    warnings.simplefilter("ignore", UserWarning)
+                    import tensorflow_hub as hub
             except ImportError as exc:
                 raise ConfigError(f"hdc-delf needs TensorFlow and tensorflow-hub ({exc}); install with: pip install 'nvslib[tf]'") from None
-            from .weights import fetch, is_present, path_of
+            from .weights import fetch
 
-            source = str(path_of("delf")) if is_present("delf") else WEIGHTS["delf"].url
-            if source.startswith("https://"):
-                fetch("delf")  # raises the offline error with the URL and folder
-            self._delf = hub.load(source).signatures["default"]
+            folder = fetch("delf")  # the unpacked SavedModel folder; offline and missing, the error names URL and folder
+            self._delf = hub.load(str(folder)).signatures["default"]
         return self._delf
 
     def local_features(self, image: np.ndarray) -> LocalFeatures:
