@@ -49,7 +49,7 @@ def _triangle_hits(px: np.ndarray, py: np.ndarray, q: dict[str, np.ndarray]):
     return in_a | in_b, front, inverse_depth, (t1 + corner) / inverse_depth, (t2 + corner) / inverse_depth
 
 
-def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float = 3.0) -> np.ndarray:
+def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float = 3.0, ramp: int = 2) -> np.ndarray:
     """``(H-1, W-1)`` bool: the 2x2 pixel quads that straddle a depth discontinuity.
 
     Along each image axis, a quad's signed inverse-depth jump ``j`` (the larger
@@ -60,15 +60,14 @@ def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float =
     * ``j`` does not lie between ``j_before`` and ``j_after``, and
     * ``|j|`` exceeds ``contrast`` times the smaller of ``|j_before|``, ``|j_after|``.
 
-    A plane, however grazing, has inverse depth affine in the image: its jumps
-    equal its neighbours', so it is never an edge. A crease (floor meeting wall,
-    ground meeting backdrop) has a jump between its neighbours' and is not either.
-    A step between two surfaces, or a thin object in front of a background
-    (neighbours' jumps of opposite sign), is.
+    For spans ``s`` = 2 .. ``ramp`` the same tests on each pixel line, for the change
+    over ``s`` pixels against those before and after it ("between" with a slack of
+    10^-5 of the inverse depth); the quads on either side of each of its pixel steps that
+    carries at least ``1/(2s)`` of the change are edges. Whole-array numpy; ``ramp`` = 1 is the earlier one-pixel rule.
     """
     disparity = (1.0 / depth).astype(np.float32)
     q00, q01, q10, q11 = disparity[:-1, :-1], disparity[:-1, 1:], disparity[1:, :-1], disparity[1:, 1:]
-    scale = discontinuity * np.maximum(np.maximum(q00, q01), np.maximum(q10, q11))
+    scale = np.float32(discontinuity) * np.maximum(np.maximum(q00, q01), np.maximum(q10, q11))
     edges = np.zeros(q00.shape, bool)
     for first, second, axis in (((q01 - q00), (q11 - q10), 1), ((q10 - q00), (q11 - q01), 0)):
         jump = np.where(np.abs(first) >= np.abs(second), first, second)
@@ -77,7 +76,28 @@ def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float =
         after = padded[2:] if axis == 0 else padded[:, 2:]
         between = (jump >= np.minimum(before, after)) & (jump <= np.maximum(before, after))
         magnitude = np.abs(jump)
-        edges |= (magnitude > scale) & ~between & (magnitude > contrast * np.minimum(np.abs(before), np.abs(after)))
+        edges |= (magnitude > scale) & ~between & (magnitude > np.float32(contrast) * np.minimum(np.abs(before), np.abs(after)))
+    for q, flip in ((disparity, False), (disparity.T, True)):
+        marked = np.zeros((q.shape[0] - 1, q.shape[1] - 1), bool)
+        for s in range(2, ramp + 1):
+            n = q.shape[1] - s
+            if n <= 0:
+                break
+            change = q[:, s:] - q[:, :-s]
+            start = np.arange(n)
+            before = change[:, np.where(start >= s, start - s, start)]
+            after = change[:, np.where(start + s < n, start + s, start)]
+            largest = np.maximum(q[:, s:], q[:, :-s])
+            slack = np.float32(1e-5) * largest
+            between = (change >= np.minimum(before, after) - slack) & (change <= np.maximum(before, after) + slack)
+            magnitude = np.abs(change)
+            step = (magnitude > np.float32(discontinuity) * largest) & ~between & \
+                (magnitude > np.float32(contrast) * np.minimum(np.abs(before), np.abs(after)))
+            single = np.abs(q[:, 1:] - q[:, :-1])  # (lines, W-1): each pixel step
+            for k in range(s):  # the k-th pixel step of each span carries enough of it
+                line = step & (single[:, k:k + n] * np.float32(2 * s) >= magnitude)
+                marked[:, k:k + n] |= line[:-1] | line[1:]
+        edges |= marked.T if flip else marked
     return edges
 
 

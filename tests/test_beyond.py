@@ -118,7 +118,7 @@ def test_rendered_dataset_needs_no_download(tmp_path, monkeypatch):
 
 def test_the_real_stereo_pair_right_view_from_its_true_depth():
     """Middlebury's motorcycle: the left image rendered with its true depth into the right camera matches the
-    real right image (25.9 dB on the pixels both see); the left image itself, and a plane, do not."""
+    real right image (about 27 dB on the pixels both see); the left image itself, and a plane, do not."""
     pair = fidelity.motorcycle()
     assert pair.left.shape == pair.right.shape == (500, 741, 3) and 0.9 < pair.known.mean() < 0.95
     plane = np.full(pair.depth.shape, float(np.nanmedian(pair.depth)))
@@ -130,3 +130,15 @@ def test_the_real_stereo_pair_right_view_from_its_true_depth():
     # no move at all: the left image itself wherever the mesh is drawn
     view, mask = fidelity.stereo_view(pair, pair.depth, fraction=0.0)
     assert mask.mean() > 0.85 and np.abs(view[mask].astype(int) - pair.left[mask]).max() <= 1
+
+
+def test_the_two_pixel_edge_rule_removes_the_stereo_pairs_streaks():
+    """Middlebury's ground truth spreads object borders over two pixels: the one-pixel rule stretched the mesh
+    across those disocclusions (streaks); the two-pixel rule draws a subset, and what it leaves out was wrong."""
+    pair = fidelity.motorcycle()
+    table = fidelity.edge_rule_study(pair).set_index("ramp")
+    old, new = table.loc[1], table.loc[2]
+    assert new.only_this_rule == 0 and 0.005 < old.only_this_rule < 0.03  # about 1% of the image was streaks
+    typical = 255 / 10 ** (old.psnr / 20)  # RMS error on the pixels both rules draw
+    assert old.error_there > 2 * typical, (old.error_there, typical)
+    assert new.psnr >= old.psnr and new.ssim_filled >= old.ssim_filled

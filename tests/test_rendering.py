@@ -9,7 +9,7 @@ import pytest
 
 from nvslib import datasets, scenes, synthesis
 from nvslib.errors import ConfigError
-from nvslib.synthesis import Viewpoint, intrinsics, relative_pose
+from nvslib.synthesis import Viewpoint, intrinsics, raster, relative_pose
 from nvslib.synthesis.camera import LEVELS
 from nvslib.synthesis.depth import box_depth, estimate
 from nvslib.synthesis.frame import detect_frame
@@ -77,6 +77,54 @@ def test_depth_edge_becomes_a_hole_not_a_rubber_sheet():
     assert band.size > 3 and not band.any()
     covered = out[h // 2][row, 0]
     assert set(np.unique(covered)) <= set(range(0, 1)) | set(range(190, 201))  # no grey smear across the edge
+
+
+def two_pixel_step(h=40, w=60, at=30, near=2.0, far=4.0):
+    """Depth stepping from ``near`` to ``far`` over two pixels along a row (the middle pixel halfway in
+    inverse depth), as a resampled stereo ground truth has it."""
+    inv = np.where(np.arange(w) < at, 1 / near, 1 / far)
+    inv[at] = (1 / near + 1 / far) / 2
+    return np.ones((h, 1)) / inv[None, :]
+
+
+def test_a_step_spread_over_two_pixels_is_an_edge_and_leaves_a_hole():
+    depth = two_pixel_step()
+    for d in (depth, depth.T):
+        one_pixel, two_pixel = raster.depth_edges(d, ramp=1), raster.depth_edges(d, ramp=2)
+        assert not one_pixel.any()  # each single-pixel step is like its neighbour's
+        spans = two_pixel if d is depth else two_pixel.T
+        assert spans[:, 29:31].all() and spans.sum() == 2 * spans.shape[0]
+    h, w = depth.shape
+    image = np.zeros((h, w, 3), np.uint8)
+    image[:, :30] = 200
+    pose, K = relative_pose(Viewpoint(10, 0, 0), 3.0), intrinsics(w, h)
+    row = {ramp: forward_warp(image, depth, K, pose, ramp=ramp)[1][h // 2] for ramp in (1, 2)}
+    assert row[1][5:-5].all()  # the old rule stretches the mesh across the disocclusion
+    assert (~row[2][5:-5]).sum() >= 3 and (row[2] <= row[1]).all()  # the new one leaves it empty
+
+
+@pytest.mark.parametrize("ramp", [1, 2, 3])
+def test_planes_and_creases_are_never_edges_and_the_priors_keep_their_edges(ramp):
+    """However oblique, a plane, a ridge or a valley is no edge. The wider rule keeps every edge of the
+    datasets' depth priors, adds none to the closed boxes and the ground (Corridor's views stay bit for bit),
+    and adds a handful where a wall's top meets the sky in a staircase of sub-threshold one-pixel steps."""
+    rng = np.random.default_rng(5)
+    v, u = np.mgrid[0:90, 0:120].astype(float)
+    for _ in range(20):
+        planes = [0.05 + rng.uniform(0.0, 0.5) + rng.uniform(-4e-3, 4e-3) * (u - 60) + rng.uniform(-4e-3, 4e-3) * (v - 45)
+                  for _ in range(2)]
+        for inv in (planes[0], np.maximum(*planes), np.minimum(*planes)):  # a plane, a ridge, a valley
+            inv = np.clip(inv, 0.02, None)  # keep it in front of the camera (the clip is a crease too)
+            assert not raster.depth_edges(1 / inv, ramp=ramp).any()
+    for name, spec in datasets.DATASETS.items():
+        for shape in ((120, 160), (480, 640)):
+            depth = estimate(spec.scene.depth, np.zeros((*shape, 3), np.uint8), intrinsics(shape[1], shape[0]),
+                             **spec.scene.depth_options)
+            wider, one_pixel = raster.depth_edges(depth, ramp=ramp), raster.depth_edges(depth, ramp=1)
+            assert (wider >= one_pixel).all(), (name, shape)
+            if spec.scene.depth == "ground" or spec.scene.depth_options.get("height"):
+                assert np.array_equal(wider, one_pixel), (name, shape)
+            assert (wider & ~one_pixel).mean() < 3e-3, (name, shape)
 
 
 def reference_scenes():

@@ -165,16 +165,48 @@ def motorcycle() -> StereoPair:
 
 
 def stereo_view(pair: StereoPair, depth: np.ndarray, fraction: float = 1.0,
-                fill: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                fill: bool = False, ramp: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The view ``fraction`` of the baseline to the right, rendered from the left image with ``depth``
-    (the mesh renderer; pixels without a finite depth are not drawn); holes pull-push filled when ``fill``."""
+    (the mesh renderer; pixels without a finite depth are not drawn); holes pull-push filled when ``fill``.
+    ``ramp``: the renderer's widest depth step (:func:`nvslib.synthesis.raster.depth_edges`; default its own)."""
+    from .synthesis import raster
     from .synthesis.warp import forward_warp, push_pull_fill
 
     known = np.isfinite(depth)
     solid = np.where(known, depth, np.nanmedian(depth))
     pose, K_target = pair.camera(fraction)
-    image, mask = forward_warp(pair.left, solid, pair.K, pose, known, K_target=K_target)
+    image, mask = forward_warp(pair.left, solid, pair.K, pose, known, K_target=K_target,
+                               ramp=raster.RAMP if ramp is None else ramp)
     return (push_pull_fill(image, mask) if fill else image), mask
+
+
+EDGE_RULES = {"steps over 1 pixel (Warp v2)": 1, "steps over up to 2 pixels (Warp v3)": 2}
+
+
+def edge_rule_study(pair: StereoPair, rules: dict[str, int] = EDGE_RULES) -> pd.DataFrame:
+    """The right view from the true depth under each depth-edge rule (``ramp`` of
+    :func:`nvslib.synthesis.raster.depth_edges`) against the real right image.
+
+    ``drawn``: share of the image the mesh covers; ``psnr``/``ssim``: on the pixels
+    every rule draws; ``only_this_rule``: share of the image drawn by this rule and
+    not by the last one (for the old rule: its streaks across disocclusions), with
+    ``error_there``, their mean absolute grey-level error; ``psnr_filled``/``ssim_filled``:
+    holes filled, on the whole image.
+    """
+    views = {label: stereo_view(pair, pair.depth, ramp=ramp) for label, ramp in rules.items()}
+    common = np.logical_and.reduce([mask for _, mask in views.values()])
+    last_mask = list(views.values())[-1][1]
+    rows = []
+    for label, (image, mask) in views.items():
+        psnr, ssim = masked_psnr_ssim(image, pair.right, common)
+        only = mask & ~last_mask
+        error = np.abs(image.astype(float) - pair.right).mean(axis=2)
+        filled = stereo_view(pair, pair.depth, fill=True, ramp=rules[label])[0]
+        psnr_all, ssim_all = masked_psnr_ssim(filled, pair.right, np.ones(mask.shape, bool))
+        rows.append({"rule": label, "ramp": rules[label], "drawn": float(mask.mean()), "psnr": psnr, "ssim": ssim,
+                     "only_this_rule": float(only.mean()), "error_there": float(error[only].mean()) if only.any() else np.nan,
+                     "psnr_filled": psnr_all, "ssim_filled": ssim_all})
+    return pd.DataFrame(rows)
 
 
 def stereo_depths(pair: StereoPair, sources: Sequence[str] = ("plane", "ground", "box"),

@@ -215,6 +215,17 @@ def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float
     return image_grid(panels, columns=4, width=10)
 
 
+def edge_rule_figure(pair, rules: dict[str, int] | None = None, rows: slice = slice(150, 450), cols: slice = slice(330, None)):
+    """The right view synthesised from the true depth under each depth-edge rule, beside the real right
+    image, cropped to ``rows``/``cols`` (the front wheel and fork of the motorcycle pair); black: not drawn."""
+    from .fidelity import EDGE_RULES, stereo_view
+
+    rules = EDGE_RULES if rules is None else rules
+    panels = [(stereo_view(pair, pair.depth, ramp=ramp)[0][rows, cols], label) for label, ramp in rules.items()]
+    panels.append((pair.right[rows, cols], "real right image"))
+    return image_grid(panels, columns=len(panels), width=10)
+
+
 ARM_COLOURS = {"base": "#57606a", "oracle": "#1a7f37", "synthetic": "#0969da", "duplicates": "#bf8700", "far": "#cf222e"}
 
 

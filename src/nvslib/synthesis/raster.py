@@ -29,8 +29,10 @@ STRIP_ROWS = 48
 MAX_QUAD_PIXELS = 4096  # a quad covering more target pixels is degenerate (it grazes the camera plane)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float = 3.0) -> np.ndarray:
+RAMP = 2  # a depth step spread over up to this many pixels is an edge too
+
+
+def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float = 3.0, ramp: int = RAMP) -> np.ndarray:
     """``(H-1, W-1)`` bool: the 2x2 pixel quads that straddle a depth discontinuity.
 
     Along each image axis, a quad's signed inverse-depth jump ``j`` (the larger
@@ -47,37 +49,81 @@ def depth_edges(depth: np.ndarray, discontinuity: float = 0.2, contrast: float =
     ground meeting backdrop) has a jump between its neighbours' and is not either.
     A step between two surfaces, or a thin object in front of a background
     (neighbours' jumps of opposite sign), is.
+
+    A step that a resampled or antialiased depth map spreads over ``s`` = 2 to
+    ``ramp`` pixels (a real stereo ground truth's object borders) has single-pixel
+    jumps each like its neighbour's, so the same three tests are made on each
+    pixel row (column) of the image for the change over ``s`` pixels against the
+    changes over the ``s`` pixels before and after it; of the ``s`` pixel steps it
+    spans, those that carry at least ``1/(2s)`` of it make the quads above and
+    below them edges (so a sharp step marks only the quads that straddle it, as
+    the one-pixel test does). Made per line, not per quad, so that a crease seen
+    obliquely stays a crease; "between" allows 10^-5 of the inverse depth for
+    rounding. ``ramp`` = 1 is the one-pixel rule of the warp synthesizer's version 2.
     """
-    h, w = depth.shape
-    disparity = np.empty((h, w), np.float32)
-    for i in range(h):
-        for j in range(w):
-            disparity[i, j] = np.float32(1.0 / depth[i, j])
+    disparity = (1.0 / np.asarray(depth, np.float64)).astype(np.float32)
     relative, factor = np.float32(discontinuity), np.float32(contrast)
-    scale = np.empty((h - 1, w - 1), np.float32)
-    jump_x = np.empty((h - 1, w - 1), np.float32)  # along a row
-    jump_y = np.empty((h - 1, w - 1), np.float32)  # along a column
-    for i in range(h - 1):
-        for j in range(w - 1):
-            q00, q01, q10, q11 = disparity[i, j], disparity[i, j + 1], disparity[i + 1, j], disparity[i + 1, j + 1]
-            scale[i, j] = relative * max(max(q00, q01), max(q10, q11))
-            top, bottom = q01 - q00, q11 - q10
-            jump_x[i, j] = top if abs(top) >= abs(bottom) else bottom
-            left, right = q10 - q00, q11 - q01
-            jump_y[i, j] = left if abs(left) >= abs(right) else right
-    edges = np.zeros((h - 1, w - 1), np.bool_)
-    for i in range(h - 1):
-        for j in range(w - 1):
-            for along_x in (False, True):
-                if along_x:
-                    jump, before, after = jump_x[i, j], jump_x[i, max(j - 1, 0)], jump_x[i, min(j + 1, w - 2)]
-                else:
-                    jump, before, after = jump_y[i, j], jump_y[max(i - 1, 0), j], jump_y[min(i + 1, h - 2), j]
-                between = min(before, after) <= jump <= max(before, after)
-                magnitude = abs(jump)
-                if magnitude > scale[i, j] and not between and magnitude > factor * min(abs(before), abs(after)):
-                    edges[i, j] = True
+    edges = np.zeros((disparity.shape[0] - 1, disparity.shape[1] - 1), np.bool_)
+    across = np.zeros((disparity.shape[1] - 1, disparity.shape[0] - 1), np.bool_)
+    transposed = np.ascontiguousarray(disparity.T)
+    _mark_quad_jumps(disparity, relative, factor, edges)
+    _mark_quad_jumps(transposed, relative, factor, across)
+    for span in range(2, ramp + 1):
+        _mark_ramps(disparity, relative, factor, span, edges)
+        _mark_ramps(transposed, relative, factor, span, across)
+    edges |= across.T
     return edges
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _mark_quad_jumps(q: np.ndarray, relative: np.float32, factor: np.float32, edges: np.ndarray) -> None:
+    """:func:`depth_edges`' quad test along the rows of the inverse depth ``q`` (quad ``(i, j)``: rows ``i, i+1``)."""
+    rows, cols = q.shape
+    jump = np.empty((rows - 1, cols - 1), np.float32)
+    scale = np.empty((rows - 1, cols - 1), np.float32)
+    for i in range(rows - 1):
+        for j in range(cols - 1):
+            a, b, c, d = q[i, j], q[i, j + 1], q[i + 1, j], q[i + 1, j + 1]
+            top, bottom = b - a, d - c
+            jump[i, j] = top if abs(top) >= abs(bottom) else bottom
+            scale[i, j] = relative * max(max(a, b), max(c, d))
+    for i in range(rows - 1):
+        for j in range(cols - 1):
+            here, before, after = jump[i, j], jump[i, max(j - 1, 0)], jump[i, min(j + 1, cols - 2)]
+            between = min(before, after) <= here <= max(before, after)
+            magnitude = abs(here)
+            if magnitude > scale[i, j] and not between and magnitude > factor * min(abs(before), abs(after)):
+                edges[i, j] = True
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _mark_ramps(q: np.ndarray, relative: np.float32, factor: np.float32, span: int, edges: np.ndarray) -> None:
+    """:func:`depth_edges`' ramp test over ``span`` pixels along each row of ``q``."""
+    rows, cols = q.shape
+    n = cols - span  # changes start at columns 0 .. n-1
+    if n <= 0:
+        return
+    change = np.empty((rows, n), np.float32)
+    for r in range(rows):
+        for j in range(n):
+            change[r, j] = q[r, j + span] - q[r, j]
+    rounding = np.float32(1e-5)
+    for r in range(rows):
+        for j in range(n):
+            here = change[r, j]
+            before = change[r, j - span] if j >= span else here
+            after = change[r, j + span] if j + span < n else here
+            largest = max(q[r, j], q[r, j + span])
+            slack = rounding * largest
+            between = min(before, after) - slack <= here <= max(before, after) + slack
+            magnitude = abs(here)
+            if magnitude > relative * largest and not between and magnitude > factor * min(abs(before), abs(after)):
+                for k in range(j, j + span):  # the quads on either side of the line where the step is
+                    if abs(q[r, k + 1] - q[r, k]) * (2 * span) >= magnitude:
+                        if r > 0:
+                            edges[r - 1, k] = True
+                        if r < rows - 1:
+                            edges[r, k] = True
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

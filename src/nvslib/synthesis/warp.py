@@ -32,6 +32,7 @@ new view shows the source's own frame there.
 
 from __future__ import annotations
 
+import weakref
 from functools import lru_cache
 from typing import Callable
 
@@ -98,16 +99,36 @@ def _project32(depth: np.ndarray, K: np.ndarray, pose: np.ndarray, K_target: np.
 # ------------------------------------------------------------------ the mesh renderer
 
 
+_SHARED_EDGES: dict[tuple[int, float, int], tuple[weakref.ref, np.ndarray]] = {}
+
+
+def depth_edges_of(depth: np.ndarray, discontinuity: float, ramp: int = raster.RAMP) -> np.ndarray:
+    """:func:`~nvslib.synthesis.raster.depth_edges` of ``depth``, remembered for a read-only depth map
+    (a prior, shared by every image of a dataset: :func:`nvslib.synthesis.depth.estimate`) while it lives."""
+    if depth.flags.writeable:
+        return raster.depth_edges(depth, discontinuity, ramp=ramp)
+    key = (id(depth), float(discontinuity), int(ramp))
+    known = _SHARED_EDGES.get(key)
+    if known is not None and known[0]() is depth:
+        return known[1]
+    edges = raster.depth_edges(depth, discontinuity, ramp=ramp)
+    edges.setflags(write=False)
+    _SHARED_EDGES[key] = (weakref.ref(depth, lambda _, key=key: _SHARED_EDGES.pop(key, None)), edges)
+    return edges
+
+
 def forward_warp(image: np.ndarray, depth: np.ndarray, K: np.ndarray, pose: np.ndarray,
                  valid: np.ndarray | None = None, discontinuity: float = 0.2,
-                 max_stretch: float = 2.0, K_target: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 max_stretch: float = 2.0, K_target: np.ndarray | None = None,
+                 ramp: int = raster.RAMP) -> tuple[np.ndarray, np.ndarray]:
     """Render ``image`` with per-pixel ``depth`` as a mesh from the camera ``pose``; returns ``(image, mask)``.
 
     ``valid`` (``(H, W)`` bool) marks the source pixels that are scene (the
     camera's picture area); ``mask`` marks the target pixels where the mesh shows
     a surface that faces the camera. ``K_target`` is the new camera's intrinsics
-    when they are not the source's (default ``K``). The loops are in
-    :mod:`~nvslib.synthesis.raster`.
+    when they are not the source's (default ``K``); ``ramp``: the widest depth
+    step, in pixels, that still counts as an edge (:func:`~nvslib.synthesis.raster.depth_edges`;
+    1: the warp synthesizer's version 2). The loops are in :mod:`~nvslib.synthesis.raster`.
     """
     x, y, z, inv_z = _project32(depth, K, pose, K_target)
     # A vertex is drawn when it lies in front of the camera by more than a millionth of the median
@@ -121,7 +142,7 @@ def forward_warp(image: np.ndarray, depth: np.ndarray, K: np.ndarray, pose: np.n
     ok &= np.abs(y) < 1e6
     if valid is not None:
         ok &= valid
-    box = raster.quad_boxes(x, y, ok, raster.depth_edges(np.ascontiguousarray(depth), discontinuity), max_stretch)
+    box = raster.quad_boxes(x, y, ok, depth_edges_of(depth, discontinuity, ramp), max_stretch)
     map_u, map_v, mask = raster.rasterise(x, y, inv_z, box)
     # Colours sampled bilinearly at the source positions; -1 (nothing seen) samples the black border.
     return cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT), mask
@@ -252,7 +273,7 @@ class Warp(Synthesizer):
 
     name = "warp"
     summary = "depth mesh rendered from the new camera, pull-push hole filling"
-    version = 2  # 2: mesh renderer, scene priors, frames
+    version = 3  # 2: mesh renderer, scene priors, frames; 3: depth steps spread over two pixels are edges
     defaults = {"depth": "scene", "depth_options": {}, "frame": "scene", "renderer": "mesh",
                 "fovy_deg": DEFAULT_FOVY_DEG, "inpaint": "pushpull", "inpaint_radius": 3,
                 "discontinuity": 0.2, "max_stretch": 2.0, "depth_tolerance": 0.05}
