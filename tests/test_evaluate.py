@@ -97,3 +97,20 @@ def test_features_in_a_worker_process_are_bit_identical(fixture_root):
     here = describe_paths(d, ds.query_paths[:4], use_cache=False, progress=False)
     there = Parallel(n_jobs=2)(delayed(describe_paths)(d, [p], use_cache=False, progress=False) for p in ds.query_paths[:4])
     np.testing.assert_array_equal(here, np.concatenate(there))
+
+def test_images_are_decoded_ahead_in_order_and_a_bad_file_says_which(tmp_path):
+    import cv2
+
+    from nvslib.errors import DatasetError
+    from nvslib.features import decoded_ahead
+
+    paths = []
+    for i in range(5):
+        paths.append(tmp_path / f"{i}.png")
+        cv2.imwrite(str(paths[-1]), np.full((4, 6, 3), i * 40, np.uint8))
+    batches = [paths[:2], paths[2:4], paths[4:]]
+    out = list(decoded_ahead(batches))
+    assert [[int(img[0, 0, 0]) for img in batch] for batch in out] == [[0, 40], [80, 120], [160]]
+    (tmp_path / "3.png").write_bytes(b"not an image")
+    with pytest.raises(DatasetError, match="3.png"):
+        list(decoded_ahead(batches))

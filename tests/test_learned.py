@@ -140,3 +140,9 @@ def test_learned_descriptors_cache_like_the_others(weights_dir, fixture_root):
     ds = datasets.load("corridor", root=fixture_root).subset(reference=range(4), query=range(4))
     r = experiment.evaluate(ds, a, progress=False)
     assert 0 <= r["auc"] <= 1
+
+def test_gpu_batches_fill_half_the_free_memory():
+    from nvslib.descriptors.torch_base import batch_from_memory
+
+    assert batch_from_memory(8 * 2**30, 300 * 2**20) == 13  # 4 GiB / 300 MiB
+    assert batch_from_memory(2**20, 2**30) == 1 and batch_from_memory(2**40, 2**20) == 64

@@ -60,3 +60,18 @@ def test_the_plan_counts_views_pairs_and_chapter_starts():
     assert lines[0].seconds == 60 * 0.5 + 10
     assert plan.total_seconds(lines) == 30 + 10 + 10 + 2 * plan.CHAPTER_OVERHEAD_S
     assert "pairs to score" in plan.format_plan(lines, 2)
+
+
+def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far():
+    from nvslib import plan
+
+    lines = [plan.Line("a", "corridor", "sad", 100, 0, 0.5), plan.Line("b", "corridor", "sad", 0, 0, 0.5),
+             plan.Line("c", "corridor", "sad", 200, 0, 0.5)]
+    estimates = plan.chapter_seconds(lines)
+    assert estimates == {"a": 53.0, "b": 3.0, "c": 103.0}
+    assert plan.time_left(estimates, {}, 2).startswith("3 chapter(s) left, about 1 min on 2 at a time (the plan x 1.00")
+    # chapter a took twice its estimate: b and c are expected to as well, on 2 at a time
+    line = plan.time_left(estimates, {"a": 106.0}, 2)
+    assert line.startswith("2 chapter(s) left, about 2 min on 2 at a time (the plan x 2.00"), line
+    assert plan.time_left(estimates, {"a": 1.0, "b": 1.0, "c": 1.0}, 2) == "no chapter left"
+

@@ -431,14 +431,18 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
 
-def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = False) -> list[dict]:
+def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = False,
+                 estimates: dict[str, float] | None = None) -> list[dict]:
     """Execute the chapters (from :func:`chapters_of`) that changed since the last build, ``jobs`` at a time.
 
     A chapter is skipped when its notebook, parameters, the library's code, the
     datasets and weights present are those of its last successful run (recorded
     in ``book/results/.build.json``). Pending chapters run longest first (by the
-    last build's times), each in its own process and kernel.
+    last build's times), each in its own process and kernel. With ``estimates``
+    (the plan's seconds per chapter, :func:`nvslib.plan.chapter_seconds`), each
+    finished chapter's line says how much is left (:func:`nvslib.plan.time_left`).
     """
+    from . import plan
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from .descriptors.weights import WEIGHTS, is_present
@@ -468,6 +472,8 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     failures = []
     if pending:
         print(f"[book] running {len(pending)} chapters, {jobs} at a time (logs in {log_dir})", flush=True)
+        planned = {c["name"]: estimates[c["name"]] for c, _ in pending if estimates and c["name"] in estimates}
+        finished: dict[str, float] = {}
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futures = {pool.submit(_run_one, chapter, str(log_dir), threads): (chapter, fp) for chapter, fp in pending}
             for future in as_completed(futures):
@@ -478,7 +484,9 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
                     record[chapter["name"]] = {"fingerprint": fingerprint, "seconds": round(result["seconds"], 1)}
                     record_path.parent.mkdir(parents=True, exist_ok=True)
                     record_path.write_text(json.dumps(record, indent=1, sort_keys=True))
-                    print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s", flush=True)
+                    finished[chapter["name"]] = result["seconds"]
+                    eta = f"; {plan.time_left(planned, finished, jobs)}" if planned else ""
+                    print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s{eta}", flush=True)
                 else:
                     failures.append(result)
                     print(f"[book] {chapter['name']}: FAILED after {result['seconds']:.1f} s: {result['error']}", flush=True)
@@ -586,7 +594,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"; budget {args.budget:g} min on {jobs} chapters at a time -> profile {profile}", flush=True)
         chapters = chapters_of(spec, args.only, profile)
         print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
-        print(plan.format_plan(plan_lines(chapters), min(jobs, len(chapters) or 1)), flush=True)
+        lines = plan_lines(chapters)
+        print(plan.format_plan(lines, min(jobs, len(chapters) or 1)), flush=True)
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2
@@ -595,7 +604,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ[PROFILE_ENV] = profile  # the chapters' provenance boxes name it
     start = time.perf_counter()
     try:
-        timings = run_chapters(chapters, args.jobs, args.force)
+        timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines))
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import logging
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import numpy as np
 from .progress import tqdm
@@ -61,10 +62,10 @@ def describe_paths(
     if missing:
         log.info("%s: describing %d of %d images", descriptor.name, len(missing), len(paths))
         bar = tqdm(total=len(missing), desc=f"{descriptor.name} {label}".strip(), unit="img", disable=not progress)
-        for start in range(0, len(missing), batch_size):
-            batch = missing[start : start + batch_size]
+        batches = [missing[start : start + batch_size] for start in range(0, len(missing), batch_size)]
+        for batch, images in zip(batches, decoded_ahead([[paths[i] for i in b] for b in batches])):
             with fixed_threads():
-                feats = descriptor.describe([load_image(paths[i]) for i in batch])
+                feats = descriptor.describe(images)
             for i, feat in zip(batch, feats):
                 found[i] = feat
                 if store:
@@ -72,3 +73,22 @@ def describe_paths(
             bar.update(len(batch))
         bar.close()
     return np.stack(found)
+
+
+def decoded_ahead(batches: Sequence[Sequence[Path]]) -> Iterator[list[np.ndarray]]:
+    """The images of each batch of paths, in order; the next batch is decoded on a worker thread while the
+    caller works on this one (JPEG and PNG decoding release the GIL). A file that cannot be read raises
+    its error when its batch is reached."""
+    if not batches:
+        return
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="nvslib-decode") as pool:
+        pending = pool.submit(_decode, batches[0])
+        for k in range(len(batches)):
+            images = pending.result()
+            if k + 1 < len(batches):
+                pending = pool.submit(_decode, batches[k + 1])
+            yield images
+
+
+def _decode(paths: Sequence[Path]) -> list[np.ndarray]:
+    return [load_image(p) for p in paths]

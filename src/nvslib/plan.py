@@ -174,6 +174,28 @@ def total_seconds(lines: list[Line]) -> float:
     return sum(line.seconds for line in lines) + CHAPTER_OVERHEAD_S * len({line.chapter for line in lines})
 
 
+def chapter_seconds(lines: list[Line]) -> dict[str, float]:
+    """The plan's estimate per chapter: its lines and its start."""
+    out: dict[str, float] = {}
+    for line in lines:
+        out[line.chapter] = out.get(line.chapter, CHAPTER_OVERHEAD_S) + line.seconds
+    return out
+
+
+def time_left(estimates: dict[str, float], finished: dict[str, float], jobs: int) -> str:
+    """One line for the build log after a chapter: the chapters left and their estimated minutes, the
+    plan's estimate scaled by how long the finished chapters took against theirs (``finished``: seconds)."""
+    left = [c for c in estimates if c not in finished]
+    planned = sum(estimates[c] for c in finished if c in estimates)
+    taken = sum(s for c, s in finished.items() if c in estimates)
+    ratio = taken / planned if planned > 0 and taken > 0 else 1.0
+    minutes = sum(estimates[c] for c in left) * ratio / 60 / max(1, min(jobs, len(left) or 1))
+    if not left:
+        return "no chapter left"
+    return (f"{len(left)} chapter(s) left, about {minutes:.0f} min on {max(1, min(jobs, len(left)))} at a time "
+            f"(the plan x {ratio:.2f}, as the chapters so far compared with it)")
+
+
 def wall_minutes(lines: list[Line], jobs: int) -> float:
     """Estimated minutes of chapter time, spread over ``jobs`` chapters at a time."""
     return total_seconds(lines) / 60 / max(jobs, 1)

@@ -89,17 +89,26 @@ def check_state(net, state: dict, file) -> None:
         raise WeightsError(f"checkpoint {file} does not fit the {type(net).__name__} network: {', '.join(parts)}")
 
 
+def batch_from_memory(free_bytes: int, per_image_bytes: int, share: float = 0.5, most: int = 64) -> int:
+    """Images per forward pass that fit ``share`` of ``free_bytes`` when one image's pass takes
+    ``per_image_bytes`` (activations and outputs); at least 1, at most ``most``."""
+    if per_image_bytes <= 0:
+        return most
+    return int(max(1, min(most, share * free_bytes // per_image_bytes)))
+
+
 class TorchDescriptor(Descriptor):
     """Shared machinery: lazy model construction, strict checkpoint loading, batched inference."""
 
     checkpoint: ClassVar[str] = ""
-    defaults: ClassVar[dict[str, Any]] = {"device": "auto", "batch_size": 8, "weights_file": None}
+    defaults: ClassVar[dict[str, Any]] = {"device": "auto", "batch_size": "auto", "weights_file": None}
     cache_irrelevant = ("device", "batch_size", "weights_file")
     resize: ClassVar[Any] = None  # the upstream extractor's transforms.Resize argument
 
     def __init__(self, **options):
         super().__init__(**options)
         self._model = None
+        self._auto_batch = None  # CUDA images per pass with batch_size="auto", once measured
 
     @property
     def weights(self) -> tuple[str, ...]:  # type: ignore[override]
@@ -143,18 +152,43 @@ class TorchDescriptor(Descriptor):
         convolution kernels by batch size, so a batched feature would depend on
         its batch-mates in the last bits, and a resumed run would not reproduce
         an uninterrupted one. One image per pass makes features bit-identical
-        however images are grouped.
+        however images are grouped. On a GPU, ``batch_size="auto"`` measures the
+        memory one image's forward pass takes and fills half the free memory
+        (:func:`batch_from_memory`); GPU features agree across groupings to float
+        precision, not bit for bit.
         """
         torch = require_torch()
         self.model()  # loads the weights and picks the device
         pipeline = self.pipeline()
-        step = 1 if self._device == "cpu" else self.config["batch_size"]
         out = []
         with torch.inference_mode():
-            for start in range(0, len(images), step):
+            start = 0
+            while start < len(images):
+                step = self._batch_size(torch)
                 x = torch.stack([pipeline(np.ascontiguousarray(img)) for img in images[start:start + step]])
                 out.append(self.postprocess(self.forward(x.to(self._device)).float().cpu().numpy()))
+                start += len(x)
         return np.concatenate(out)
+
+    def _batch_size(self, torch) -> int:
+        """1 on the CPU; else the configured size, or with ``"auto"`` on CUDA: one image for the first pass,
+        whose memory is measured, then what half the free memory holds."""
+        if self._device == "cpu":
+            return 1
+        if self.config["batch_size"] != "auto":
+            return int(self.config["batch_size"])
+        if self._device != "cuda":
+            return 8
+        if self._auto_batch is None:  # this pass measures
+            torch.cuda.synchronize()
+            self._memory_before = torch.cuda.memory_allocated()
+            torch.cuda.reset_peak_memory_stats()
+            self._auto_batch = 0
+            return 1
+        if self._auto_batch == 0:  # the measuring pass has run
+            free, _ = torch.cuda.mem_get_info()
+            self._auto_batch = batch_from_memory(free, torch.cuda.max_memory_allocated() - self._memory_before)
+        return self._auto_batch
 
     def postprocess(self, features: np.ndarray) -> np.ndarray:
         return l2_normalize(features.reshape(len(features), -1))
