@@ -111,28 +111,28 @@ def inputs_of(chapters: list[dict]) -> tuple[list[str], list[str]]:
 
 
 def reproducible_output() -> None:
-    """Make pandas' HTML tables byte-identical between runs.
+    """Make the chapter's HTML tables byte-identical between runs.
 
-    ``Styler`` gives every table a random CSS id and its plain-text form shows a
-    memory address; both would make two builds of the same numbers differ. The
-    chapters call this once: ids become a per-notebook counter, the text form a
-    shape.
+    pandas gives every ``Styler`` a random CSS id, and its text form shows a
+    memory address; both would make two runs of the same numbers differ. The
+    chapter's kernel shows Stylers through IPython's display-formatter registry
+    instead (pandas itself is left as it is): ids are a counter of the tables
+    shown (``T_nvs000``, ...), the text form the table's shape. Outside IPython
+    nothing is displayed, so nothing is done.
     """
     import itertools
 
+    from IPython import get_ipython
     from pandas.io.formats.style import Styler
 
-    if getattr(Styler, "_nvslib_reproducible", False):
+    shell = get_ipython()
+    if shell is None:
         return
     counter = itertools.count()
-    original = Styler.__init__
-
-    def __init__(self, *args, uuid=None, **kwargs):
-        original(self, *args, uuid=uuid or f"nvs{next(counter):03d}", **kwargs)
-
-    Styler.__init__ = __init__
-    Styler.__repr__ = lambda self: f"<Styler {self.data.shape[0]} x {self.data.shape[1]}>"
-    Styler._nvslib_reproducible = True
+    formatters = shell.display_formatter.formatters
+    formatters["text/html"].for_type(Styler, lambda styler: styler.set_uuid(f"nvs{next(counter):03d}")._repr_html_())
+    formatters["text/plain"].for_type(
+        Styler, lambda styler, printer, cycle: printer.text(f"<Styler {styler.data.shape[0]} x {styler.data.shape[1]}>"))
 
 
 def setup_chapter() -> None:
