@@ -68,7 +68,7 @@ def preprocess(images: Sequence[np.ndarray], resize):
     """A batch ``(N, 3, H, W)`` of images through :func:`image_pipeline`."""
     torch = require_torch()
     pipeline = image_pipeline(resize)
-    return torch.stack([pipeline(np.ascontiguousarray(img)) for img in images])
+    return torch.stack([pipeline(np.require(img, requirements=["C", "W"])) for img in images])
 
 
 def check_state(net, state: dict, file) -> None:
@@ -165,7 +165,7 @@ class TorchDescriptor(Descriptor):
             start = 0
             while start < len(images):
                 step = self._batch_size(torch)
-                x = torch.stack([pipeline(np.ascontiguousarray(img)) for img in images[start:start + step]])
+                x = torch.stack([pipeline(np.require(img, requirements=["C", "W"])) for img in images[start:start + step]])
                 out.append(self.postprocess(self.forward(x.to(self._device)).float().cpu().numpy()))
                 start += len(x)
         return np.concatenate(out)
