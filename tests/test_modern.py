@@ -243,3 +243,60 @@ def test_weights_table_sizes_are_the_architectures():
              "boq-dinov2": lambda: boq("dinov2"), "boq-resnet50": lambda: boq("resnet50"), "salad": salad}
     for key, build in built.items():
         assert mib(build()) == WEIGHTS[key].size_mib, key
+
+
+def transformers_dinov2(ours: DinoV2):
+    """transformers' ``Dinov2Model`` of the same shape, with ``ours``' weights under its key names."""
+    transformers = pytest.importorskip("transformers")
+    dim, depth = ours.embed_dim, len(ours.blocks)
+    grid = int(round((ours.pos_embed.shape[1] - 1) ** 0.5))
+    config = transformers.Dinov2Config(hidden_size=dim, num_hidden_layers=depth, num_attention_heads=dim // 64,
+                                       intermediate_size=4 * dim, patch_size=ours.patch_size, image_size=grid * ours.patch_size,
+                                       layer_norm_eps=1e-6, layerscale_value=1.0, hidden_act="gelu", qkv_bias=True)
+    theirs = transformers.Dinov2Model(config).eval()
+    state = ours.state_dict()
+    mapped = {"embeddings.cls_token": state["cls_token"], "embeddings.position_embeddings": state["pos_embed"],
+              "embeddings.mask_token": state["mask_token"], "layernorm.weight": state["norm.weight"],
+              "layernorm.bias": state["norm.bias"]}
+    for part in ("weight", "bias"):
+        mapped[f"embeddings.patch_embeddings.projection.{part}"] = state[f"patch_embed.proj.{part}"]
+    for i in range(depth):
+        fb, hf = f"blocks.{i}.", f"encoder.layer.{i}."
+        for part in ("weight", "bias"):
+            q, k, v = state[fb + f"attn.qkv.{part}"].chunk(3)
+            names = (("q_proj", "k_proj", "v_proj", "o_proj") if hf + f"attention.q_proj.{part}" in theirs.state_dict()
+                     else ("attention.query", "attention.key", "attention.value", "output.dense"))  # transformers < 5
+            for name, tensor in zip(names, (q, k, v, state[fb + f"attn.proj.{part}"])):
+                mapped[hf + f"attention.{name}.{part}"] = tensor
+            for name in ("norm1", "norm2", "mlp.fc1", "mlp.fc2"):
+                mapped[hf + f"{name}.{part}"] = state[fb + f"{name}.{part}"]
+        mapped[hf + "layer_scale1.lambda1"] = state[fb + "ls1.gamma"]
+        mapped[hf + "layer_scale2.lambda1"] = state[fb + "ls2.gamma"]
+    theirs.load_state_dict(mapped, strict=True)
+    return theirs
+
+
+def test_transformers_dinov2_equals_ours_on_the_native_grid_but_interpolates_positions_differently():
+    """Why the DINOv2 backbone stays nvslib's own (facebookresearch/dinov2's hub code, which MegaLoc, BoQ and
+    SALAD load): transformers' ``Dinov2Model`` with the same weights gives the same tokens on the checkpoint's
+    own position grid, but resamples the position embeddings to another grid with ``size=`` where the hub code
+    uses ``scale_factor=(n + 0.1) / M``, so at the 322x322 inputs of those models its tokens differ."""
+    torch.manual_seed(0)
+    ours = DinoV2(embed_dim=128, depth=2, num_patches=16 * 16).eval()
+    with torch.no_grad():
+        ours.pos_embed.normal_(std=0.5)
+        ours.cls_token.normal_(std=0.5)
+        for block in ours.blocks:
+            block.ls1.gamma.uniform_(0.5, 1.5)
+            block.ls2.gamma.uniform_(0.5, 1.5)
+    theirs = transformers_dinov2(ours)
+
+    def both(size):
+        x = torch.randn(2, 3, *size, generator=torch.Generator().manual_seed(1))
+        with torch.no_grad():
+            return ours.norm(ours.tokens(x)), theirs(pixel_values=x).last_hidden_state
+
+    a, b = both((16 * 14, 16 * 14))  # the checkpoint's own grid: no resampling
+    assert (a - b).abs().max() < 1e-4
+    a, b = both((23 * 14, 23 * 14))  # 322 x 322, as MegaLoc, BoQ and SALAD resize
+    assert (a - b).abs().max() > 1e-2
