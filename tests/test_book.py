@@ -33,6 +33,18 @@ def test_spec_parameters_exist_in_their_notebook(chapter):
     assert chapter["output"].removesuffix(".ipynb") in toc
 
 
+@pytest.mark.parametrize("profile", list(book.PROFILES))
+def test_every_grid_chapter_of_every_profile_is_a_valid_grid_spec(profile):
+    """The grid chapters' parameters are :class:`nvslib.experiment.GridSpec` fields: checked here, as run_grid will."""
+    from nvslib import experiment
+
+    fields = set(experiment.GridSpec.__dataclass_fields__)
+    grids = [c for c in book.chapters_of(REPO / "book" / "chapters.yml", None, profile) if {"ks", "levels"} <= set(c.get("parameters", {}))]
+    assert len(grids) >= 3  # grid, uncertainty, controls (the others name one k or level, or angles)
+    for chapter in grids:
+        experiment.GridSpec(**{k: v for k, v in chapter["parameters"].items() if k in fields})
+
+
 def test_notebook_sources_are_stripped_and_valid():
     import nbformat
 

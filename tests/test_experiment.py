@@ -70,6 +70,29 @@ def test_grid_extends_the_base_matrix_exactly(essex):
     assert grid.loc[0, "base_auc"] == pytest.approx(experiment.evaluate(essex, sad, progress=False)["auc"])
 
 
+def test_the_grid_spec_is_one_checked_hashable_value_shared_by_run_grid_and_the_cache(essex):
+    from nvslib.synthesis import Viewpoint
+
+    spec = experiment.GridSpec(targets=["query"], ks=[2, 6, 2], levels=["small", Viewpoint(0, 30, 0)], seeds=[1, 0])
+    assert spec.ks == (6, 2) and spec.seeds == (1, 0) and spec.levels == ("small", Viewpoint(0, 30, 0))
+    assert hash(spec) == hash(experiment.GridSpec(targets=("query",), ks=(6, 2), levels=("small", Viewpoint(0, 30, 0)), seeds=(1, 0)))
+    cell = spec.cells([essex], [descriptors.get("sad")])[0]
+    keys = {spec.row_key(cell, 2, "data", descriptors.get("sad"), WARP, WARP)}
+    for changed in (dict(preset="published-code"), dict(seeds=[2])):
+        other = experiment.GridSpec(**{**spec.__dict__, **changed})
+        keys.add(other.row_key(other.cells([essex], [descriptors.get("sad")])[0], 2, "data", descriptors.get("sad"), WARP, WARP))
+    assert len(keys) == 3  # every field is in the key
+    by_spec = experiment.run_grid([essex], [descriptors.get("sad")], WARP, experiment.GridSpec(ks=[3], levels=["small"]), progress=False)
+    by_fields = experiment.run_grid([essex], [descriptors.get("sad")], WARP, ks=[3], levels=["small"], progress=False)
+    pd.testing.assert_frame_equal(by_spec.drop(columns="seconds"), by_fields.drop(columns="seconds"))
+    with pytest.raises(ConfigError, match="not both"):
+        experiment.run_grid([essex], [descriptors.get("sad")], WARP, experiment.GridSpec(), ks=[3])
+    with pytest.raises(ConfigError, match="unknown options \\['k'\\]"):
+        experiment.run_grid([essex], [descriptors.get("sad")], WARP, k=[3])
+    with pytest.raises(ConfigError, match="unknown level"):
+        experiment.GridSpec(levels=["huge"])
+
+
 def _grid(essex, **kw):
     return experiment.run_grid([essex], [descriptors.get("sad"), descriptors.get("hog")], WARP,
                                targets=["query", "reference"], ks=[2, 6], levels=["small", "large"], seeds=[0, 1],

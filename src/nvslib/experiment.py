@@ -219,15 +219,72 @@ class Cell:
     seed: int
 
 
-def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, ks: Sequence[int],
-              preset: str, fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
+@dataclass(frozen=True)
+class GridSpec:
+    """What a grid varies, checked once: the sets that get views (``targets``), how many views (``ks``),
+    how far they move (``levels``: level names or fixed :class:`~nvslib.synthesis.Viewpoint`\ s), which
+    draws (``seeds``) and the viewpoint sampling ``preset``. A frozen, hashable value: :func:`run_grid`
+    takes it (or its fields as keywords), every cached row's key holds its fields
+    (:meth:`row_key`, the same key as before the spec existed: caches stay warm), and the grid chapters
+    of ``book/chapters.yml`` (grid, uncertainty, controls) give its fields by name, checked under
+    every profile by the tests.
+    ``ks`` is kept largest first (the largest draw renders every view; smaller ones reuse them)."""
+
+    targets: tuple[str, ...] = ("query",)
+    ks: tuple[int, ...] = (10, 50, 100)
+    levels: tuple[str | Viewpoint, ...] = ("medium", "large")
+    seeds: tuple[int, ...] = (0,)
+    preset: str = "paper"
+
+    def __post_init__(self):
+        from .synthesis import PRESETS
+
+        targets, levels = self.targets, self.levels
+        if isinstance(targets, str) or not targets:
+            raise ConfigError(f"targets must be a list of 'query' and/or 'reference', got {targets!r}")
+        for t in targets:
+            if t not in TARGETS:
+                raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
+        if isinstance(levels, (str, Viewpoint)) or not levels:
+            raise ConfigError(f"levels must be a list of level names or Viewpoints, got {levels!r}")
+        for level in levels:
+            _check_level(level)
+        if self.preset not in PRESETS:
+            raise ConfigError(f"unknown preset {self.preset!r}; choose one of {', '.join(PRESETS)}")
+        object.__setattr__(self, "targets", tuple(targets))
+        object.__setattr__(self, "levels", tuple(levels))
+        object.__setattr__(self, "ks", tuple(sorted(set(_as_int_list("ks", self.ks)), reverse=True)))
+        object.__setattr__(self, "seeds", tuple(_as_int_list("seeds", self.seeds)))
+
+    def check_sizes(self, datasets: Sequence[Dataset]) -> None:
+        """Every ``k`` fits every target set of ``datasets``."""
+        for ds in datasets:
+            for t in self.targets:
+                if max(self.ks) > len(ds.paths(t)):
+                    raise ConfigError(f"cannot inject k={max(self.ks)} views into the {t} set of {ds.name}: it has "
+                                      f"{len(ds.paths(t))} images (choose ks <= {len(ds.paths(t))})")
+
+    def cells(self, datasets: Sequence[Dataset], descriptors: Sequence[Descriptor]) -> list["Cell"]:
+        """One :class:`Cell` per (dataset, descriptor, target, level, seed), in the table's order."""
+        return [Cell(ds.name, d.name, t, lv, s) for ds in datasets for d in descriptors
+                for t in self.targets for lv in self.levels for s in self.seeds]
+
+    def row_key(self, cell: "Cell", k: int, fingerprint: str, descriptor: Descriptor, synthesizer: Synthesizer,
+                resolved: Synthesizer) -> str:
+        """The cache key of one finished row (``resolved``: ``synthesizer`` bound to the cell's dataset)."""
+        return stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
+                            "synth_name": synthesizer.name, "target": cell.target, "k": k,
+                            "level": level_label(cell.level), "seed": cell.seed, "preset": self.preset})
+
+
+def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, spec: GridSpec,
+              fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
     results = ArrayCache("grid")  # one small array per configuration row
     rows, todo = [], []
     resolved = synthesizer.for_dataset(dataset)
-    for k in ks:
-        key = stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
-                           "synth_name": synthesizer.name, "target": cell.target, "k": k,
-                           "level": level_label(cell.level), "seed": cell.seed, "preset": preset})
+    preset = spec.preset
+    for k in spec.ks:
+        key = spec.row_key(cell, k, fingerprint, descriptor, synthesizer, resolved)
         cached = results.get(key)
         if cached is None:
             todo.append((k, key))
@@ -277,41 +334,22 @@ def _as_int_list(name: str, values, minimum: int = 0) -> list[int]:
 BACKENDS = ("loky", "threading", "multiprocessing", "dask")
 
 
-def check_grid(datasets, descriptors, synthesizer, targets, ks, levels, seeds, preset, n_jobs, backend) -> tuple[list, list]:
-    """Every option of :func:`run_grid` checked at once, before any image is read; returns ``(ks, seeds)``."""
-    from .synthesis import PRESETS
-
+def check_grid(datasets, descriptors, synthesizer, spec: GridSpec, n_jobs, backend) -> None:
+    """Every option of :func:`run_grid` checked at once, before any image is read (``spec`` checks itself)."""
     if not all(isinstance(d, Dataset) for d in datasets):
         raise ConfigError("datasets must be nvslib Dataset objects (nvslib.datasets.load(name))")
     if not all(isinstance(d, Descriptor) for d in descriptors):
         raise ConfigError("descriptors must be nvslib Descriptor objects (nvslib.descriptors.get(name))")
     if not isinstance(synthesizer, Synthesizer):
         raise ConfigError(f"synthesizer must be an nvslib Synthesizer (nvslib.synthesis.get(name)), got {synthesizer!r}")
-    if isinstance(targets, str) or not targets:
-        raise ConfigError(f"targets must be a list of 'query' and/or 'reference', got {targets!r}")
-    for t in targets:
-        if t not in TARGETS:
-            raise ConfigError(f"target must be 'query' or 'reference', got {t!r}")
-    if isinstance(levels, str) or not levels:
-        raise ConfigError(f"levels must be a list of level names or Viewpoints, got {levels!r}")
-    for level in levels:
-        _check_level(level)
-    if preset not in PRESETS:
-        raise ConfigError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
-    ks, seeds = _as_int_list("ks", ks), _as_int_list("seeds", seeds)
-    for ds in datasets:
-        for t in targets:
-            if max(ks) > len(ds.paths(t)):
-                raise ConfigError(f"cannot inject k={max(ks)} views into the {t} set of {ds.name}: it has {len(ds.paths(t))} "
-                                  f"images (choose ks <= {len(ds.paths(t))})")
+    spec.check_sizes(datasets)
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, (int, np.integer)) or n_jobs == 0:
         raise ConfigError(f"n_jobs must be a non-zero integer (-1: all cores), got {n_jobs!r}")
     if backend is not None and backend not in BACKENDS:
         raise ConfigError(f"backend must be one of {', '.join(BACKENDS)} or None, got {backend!r}")
-    return sorted(set(ks), reverse=True), seeds
 
 
-def _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fingerprints, bases, cache_root, progress):
+def _run_cells_on_dask(cells, by_name, configured, synthesizer, spec, fingerprints, bases, cache_root, progress):
     """The cells as tasks of the current ``dask.distributed`` client: datasets, descriptors, the
     synthesizer and the base matrices are scattered once to every worker, not shipped with each task."""
     try:
@@ -331,7 +369,7 @@ def _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fing
     base_futures = dict(zip(base_pairs, client.scatter([bases[p] for p in base_pairs], broadcast=True))) if bases else {}
     [synth_future] = client.scatter([synthesizer], broadcast=True)
     futures = [client.submit(_run_cell_in, cache_root, c, dataset_futures[c.dataset], descriptor_futures[c.dataset, c.descriptor],
-                             synth_future, ks, preset, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
+                             synth_future, spec, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
                              pure=False)
                for c in cells]
     from distributed import as_completed
@@ -343,10 +381,10 @@ def _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fing
 
 
 def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], synthesizer: Synthesizer,
-             targets: Sequence[str] = ("query",), ks: Sequence[int] = (10, 50, 100),
-             levels: Sequence[str] = ("medium", "large"), seeds: Sequence[int] = (0,), preset: str = "paper",
-             n_jobs: int = 1, backend: str | None = None, progress: bool = True) -> pd.DataFrame:
-    """Evaluate every (dataset, descriptor, target, k, level, seed) configuration.
+             spec: GridSpec | None = None, *, n_jobs: int = 1, backend: str | None = None, progress: bool = True,
+             **fields) -> pd.DataFrame:
+    """Evaluate every (dataset, descriptor, target, k, level, seed) configuration of ``spec`` (a
+    :class:`GridSpec`, or its fields as keywords: ``targets``, ``ks``, ``levels``, ``seeds``, ``preset``).
 
     Views and descriptors are cached on disk, so each view is synthesised once
     and each image described once per descriptor; an injected dataset only adds
@@ -357,6 +395,8 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
 
     Parameters
     ----------
+    spec, fields
+        The grid: a :class:`GridSpec`, or its fields as keywords (not both).
     n_jobs, backend
         Cells run in parallel: ``backend`` ``None``/``"loky"`` (processes),
         ``"threading"`` or ``"multiprocessing"`` through :class:`joblib.Parallel`
@@ -373,7 +413,15 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
         One row per configuration with the metrics of :data:`METRIC_KEYS`, the
         base-case values (``base_auc``, ...), ``delta_auc`` and ``seconds``.
     """
-    ks, seeds = check_grid(datasets, descriptors, synthesizer, targets, ks, levels, seeds, preset, n_jobs, backend)
+    if spec is None:
+        unknown = set(fields) - set(GridSpec.__dataclass_fields__)
+        if unknown:
+            raise ConfigError(f"run_grid got unknown options {sorted(unknown)}; a grid has "
+                              f"{', '.join(GridSpec.__dataclass_fields__)}, n_jobs, backend and progress")
+        spec = GridSpec(**fields)
+    elif fields:
+        raise ConfigError(f"give run_grid either a GridSpec or its fields ({sorted(fields)}), not both")
+    check_grid(datasets, descriptors, synthesizer, spec, n_jobs, backend)
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
     results_cache = ArrayCache("grid")
@@ -389,13 +437,13 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
                 results_cache.put(key, base)
             base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": float(v) for m, v in zip(METRIC_KEYS, base)}})
     by_name = {ds.name: ds for ds in datasets}
-    cells = [Cell(ds.name, d.name, t, lv, int(s)) for ds in datasets for d in descriptors for t in targets for lv in levels for s in seeds]
+    cells = spec.cells(datasets, descriptors)
     cache_root = str(cache_dir())
     if backend == "dask":
-        results = _run_cells_on_dask(cells, by_name, configured, synthesizer, ks, preset, fingerprints, bases, cache_root, progress)
+        results = _run_cells_on_dask(cells, by_name, configured, synthesizer, spec, fingerprints, bases, cache_root, progress)
     else:
-        jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, ks,
-                                      preset, fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
+        jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, spec,
+                                      fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
                 for c in cells)
         with parallel_config(backend=backend) if backend else nullcontext():
             results = Parallel(n_jobs=n_jobs)(tqdm(jobs, total=len(cells), desc="grid", unit="cell", disable=not progress))
