@@ -222,7 +222,7 @@ class Cell:
 @dataclass(frozen=True)
 class GridSpec:
     """What a grid varies, checked once: the sets that get views (``targets``), how many views (``ks``),
-    how far they move (``levels``: level names or fixed :class:`~nvslib.synthesis.Viewpoint`\ s), which
+    how far they move (``levels``: level names or fixed :class:`~nvslib.synthesis.Viewpoint` objects), which
     draws (``seeds``) and the viewpoint sampling ``preset``. A frozen, hashable value: :func:`run_grid`
     takes it (or its fields as keywords), every cached row's key holds its fields
     (:meth:`row_key`, the same key as before the spec existed: caches stay warm), and the grid chapters
