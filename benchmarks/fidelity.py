@@ -4,7 +4,8 @@ renderer, per depth source, on the three scenes with exact novel views (all numb
 * the Middlebury 2014 motorcycle stereo pair (741x500, bundled by scikit-image): the right view
   rendered from the left image with the true depth, each prior and the learned depth sources whose
   weights are present, against the real right image (PSNR/SSIM on the pixels both views see, and
-  with holes filled on the whole image);
+  with holes filled on the whole image), and that view under the one-pixel and the two-pixel
+  depth-edge rules (the renderer's streaks at the pair's two-pixel disparity ramps);
 * ground plane (320x240, 60 degrees, camera 1.6 m above the ground, backdrop at 30 m): PSNR and
   SSIM on the ground against the exact homography;
 * rendered street (160x120): PSNR and SSIM against the true image from the same pose,
@@ -44,6 +45,8 @@ def main():
                                    [descriptors.get(n) for n in ("sad", "hog")])
     print(f"Middlebury motorcycle, right view from the left image ({', '.join(learned) or 'no learned depth: weights absent'}):")
     print(stereo.set_index("depth").round(3).to_string())
+    print("\nThe same view from the true depth under the renderer's two depth-edge rules (streaks: only_this_rule):")
+    print(fidelity.edge_rule_study(pair).set_index("rule").round(3).to_string())
     print()
     ground = {}
     for renderer in ("splat", "mesh"):
