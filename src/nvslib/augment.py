@@ -235,16 +235,27 @@ def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rul
 def pairwise_parts(augmented: Augmented, descriptor: Descriptor,
                    progress: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
     """The descriptor's pairwise scores of the references and of the views against the queries
-    (``None`` without views); ``descriptor`` already configured for the dataset."""
+    (``None`` without views); ``descriptor`` already configured for the dataset.
+
+    Scored one image against all queries at a time: a matrix product's last bits depend on where a
+    row falls in the BLAS kernel's tiles, so scoring the views as one block would give a view with
+    a reference's features a score a rounding away from the reference's own."""
     dataset = augmented.dataset
     ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
     with fixed_threads():
-        S = np.asarray(descriptor.pairwise_similarity(ref, qry), dtype=np.float64)
+        S = rowwise_similarity(descriptor, ref, qry)
         if not augmented.view_paths:
             return S, None
         views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views")
-        return S, np.asarray(descriptor.pairwise_similarity(views, qry), dtype=np.float64)
+        return S, rowwise_similarity(descriptor, views, qry)
+
+
+def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
+    """``descriptor.pairwise_similarity`` of each image's features against all queries, one image at a time
+    (float64): an image's row is the same bits whichever other images are scored with it."""
+    return np.concatenate([np.asarray(descriptor.pairwise_similarity(f[None], query_features), dtype=np.float64)
+                           for f in features])
 
 
 def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple[np.ndarray, np.ndarray | None],
