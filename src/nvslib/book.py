@@ -472,7 +472,8 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     failures = []
     if pending:
         print(f"[book] running {len(pending)} chapters, {jobs} at a time (logs in {log_dir})", flush=True)
-        planned = {c["name"]: estimates[c["name"]] for c, _ in pending if estimates and c["name"] in estimates}
+        # a chapter the plan has no line for (nothing to describe: inclusion, novel views, fidelity) counts its start
+        planned = {c["name"]: estimates.get(c["name"], plan.CHAPTER_OVERHEAD_S) for c, _ in pending} if estimates else {}
         finished: dict[str, float] = {}
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futures = {pool.submit(_run_one, chapter, str(log_dir), threads): (chapter, fp) for chapter, fp in pending}
