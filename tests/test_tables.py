@@ -75,3 +75,26 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     assert line.startswith("2 chapter(s) left, about 2 min on 2 at a time (the plan x 2.00"), line
     assert plan.time_left(estimates, {"a": 1.0, "b": 1.0, "c": 1.0}, 2) == "no chapter left"
 
+
+
+def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
+    from types import SimpleNamespace
+
+    from nvslib import plan
+
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair"):
+        monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
+    monkeypatch.setattr(plan, "seconds_per_exact_view", lambda: 2.0)
+    monkeypatch.setattr(plan, "cached_count", lambda d, paths: 0)
+    street = SimpleNamespace(n_reference=200, reference_paths=[f"{i}.png" for i in range(200)],
+                             reference_image=lambda i: np.zeros((120, 160, 3), np.uint8))
+    sad = SimpleNamespace(for_dataset=lambda ds: "sad configured")
+    p = {"places": 50, "per_place": 2, "seeds": [0, 1], "query_offsets": [0.0, 1.0, 2.0], "descriptors_used": ["sad", "hog"],
+         "learned_depth": []}
+    warp, exact, described = plan.street_lines("extra_views", p, street, {"sad": sad})
+    views = 50 * 2 * 2  # per arm
+    assert (warp.images, warp.seconds) == (2 * views, 2 * views)  # prior and true depth
+    assert (exact.images, exact.seconds) == (views, 2 * views)
+    assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views  # hog is not usable here
+    arms = 2 + 1 + 2  # two synthetic, the oracle, duplicates and far places
+    assert described.pairs == 3 * 50 * (arms * 2 * 50 + 5 * views)

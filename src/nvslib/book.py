@@ -507,7 +507,7 @@ def plan_lines(chapters: list[dict]):
 
     names, used = inputs_of(chapters)
     loaded, _ = load_datasets([n for n in names if n != "rendered"], download=False)
-    if "rendered" in names:
+    if "rendered" in names or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
         loaded += load_datasets(["rendered"])[0]
     usable, _ = load_descriptors(used)
     return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})

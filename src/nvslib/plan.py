@@ -129,6 +129,54 @@ def seconds_per_view(synthesizer, dataset) -> float:
     return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
 
 
+def seconds_per_exact_view() -> float:
+    """Seconds to ray-cast one exact view of the rendered street from a moved camera (the extra-views
+    chapter's oracle), measured once and cached."""
+    from . import scenes
+    from .synthesis import Motion
+
+    def measure() -> float:
+        scenes.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up: compilation, textures
+        start = time.perf_counter()
+        for i in range(CALIBRATION_IMAGES):
+            scenes.exact_view(i + 1, Motion(0.2 + 0.1 * i, 0.0, 2.0))
+        return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    return _calibrated("view-exact", {"shape": list(scenes.SHAPE)}, "seconds_per_view", measure)
+
+
+STREET_ARMS_RENDERED = 2  # the extra-views chapter's street arms that synthesise: prior depth, true depth
+STREET_ARMS_COPIED = 2  # duplicates and far places: existing images (their features are cached by content)
+
+
+def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[Line]:
+    """The extra-views chapter's rendered-street part (``query_offsets``): per query traverse the first
+    ``places`` places, ``per_place`` views per place and seed for each arm; views by the warp synthesizer
+    (prior and true depth, and each learned depth source present), exact renders for the oracle."""
+    from . import synthesis
+    from .synthesis import depth as depth_sources
+
+    places = min(parameters.get("places", street.n_reference), street.n_reference)
+    views = places * parameters.get("per_place", 1) * len(parameters.get("seeds", [0]))
+    offsets = len(parameters.get("query_offsets", [0.0]))
+    learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
+    synthesised = (STREET_ARMS_RENDERED + len(learned)) * views
+    warp = synthesis.get("warp")
+    lines = [Line(chapter, "rendered street", "(views: warp)", synthesised, 0, seconds_per_view(warp, street)),
+             Line(chapter, "rendered street", "(views: exact)", views, 0, seconds_per_exact_view())]
+    shape = street.reference_image(0).shape[:2]
+    base = list(street.reference_paths[:places])
+    arms, seeds = STREET_ARMS_RENDERED + len(learned) + 1 + STREET_ARMS_COPIED, len(parameters.get("seeds", [0]))
+    # per query traverse, each (arm, seed) scores the references and that arm's views against the queries
+    scored = offsets * places * (arms * seeds * places + synthesised + views + STREET_ARMS_COPIED * views)
+    for name in parameters.get("descriptors_used", []):
+        if name in usable:
+            d = usable[name].for_dataset(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
+            lines.append(Line(chapter, "rendered street", name, places + offsets * places + synthesised + views,
+                              cached_count(d, base), seconds_per_image(d, shape), scored, seconds_per_pair(d, shape)))
+    return lines
+
+
 def cached_count(descriptor, paths) -> int:
     """How many of ``paths`` the feature cache already holds for ``descriptor``."""
     from .cache import file_hash
@@ -145,6 +193,8 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
     lines = []
     for chapter in chapters:
         p = chapter.get("parameters", {})
+        if "query_offsets" in p and "rendered" in loaded:
+            lines += street_lines(chapter["name"], p, loaded["rendered"], usable)
         names = p.get("datasets") or ([p["dataset"]] if "dataset" in p else [])
         used = p.get("descriptors_used") or ([p["descriptor_name"]] if "descriptor_name" in p else [])
         for name in names:
