@@ -142,3 +142,19 @@ def test_the_two_pixel_edge_rule_removes_the_stereo_pairs_streaks():
     typical = 255 / 10 ** (old.psnr / 20)  # RMS error on the pixels both rules draw
     assert old.error_there > 2 * typical, (old.error_there, typical)
     assert new.psnr >= old.psnr and new.ssim_filled >= old.ssim_filled
+
+
+def test_the_fidelity_studies_configure_descriptors_that_learn_from_a_dataset(fixture_root):
+    """DenseVLAD learns its vocabulary from a dataset's references: the stereo, street and offset-pair
+    studies give it one (the full profile's fidelity chapter failed on it)."""
+    densevlad = descriptors.get("densevlad", n_words=8, training_images=2)
+    pair = fidelity.motorcycle()
+    table = fidelity.stereo_study(pair, {"true depth": pair.depth}, [densevlad]).set_index("depth")
+    assert table.loc["left image (no synthesis)", "gain_densevlad"] == 0.0
+    assert np.isfinite(table.loc["true depth", "gain_densevlad"])
+    street = fidelity.rendered_study({"identity": (synthesis.get("identity"), False)}, [synthesis.Viewpoint(5, 0, 0.1)],
+                                     [densevlad], positions=[0.0], progress=False)
+    assert street.gain_densevlad.notna().all()
+    ds = datasets.load("gardenspoint", root=fixture_root)
+    gains = fidelity.offset_pair_gains(ds, ds.query_paths, synthesis.get("warp"), [densevlad], [5], n_pairs=2)
+    assert len(gains) == 2 * 2 and gains.gain.notna().all()

@@ -57,6 +57,8 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     viewpoint).
     """
     K = intrinsics(shape[1], shape[0])
+    if descriptors:  # configured from the street's references (DenseVLAD learns its vocabulary there)
+        descriptors = [d.for_dataset(datasets.load("rendered")) for d in descriptors]
     rows = []
     jobs = [(z, vp) for z in positions for vp in viewpoints]
     for z, vp in tqdm(jobs, desc="fidelity", disable=not progress):
@@ -226,6 +228,25 @@ def stereo_depths(pair: StereoPair, sources: Sequence[str] = ("plane", "ground",
     return out
 
 
+def stereo_dataset(pair: StereoPair) -> datasets.Dataset:
+    """The pair as a one-place dataset (left image the reference, right the query; PNG files in the cache),
+    for the descriptors that configure themselves from a dataset (DenseVLAD learns its vocabulary)."""
+    from PIL import Image
+
+    from .cache import atomic_write
+    from .paths import cache_dir
+
+    folder = cache_dir() / "datasets" / f"stereo-{pair.name.split()[-1]}"
+    paths = []
+    for side, image in (("reference", pair.left), ("query", pair.right)):
+        path = folder / side / "0000.png"
+        if not path.is_file():
+            atomic_write(path, lambda tmp, image=image: Image.fromarray(image).save(tmp, format="PNG"))
+        paths.append(path)
+    truth = np.ones((1, 1), bool)
+    return datasets.Dataset(pair.name, [paths[0]], [paths[1]], truth, truth)
+
+
 def stereo_study(pair: StereoPair, depths: dict[str, np.ndarray],
                  descriptors: Sequence[Descriptor] = ()) -> pd.DataFrame:
     """Score the right view synthesised with each depth map against the real right image.
@@ -240,6 +261,8 @@ def stereo_study(pair: StereoPair, depths: dict[str, np.ndarray],
     """
     _, covisible = stereo_view(pair, pair.depth)
     everywhere = np.ones(covisible.shape, bool)
+    if descriptors:
+        descriptors = [d.for_dataset(stereo_dataset(pair)) for d in descriptors]  # e.g. DenseVLAD's vocabulary
     views = {"left image (no synthesis)": (pair.left, covisible, pair.left)}
     for label, depth in depths.items():
         image, mask = stereo_view(pair, depth)
@@ -278,6 +301,7 @@ def offset_pair_gains(dataset: datasets.Dataset, other_side: Sequence, synthesiz
     rows = []
     n = min(len(other_side), dataset.n_reference)
     bound = synthesizer.for_dataset(dataset)
+    descriptors = [d.for_dataset(dataset) for d in descriptors]  # e.g. DenseVLAD's vocabulary
     for i in range(0, n, max(1, n // n_pairs)):
         image, other = dataset.reference_image(i), datasets.load_image(other_side[i])
         for d in descriptors:
