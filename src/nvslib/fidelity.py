@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -27,6 +27,8 @@ from .progress import tqdm
 from . import datasets, scenes
 from .descriptors.base import Descriptor
 from .synthesis import Synthesizer, Viewpoint, intrinsics, relative_pose
+from .synthesis.raster import RAMP
+from .synthesis.warp import forward_warp, push_pull_fill
 
 
 def masked_psnr_ssim(image: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
@@ -44,6 +46,15 @@ def pair_similarity(descriptor: Descriptor, a: np.ndarray, b: np.ndarray) -> flo
     return float(descriptor.pairwise_similarity(features[:1], features[1:])[0, 0])
 
 
+def configured(descriptors: Sequence[Descriptor], dataset: Callable[[], datasets.Dataset]) -> list[Descriptor]:
+    """``descriptors`` configured for ``dataset()`` (DenseVLAD learns its vocabulary there); the dataset is
+    made, or loaded, only when one of them learns from data."""
+    if not any(d.learns_from_data for d in descriptors):
+        return list(descriptors)
+    chosen = dataset()
+    return [d.for_dataset(chosen) for d in descriptors]
+
+
 def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints: Sequence[Viewpoint],
                    descriptors: Sequence[Descriptor], positions: Sequence[float] = (0.0, 4.0, 8.0),
                    shape: tuple[int, int] = (120, 160), progress: bool = True) -> pd.DataFrame:
@@ -57,8 +68,7 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     viewpoint).
     """
     K = intrinsics(shape[1], shape[0])
-    if descriptors:  # configured from the street's references (DenseVLAD learns its vocabulary there)
-        descriptors = [d.for_dataset(datasets.load("rendered")) for d in descriptors]
+    descriptors = configured(descriptors, lambda: datasets.load("rendered"))  # the street's references
     rows = []
     jobs = [(z, vp) for z in positions for vp in viewpoints]
     for z, vp in tqdm(jobs, desc="fidelity", disable=not progress):
@@ -167,18 +177,14 @@ def motorcycle() -> StereoPair:
 
 
 def stereo_view(pair: StereoPair, depth: np.ndarray, fraction: float = 1.0,
-                fill: bool = False, ramp: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                fill: bool = False, ramp: int = RAMP) -> tuple[np.ndarray, np.ndarray]:
     """The view ``fraction`` of the baseline to the right, rendered from the left image with ``depth``
     (the mesh renderer; pixels without a finite depth are not drawn); holes pull-push filled when ``fill``.
-    ``ramp``: the renderer's widest depth step (:func:`nvslib.synthesis.raster.depth_edges`; default its own)."""
-    from .synthesis import raster
-    from .synthesis.warp import forward_warp, push_pull_fill
-
+    ``ramp``: the renderer's widest depth step (:func:`nvslib.synthesis.raster.depth_edges`)."""
     known = np.isfinite(depth)
     solid = np.where(known, depth, np.nanmedian(depth))
     pose, K_target = pair.camera(fraction)
-    image, mask = forward_warp(pair.left, solid, pair.K, pose, known, K_target=K_target,
-                               ramp=raster.RAMP if ramp is None else ramp)
+    image, mask = forward_warp(pair.left, solid, pair.K, pose, known, K_target=K_target, ramp=ramp)
     return (push_pull_fill(image, mask) if fill else image), mask
 
 
@@ -203,7 +209,7 @@ def edge_rule_study(pair: StereoPair, rules: dict[str, int] = EDGE_RULES) -> pd.
         psnr, ssim = masked_psnr_ssim(image, pair.right, common)
         only = mask & ~last_mask
         error = np.abs(image.astype(float) - pair.right).mean(axis=2)
-        filled = stereo_view(pair, pair.depth, fill=True, ramp=rules[label])[0]
+        filled = push_pull_fill(image, mask)
         psnr_all, ssim_all = masked_psnr_ssim(filled, pair.right, np.ones(mask.shape, bool))
         rows.append({"rule": label, "ramp": rules[label], "drawn": float(mask.mean()), "psnr": psnr, "ssim": ssim,
                      "only_this_rule": float(only.mean()), "error_there": float(error[only].mean()) if only.any() else np.nan,
@@ -261,12 +267,11 @@ def stereo_study(pair: StereoPair, depths: dict[str, np.ndarray],
     """
     _, covisible = stereo_view(pair, pair.depth)
     everywhere = np.ones(covisible.shape, bool)
-    if descriptors:
-        descriptors = [d.for_dataset(stereo_dataset(pair)) for d in descriptors]  # e.g. DenseVLAD's vocabulary
+    descriptors = configured(descriptors, lambda: stereo_dataset(pair))
     views = {"left image (no synthesis)": (pair.left, covisible, pair.left)}
     for label, depth in depths.items():
         image, mask = stereo_view(pair, depth)
-        views[label] = (image, mask & covisible, stereo_view(pair, depth, fill=True)[0])
+        views[label] = (image, mask & covisible, push_pull_fill(image, mask))
     rows = []
     for label, (image, mask, filled) in views.items():
         psnr, ssim = masked_psnr_ssim(image, pair.right, mask)
@@ -301,7 +306,7 @@ def offset_pair_gains(dataset: datasets.Dataset, other_side: Sequence, synthesiz
     rows = []
     n = min(len(other_side), dataset.n_reference)
     bound = synthesizer.for_dataset(dataset)
-    descriptors = [d.for_dataset(dataset) for d in descriptors]  # e.g. DenseVLAD's vocabulary
+    descriptors = configured(descriptors, lambda: dataset)
     for i in range(0, n, max(1, n // n_pairs)):
         image, other = dataset.reference_image(i), datasets.load_image(other_side[i])
         for d in descriptors:

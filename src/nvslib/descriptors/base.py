@@ -65,6 +65,11 @@ class Descriptor(Configurable):
         from the data (DenseVLAD's vocabulary) learns here, from the reference images only."""
         return self
 
+    @property
+    def learns_from_data(self) -> bool:
+        """True when :meth:`for_dataset` is this descriptor's own (it configures itself from a dataset)."""
+        return type(self).for_dataset is not Descriptor.for_dataset
+
     def weights_present(self) -> bool:
         """True when every checkpoint this descriptor needs is on disk (or none is needed)."""
         from .weights import is_present
