@@ -311,3 +311,17 @@ def test_the_street_is_a_place_not_a_pattern():
     assert (depth[0] == scenes.STREET.sky_depth).any() and (depth[-1] < 5).all()
     sky, road = a[depth == scenes.STREET.sky_depth].mean(0), a[-5:, 40:120].reshape(-1, 3).mean(0)
     assert sky[2] > sky[0] + 20 and abs(road[2] - road[0]) < 15  # a bluish sky, a grey road
+
+
+def test_the_compiled_push_step_equals_numpys_arithmetic():
+    """``raster.pull_push_blend`` is the pull-push step as numpy evaluates it on arrays, bit for bit, with
+    weights of 0 (a hole), fractions, 1 and above 1 (a coarse level's sums)."""
+    from nvslib.synthesis import raster
+
+    rng = np.random.default_rng(3)
+    level = rng.uniform(0, 255, (37, 53, 4)).astype(np.float32)
+    level[..., 3] = rng.choice(np.array([0.0, 0.25, 0.5, 1.0, 3.0, 4.0], np.float32), (37, 53))
+    coarse = rng.uniform(0, 255, (37, 53, 3)).astype(np.float32)
+    alpha = np.minimum(level[..., 3:], 1.0)
+    expected = level[..., :3] / np.maximum(level[..., 3:], 1e-6) * alpha + coarse * (1 - alpha)
+    np.testing.assert_array_equal(raster.pull_push_blend(level, coarse), expected)

@@ -1,4 +1,5 @@
-"""The mesh renderer's inner loops, compiled with numba: depth-edge detection and triangle rasterisation.
+"""The mesh renderer's inner loops, compiled with numba: depth-edge detection, triangle rasterisation, and
+the per-pixel steps of pull-push hole filling.
 
 A source depth map is a mesh: every pixel centre is a vertex, every 2x2 block
 of pixels a quad of two triangles, triangle a = (top-left, top-right,
@@ -161,26 +162,43 @@ def quad_boxes(x, y, ok, edges, max_stretch: float) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _hit(px, py, x00, y00, x11, y11, a1x, a1y, a2x, a2y, b1x, b1y, b2x, b2y, inv_a, inv_b, w00, w01, w10, w11):
-    """Whether pixel centre ``(px, py)`` lies in triangle a or b of a quad; whether that triangle
-    faces the camera; the point's inverse depth; and its source offsets inside the quad, times
-    the inverse depth (divide by it for the perspective-correct offsets)."""
-    zero, one = np.float32(0.0), np.float32(1.0)
+def _surface_point(px, py, i, j, x, y, inv_z):
+    """Where the quad ``(i, j)`` (its top-left vertex) is seen at pixel centre ``(px, py)``:
+    ``(z, u, v, flags)`` with the point's depth and its source position ``(u, v)``, both
+    perspective-correct; ``flags`` bit 0: the centre lies in triangle a or b; bit 1: that
+    triangle faces the camera. Branch-free (both triangles are evaluated and one is selected),
+    so a loop over many quads compiles to vector instructions; float32 throughout."""
+    zero, one, tiny = np.float32(0.0), np.float32(1.0), np.float32(1e-12)
+    x00, x01, x10, x11 = x[i, j], x[i, j + 1], x[i + 1, j], x[i + 1, j + 1]
+    y00, y01, y10, y11 = y[i, j], y[i, j + 1], y[i + 1, j], y[i + 1, j + 1]
+    w00, w01, w10, w11 = inv_z[i, j], inv_z[i, j + 1], inv_z[i + 1, j], inv_z[i + 1, j + 1]
+    a1x, a1y, a2x, a2y = x01 - x00, y01 - y00, x10 - x00, y10 - y00
+    b1x, b1y, b2x, b2y = x10 - x11, y10 - y11, x01 - x11, y01 - y11
+    area_a = a1x * a2y - a2x * a1y
+    area_b = b1x * b2y - b2x * b1y
+    quotient_a, quotient_b = one / area_a, one / area_b  # computed before the selection: no branch
+    inv_a = quotient_a if abs(area_a) > tiny else zero  # negative: seen from behind
+    inv_b = quotient_b if abs(area_b) > tiny else zero
     rx, ry = px - x00, py - y00
     la1 = (rx * a2y - ry * a2x) * inv_a  # weight of the top-right corner
     la2 = (ry * a1x - rx * a1y) * inv_a  # weight of the bottom-left corner
-    in_a = la1 >= zero and la2 >= zero and la1 + la2 <= one and inv_a != zero
+    in_a = (la1 >= zero) & (la2 >= zero) & (la1 + la2 <= one) & (inv_a != zero)
     rx, ry = px - x11, py - y11
     lb1 = (rx * b2y - ry * b2x) * inv_b  # weight of the bottom-left corner
     lb2 = (ry * b1x - rx * b1y) * inv_b  # weight of the top-right corner
-    in_b = lb1 >= zero and lb2 >= zero and lb1 + lb2 <= one and inv_b != zero
-    if in_a:
-        t_right, t_down, t_corner, corner, front = la1 * w01, la2 * w10, (one - la1 - la2) * w00, zero, inv_a > zero
-    else:  # the third corner of triangle b is the bottom-right one, offset (1, 1)
-        t_right, t_down = lb2 * w01, lb1 * w10
-        t_corner = (one - lb1 - lb2) * w11
-        corner, front = t_corner, inv_b > zero
-    return in_a or in_b, front, t_corner + t_right + t_down, t_right + corner, t_down + corner
+    in_b = (lb1 >= zero) & (lb2 >= zero) & (lb1 + lb2 <= one) & (inv_b != zero)
+    # Offsets inside the quad times the inverse depth; the third corner of triangle b is the
+    # bottom-right one, offset (1, 1).
+    a_right, a_down, a_corner = la1 * w01, la2 * w10, (one - la1 - la2) * w00
+    b_right, b_down, b_corner = lb2 * w01, lb1 * w10, (one - lb1 - lb2) * w11
+    t_right = a_right if in_a else b_right
+    t_down = a_down if in_a else b_down
+    t_corner = a_corner if in_a else b_corner
+    corner = zero if in_a else b_corner
+    faces = (inv_a > zero) if in_a else (inv_b > zero)
+    inverse_depth = t_corner + t_right + t_down
+    return (one / inverse_depth, np.float32(j) + (t_right + corner) / inverse_depth,
+            np.float32(i) + (t_down + corner) / inverse_depth, np.uint8(in_a | in_b) | (np.uint8(faces) << 1))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -192,48 +210,65 @@ def rasterise(x, y, inv_z, box):
     for :func:`cv2.remap`; pixels whose nearest triangle is seen from behind (a
     wall the camera has passed: it hides what lies beyond, but its colour is
     unknown) get -1 too, and ``front`` (bool) is False there and where nothing is seen.
+
+    The first pixel of every quad in a row of quads is evaluated in one vector
+    loop, then kept or not in quad order; the remaining pixels of each strip follow.
     """
     h, w = x.shape
-    zero, one, tiny = np.float32(0.0), np.float32(1.0), np.float32(1e-12)
     map_u = np.full((h, w), -1.0, np.float32)
     map_v = np.full((h, w), -1.0, np.float32)
     depth = np.zeros((h, w), np.float32)
     covered = np.zeros((h, w), np.bool_)
     front = np.zeros((h, w), np.bool_)
+    row_z, row_u, row_v = np.empty(w - 1, np.float32), np.empty(w - 1, np.float32), np.empty(w - 1, np.float32)
+    row_flags = np.empty(w - 1, np.uint8)
     for r0 in range(0, h - 1, STRIP_ROWS):
-        for first_pixels in (True, False):
-            for i in range(r0, min(r0 + STRIP_ROWS, h - 1)):
-                for j in range(w - 1):
-                    count = box[3, i, j]
-                    if count == 0 or (count == 1 and not first_pixels):
-                        continue
-                    x_lo, y_lo, nx = box[0, i, j], box[1, i, j], box[2, i, j]
-                    x00, x01, x10, x11 = x[i, j], x[i, j + 1], x[i + 1, j], x[i + 1, j + 1]
-                    y00, y01, y10, y11 = y[i, j], y[i, j + 1], y[i + 1, j], y[i + 1, j + 1]
-                    w00, w01, w10, w11 = inv_z[i, j], inv_z[i, j + 1], inv_z[i + 1, j], inv_z[i + 1, j + 1]
-                    a1x, a1y, a2x, a2y = x01 - x00, y01 - y00, x10 - x00, y10 - y00
-                    b1x, b1y, b2x, b2y = x10 - x11, y10 - y11, x01 - x11, y01 - y11
-                    area_a = a1x * a2y - a2x * a1y
-                    area_b = b1x * b2y - b2x * b1y
-                    inv_a = one / area_a if abs(area_a) > tiny else zero  # negative: seen from behind
-                    inv_b = one / area_b if abs(area_b) > tiny else zero
-                    rows = 1 if first_pixels else count // nx
-                    for py in range(y_lo, y_lo + rows):
-                        start = x_lo + 1 if (not first_pixels and py == y_lo) else x_lo
-                        stop = x_lo + 1 if first_pixels else x_lo + nx
-                        for px in range(start, stop):
-                            hit, faces, inverse_depth, su, sv = _hit(
-                                np.float32(px), np.float32(py), x00, y00, x11, y11, a1x, a1y, a2x, a2y,
-                                b1x, b1y, b2x, b2y, inv_a, inv_b, w00, w01, w10, w11)
-                            if not hit:
-                                continue
-                            z = one / inverse_depth
-                            if not covered[py, px] or z < depth[py, px]:
-                                covered[py, px], depth[py, px], front[py, px] = True, z, faces
-                                map_u[py, px] = np.float32(j) + su / inverse_depth
-                                map_v[py, px] = np.float32(i) + sv / inverse_depth
+        r1 = min(r0 + STRIP_ROWS, h - 1)
+        for i in range(r0, r1):  # the first pixel of every quad's box
+            for j in range(w - 1):
+                row_z[j], row_u[j], row_v[j], row_flags[j] = _surface_point(
+                    np.float32(box[0, i, j]), np.float32(box[1, i, j]), i, j, x, y, inv_z)
+            for j in range(w - 1):  # kept in quad order (written out: a helper call here halves the speed)
+                if box[3, i, j] == 0 or not row_flags[j] & 1:
+                    continue
+                px, py, z = box[0, i, j], box[1, i, j], row_z[j]
+                if not covered[py, px] or z < depth[py, px]:
+                    covered[py, px], depth[py, px], front[py, px] = True, z, row_flags[j] & 2 != 0
+                    map_u[py, px], map_v[py, px] = row_u[j], row_v[j]
+        for i in range(r0, r1):  # the remaining pixels of every box
+            for j in range(w - 1):
+                count = box[3, i, j]
+                if count < 2:
+                    continue
+                x_lo, y_lo, nx = box[0, i, j], box[1, i, j], box[2, i, j]
+                for py in range(y_lo, y_lo + count // nx):
+                    for px in range(x_lo + 1 if py == y_lo else x_lo, x_lo + nx):
+                        z, u, v, flags = _surface_point(np.float32(px), np.float32(py), i, j, x, y, inv_z)
+                        if flags & 1 and (not covered[py, px] or z < depth[py, px]):
+                            covered[py, px], depth[py, px], front[py, px] = True, z, flags & 2 != 0
+                            map_u[py, px], map_v[py, px] = u, v
     for py in range(h):
         for px in range(w):
             if covered[py, px] and not front[py, px]:
                 map_u[py, px] = map_v[py, px] = -1.0
     return map_u, map_v, front
+
+
+# ------------------------------------------------------------------ pull-push filling, per pixel
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pull_push_blend(level, coarse):
+    """One push step: ``colour / max(weight, 1e-6) * a + coarse * (1 - a)`` with ``a = min(weight, 1)``,
+    float32, operation for operation as numpy evaluates it on the arrays."""
+    h, w, c = coarse.shape
+    out = np.empty((h, w, c), np.float32)
+    one, eps = np.float32(1.0), np.float32(1e-6)
+    for i in range(h):
+        for j in range(w):
+            weight = level[i, j, c]
+            alpha = min(weight, one)
+            inverse = one - alpha
+            for k in range(c):
+                out[i, j, k] = level[i, j, k] / max(weight, eps) * alpha + coarse[i, j, k] * inverse
+    return out

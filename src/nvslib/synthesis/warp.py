@@ -144,8 +144,13 @@ def forward_warp(image: np.ndarray, depth: np.ndarray, K: np.ndarray, pose: np.n
         ok &= valid
     box = raster.quad_boxes(x, y, ok, depth_edges_of(depth, discontinuity, ramp), max_stretch)
     map_u, map_v, mask = raster.rasterise(x, y, inv_z, box)
-    # Colours sampled bilinearly at the source positions; -1 (nothing seen) samples the black border.
-    return cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT), mask
+    # Colours sampled bilinearly at the source positions. Where nothing is seen (-1) the maps point at
+    # pixel (0, 0) instead, which OpenCV samples twice as fast as its border, and the holes are set to
+    # black after (the same image as sampling the black border at -1).
+    np.maximum(map_u, 0, out=map_u)
+    np.maximum(map_v, 0, out=map_v)
+    warped = cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+    return cv2.bitwise_and(warped, warped, mask=mask.view(np.uint8)), mask
 
 
 # ------------------------------------------------------------------ nvslib 0.1's renderer
@@ -224,8 +229,7 @@ def push_pull_fill(image: np.ndarray, mask: np.ndarray, region: np.ndarray | Non
     for level in reversed(levels[1:-1]):
         lh, lw = level.shape[:2]
         coarse = cv2.resize(filled, (lw, lh), interpolation=cv2.INTER_LINEAR).reshape(lh, lw, 3)
-        alpha = np.minimum(level[..., 3:], 1.0)
-        filled = level[..., :3] / np.maximum(level[..., 3:], 1e-6) * alpha + coarse * (1 - alpha)
+        filled = raster.pull_push_blend(level, coarse)
     holes = ~mask if region is None else (~mask & region)
     h, w = mask.shape  # full resolution: weights are 0 or 1, so the push is a paste into the holes
     coarse = cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR).reshape(h, w, 3)
