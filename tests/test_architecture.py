@@ -116,3 +116,21 @@ def test_every_built_network_pickles():
                 torch.testing.assert_close(copy.pool(copy.encoder(x)), net.pool(net.encoder(x)), rtol=0, atol=0)
             else:
                 torch.testing.assert_close(copy(x), net(x), rtol=0, atol=0)
+
+
+def test_every_method_file_names_its_paper_and_the_upstream_commit_it_was_checked_against():
+    """Each descriptor's file opens with its paper (or origin) and the upstream commit it was read at (40 hex
+    digits), or says that no upstream code is followed."""
+    import re
+
+    from nvslib import descriptors
+
+    import sys
+
+    files = {Path(sys.modules[cls.__module__].__file__) for cls in descriptors.REGISTRY.values()
+             if cls.__module__.startswith("nvslib.")}
+    assert len(files) >= 12
+    for file in sorted(files):
+        doc = ast.get_docstring(ast.parse(file.read_text())) or ""
+        assert re.search(r"Paper|Papers|Origin|\(\w[^()]*\d{4}\)", doc), f"{file.name}: no paper"
+        assert re.search(r"\b[0-9a-f]{40}\b", doc) or "No upstream code is followed" in doc, f"{file.name}: no upstream commit"

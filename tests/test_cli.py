@@ -35,6 +35,8 @@ def test_evaluate_table(corridor, capsys):
         (["evaluate", "--dataset", "tokyo", "--descriptor", "sad"], "unknown dataset 'tokyo'"),
         (["evaluate", "--dataset", "corridor", "--descriptor", "vlad"], "unknown descriptor 'vlad'"),
         (["evaluate", "--dataset", "sfu", "--descriptor", "sad", "--no-download", "--root", "/nonexistent"], "not present"),
+        (["evaluate", "--dataset", "corridor", "--descriptor", "boq", "--option", "backbone=vgg"], "backbone must be one of"),
+        (["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--option", "cells"], "--option takes KEY=VALUE"),
     ],
 )
 def test_user_errors_are_one_line(args, message):
@@ -50,3 +52,14 @@ def test_listings(fixture_root, capsys):
     assert out.count("True") == 5
     assert cli.main(["descriptors"]) == 0
     assert "sad" in capsys.readouterr().out
+
+
+def test_descriptor_options_on_the_command_line(corridor, capsys):
+    """``--option KEY=VALUE`` reaches the descriptor, with Python literals read as such: HOG with 32-pixel cells
+    (and blocks) differs from the default."""
+    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--json"]) == 0
+    default = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--option", "cell=32",
+                     "--option", "block=32", "--option", "stride=16", "--json"]) == 0
+    coarse = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert coarse["auc"] != default["auc"]

@@ -21,6 +21,7 @@ from nvslib.errors import ConfigError, WeightsError
 
 torch = pytest.importorskip("torch")
 from nvslib.descriptors.nets.boq import BagOfQueries  # noqa: E402  (the networks need torch)
+from dinov2_reference import DinoV2 as HubViT  # noqa: E402  (nvslib 0.3's own ViT: the checkpoints' layout)
 from nvslib.descriptors.nets.dinov2 import DinoV2  # noqa: E402
 from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet  # noqa: E402
 from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402
@@ -58,19 +59,19 @@ def tiny_state(key: str, seed: int = 0) -> dict:
     vit = {"embed_dim": 128, "depth": 2, "num_patches": 16}
     if key == "megaloc":
         net = torch.nn.Module()
-        net.backbone = DinoV2(**vit, mask_token=False, explicit_attention=True)
+        net.backbone = HubViT(**vit, mask_token=False, explicit_attention=True)
         net.aggregator = torch.nn.Module()
         net.aggregator.agg = SinkhornAggregator(128, 8, 16, 16, 32)
         net.aggregator.linear = torch.nn.Linear(8 * 16 + 16, 24)
     elif key == "salad":
         net = torch.nn.Module()
         net.backbone = torch.nn.Module()
-        net.backbone.model = DinoV2(**vit)
+        net.backbone.model = HubViT(**vit)
         net.aggregator = SinkhornAggregator(128, 8, 16, 16, 32)
     elif key == "boq-dinov2":
         net = torch.nn.Module()
         net.backbone = torch.nn.Module()
-        net.backbone.dino = DinoV2(**vit)
+        net.backbone.dino = HubViT(**vit)
         net.aggregator = BagOfQueries(128, 64, 4, 2, 4)
     else:
         import torchvision
@@ -245,58 +246,51 @@ def test_weights_table_sizes_are_the_architectures():
         assert mib(build()) == WEIGHTS[key].size_mib, key
 
 
-def transformers_dinov2(ours: DinoV2):
-    """transformers' ``Dinov2Model`` of the same shape, with ``ours``' weights under its key names."""
-    transformers = pytest.importorskip("transformers")
-    dim, depth = ours.embed_dim, len(ours.blocks)
-    grid = int(round((ours.pos_embed.shape[1] - 1) ** 0.5))
-    config = transformers.Dinov2Config(hidden_size=dim, num_hidden_layers=depth, num_attention_heads=dim // 64,
-                                       intermediate_size=4 * dim, patch_size=ours.patch_size, image_size=grid * ours.patch_size,
-                                       layer_norm_eps=1e-6, layerscale_value=1.0, hidden_act="gelu", qkv_bias=True)
-    theirs = transformers.Dinov2Model(config).eval()
-    state = ours.state_dict()
-    mapped = {"embeddings.cls_token": state["cls_token"], "embeddings.position_embeddings": state["pos_embed"],
-              "embeddings.mask_token": state["mask_token"], "layernorm.weight": state["norm.weight"],
-              "layernorm.bias": state["norm.bias"]}
-    for part in ("weight", "bias"):
-        mapped[f"embeddings.patch_embeddings.projection.{part}"] = state[f"patch_embed.proj.{part}"]
-    for i in range(depth):
-        fb, hf = f"blocks.{i}.", f"encoder.layer.{i}."
-        for part in ("weight", "bias"):
-            q, k, v = state[fb + f"attn.qkv.{part}"].chunk(3)
-            names = (("q_proj", "k_proj", "v_proj", "o_proj") if hf + f"attention.q_proj.{part}" in theirs.state_dict()
-                     else ("attention.query", "attention.key", "attention.value", "output.dense"))  # transformers < 5
-            for name, tensor in zip(names, (q, k, v, state[fb + f"attn.proj.{part}"])):
-                mapped[hf + f"attention.{name}.{part}"] = tensor
-            for name in ("norm1", "norm2", "mlp.fc1", "mlp.fc2"):
-                mapped[hf + f"{name}.{part}"] = state[fb + f"{name}.{part}"]
-        mapped[hf + "layer_scale1.lambda1"] = state[fb + "ls1.gamma"]
-        mapped[hf + "layer_scale2.lambda1"] = state[fb + "ls2.gamma"]
-    theirs.load_state_dict(mapped, strict=True)
-    return theirs
+def test_the_transformers_backbone_gives_the_hub_vits_tokens_on_the_same_weights():
+    """nets.dinov2 (transformers' ``Dinov2Model``, the hub's key names mapped, the hub's resampling of the position
+    embeddings) against nvslib 0.3's own ViT (tests/dinov2_reference.py): the same state dict under the same keys
+    and in the same order, loaded strictly, and the same tokens, before and after the final norm, on the checkpoint's
+    position grid, on 322x322 (resampled, as BoQ and SALAD resize) and on a non-square input (MegaLoc), with
+    scaled-dot-product and with written-out attention, with and without a mask token. Measured: equal bit for bit."""
+    import pickle
+
+    torch.manual_seed(0)
+    for explicit in (False, True):
+        for mask_token in (True, False):
+            shape = dict(embed_dim=128, depth=2, num_patches=16 * 16, mask_token=mask_token, explicit_attention=explicit)
+            reference = HubViT(**shape).eval()
+            with torch.no_grad():
+                reference.pos_embed.normal_(std=0.5)
+                reference.cls_token.normal_(std=0.5)
+                for block in reference.blocks:
+                    block.ls1.gamma.uniform_(0.5, 1.5)
+                    block.ls2.gamma.uniform_(0.5, 1.5)
+            state = reference.state_dict()
+            ours = DinoV2(**shape).eval()
+            assert list(ours.state_dict()) == list(state)
+            ours.load_state_dict(state, strict=True)
+            assert all(torch.equal(ours.state_dict()[k], v) for k, v in state.items())  # and back
+            ours = pickle.loads(pickle.dumps(ours))
+            for size in ((224, 224), (322, 322), (280, 364)):
+                x = torch.randn(2, 3, *size, generator=torch.Generator().manual_seed(1))
+                with torch.no_grad():
+                    theirs, mine = reference.tokens(x), ours.tokens(x)
+                    assert torch.equal(theirs, mine), (explicit, mask_token, size, float((theirs - mine).abs().max()))
+                    assert torch.equal(reference.norm(theirs), ours.norm(mine))
 
 
-def test_transformers_dinov2_equals_ours_on_the_native_grid_but_interpolates_positions_differently():
-    """Why the DINOv2 backbone stays nvslib's own (facebookresearch/dinov2's hub code, which MegaLoc, BoQ and
-    SALAD load): transformers' ``Dinov2Model`` with the same weights gives the same tokens on the checkpoint's
-    own position grid, but resamples the position embeddings to another grid with ``size=`` where the hub code
-    uses ``scale_factor=(n + 0.1) / M``, so at the 322x322 inputs of those models its tokens differ."""
+def test_transformers_own_resampling_is_not_the_hubs():
+    """Why the position embeddings' resampling is nvslib's: transformers' own ``Dinov2Embeddings`` resamples with
+    ``size=`` where the hub code uses ``scale_factor=(n + 0.1) / M``; at 322x322 the tokens differ."""
+    from transformers.models.dinov2.modeling_dinov2 import Dinov2Embeddings
+
     torch.manual_seed(0)
     ours = DinoV2(embed_dim=128, depth=2, num_patches=16 * 16).eval()
     with torch.no_grad():
         ours.pos_embed.normal_(std=0.5)
-        ours.cls_token.normal_(std=0.5)
-        for block in ours.blocks:
-            block.ls1.gamma.uniform_(0.5, 1.5)
-            block.ls2.gamma.uniform_(0.5, 1.5)
-    theirs = transformers_dinov2(ours)
-
-    def both(size):
-        x = torch.randn(2, 3, *size, generator=torch.Generator().manual_seed(1))
-        with torch.no_grad():
-            return ours.norm(ours.tokens(x)), theirs(pixel_values=x).last_hidden_state
-
-    a, b = both((16 * 14, 16 * 14))  # the checkpoint's own grid: no resampling
-    assert (a - b).abs().max() < 1e-4
-    a, b = both((23 * 14, 23 * 14))  # 322 x 322, as MegaLoc, BoQ and SALAD resize
-    assert (a - b).abs().max() > 1e-2
+    x = torch.randn(1, 3, 322, 322, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        hub = ours.tokens(x)
+        ours.model.embeddings.__class__ = Dinov2Embeddings
+        plain = ours.tokens(x)
+    assert (hub - plain).abs().max() > 1e-2

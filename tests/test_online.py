@@ -1,11 +1,13 @@
-"""A user's first online run, rehearsed on loopback: every dataset source and the weights paths through
-``$NVSLIB_MIRROR``, from nvslib installed as a wheel (not editable, no source tree on the path).
+"""A user's first online run, rehearsed on loopback: every dataset source and every weights file of the registry
+through ``$NVSLIB_MIRROR``, from nvslib installed as a wheel (not editable, no source tree on the path).
 
 The mirror serves, at the real URL paths of the registry (``<mirror>/<host>/<path>``): the three TU Chemnitz
 archives and ESSEX3IN1's GitHub archive as zips of fixture trees in their native layouts, Corridor's raw files
-(the real ones: their SHA-256 are pinned), a self-made CosPlace checkpoint with gmberton's key names, a
-self-made AlexNet file under torchvision's name (its pinned checksum prefix must reject it), and a TF Hub
-compressed SavedModel for DELF.
+(the real ones: their SHA-256 are pinned), and self-made checkpoints in the upstream layouts and picklings for
+every learned descriptor (torchvision's AlexNet file, gmberton's GeoLocalizationNet files, Patch-NetVLAD's three
+training-script checkpoints, MegaLoc's safetensors, BoQ's two files, SALAD's Lightning checkpoint, DELF as TF
+Hub's compressed SavedModel). Damaged downloads (a wrong checksum, a truncated archive, an HTML page) each give
+one clear error and leave nothing behind.
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ import threading
 from pathlib import Path
 from urllib.parse import urlsplit
 
-import numpy as np
 import pytest
 
 from conftest import make_essex, make_gardenspoint, make_npz_dataset, zip_tree
@@ -216,24 +217,10 @@ def test_the_installed_wheel_loads_the_bundled_corridor_offline(wheel_venv, tmp_
     assert round(result["auc"], 4) == 0.2925 and result["n_query"] == 111
 
 
-@pytest.mark.torch
 def test_first_online_run_from_the_wheel(wheel_venv, mirror, tmp_path):
-    """Datasets downloaded and verified through the mirror, ``evaluate`` on each with SAD, and CosPlace whose
-    self-made checkpoint (gmberton's key names) downloads into the torch hub cache and loads strictly."""
-    import torch
-
-    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
-
+    """Every dataset downloaded and verified through the mirror by the installed wheel, and ``evaluate`` on each with SAD."""
     www, url = mirror
-    torch.manual_seed(0)
-    net = GeoLocalizationNet(2048)
-    state = net.state_dict()
-    state["aggregation.1.p"].fill_(3.0)
-    target = mirror_path(www, WEIGHTS["cosplace"].url)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(state, target)
-    env = {"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache"),
-           "TORCH_HOME": str(tmp_path / "torch"), "HF_HUB_OFFLINE": "1"}
+    env = {"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache")}
     names = ["gardenspoint", "sfu", "stlucia", "corridor", "essex3in1"]
     out = run_installed(wheel_venv, "datasets", "--download", *names, env=env)
     assert out.returncode == 0, out.stderr
@@ -241,31 +228,130 @@ def test_first_online_run_from_the_wheel(wheel_venv, mirror, tmp_path):
     for name in names:
         out = run_installed(wheel_venv, "evaluate", "--dataset", name, "--descriptor", "sad", "--json", env=env)
         assert out.returncode == 0, (name, out.stderr)
-        assert json.loads(out.stdout.strip().splitlines()[-1])["n_query"] == (111 if name == "corridor" else N)
-    out = run_installed(wheel_venv, "evaluate", "--dataset", "essex3in1", "--descriptor", "cosplace", "--json", env=env)
-    assert out.returncode == 0, out.stderr
-    assert (tmp_path / "torch" / "hub" / "checkpoints" / WEIGHTS["cosplace"].filename).is_file()
-    assert 0.0 <= json.loads(out.stdout.strip().splitlines()[-1])["auc"] <= 1.0
-    np.testing.assert_equal(out.stderr.count("Traceback"), 0)
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        assert result["n_query"] == (111 if name == "corridor" else N)
+        print(f"{name}: downloaded, verified; sad AUC {result['auc']:.4f} over {result['n_query']} queries")
+
+
+# ------------------------------------------------------------------ every learned descriptor, from the wheel
+
+# (descriptor, options, checkpoint, dataset). The descriptors whose backbones run at 480x640 or 384x384 (ResNet-50,
+# VGG-16: 2-4 s an image on 2 cores) are evaluated on the 4-place ESSEX3IN1 fixture; the others on Corridor.
+LEARNED_RUNS = [
+    ("alexnet", {}, "alexnet", "corridor"),
+    ("cosplace", {}, "cosplace", "essex3in1"),
+    ("eigenplaces", {}, "eigenplaces", "essex3in1"),
+    ("netvlad", {}, "patchnetvlad-mapillary-512", "essex3in1"),
+    ("netvlad", {"model": "mapillary-4096"}, "patchnetvlad-mapillary-4096", "essex3in1"),
+    ("netvlad", {"model": "pittsburgh-4096"}, "patchnetvlad-pittsburgh-4096", "essex3in1"),
+    ("patchnetvlad", {}, "patchnetvlad-mapillary-512", "essex3in1"),
+    ("megaloc", {}, "megaloc", "corridor"),
+    ("boq", {"backbone": "dinov2"}, "boq-dinov2", "corridor"),
+    ("boq", {"backbone": "resnet50"}, "boq-resnet50", "essex3in1"),
+    ("salad", {}, "salad", "corridor"),
+    ("hdc-delf", {}, "delf", "corridor"),
+]
+
+# The installed wheel's CLI, with the registry's expected digests (and, for the ViT checkpoints made at reduced
+# width, the expected release shapes) set to the stand-in files': a self-made file cannot have the published
+# SHA-256. Everything else is the wheel's own path: the mirror URL, the download and its digest check (pooch),
+# the file's place, strict loading, evaluation.
+DRIVER = """
+import dataclasses, json, os, sys
+from nvslib.descriptors import weights
+for key, change in json.loads(os.environ["STAND_IN_ENTRIES"]).items():
+    weights.WEIGHTS[key] = dataclasses.replace(weights.WEIGHTS[key], **change)
+from nvslib.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def stand_in_checkpoints(www: Path, scratch: Path) -> dict[str, dict]:
+    """Self-made checkpoints at the real URL paths, in the upstream layouts and picklings: torchvision's AlexNet
+    state dict; gmberton's GeoLocalizationNet state dicts; Patch-NetVLAD's training-script checkpoints (16 clusters
+    for the Mapillary pair, 64 for Pittsburgh); MegaLoc's safetensors; BoQ's state dicts; SALAD's Lightning
+    ``.ckpt``; DELF as TF Hub's compressed SavedModel. The ViTs are at width 128 with 2 blocks (the networks read
+    their shapes from the file); every other network is full size. Returns the registry changes each needs."""
+    import torch
+    import torchvision
+    from safetensors.torch import save_file
+
+    from delf_standin import delf_standin_archive
+    from nvslib.cache import file_hash
+    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
+    from test_modern import tiny_state
+    from test_upstream import random_pnv_state, save_checkpoint
+
+    def target(key):
+        path = mirror_path(www, WEIGHTS[key].url)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+    torch.manual_seed(0)
+    torch.save(torchvision.models.alexnet(weights=None).state_dict(), target("alexnet"))
+    for seed, key in enumerate(("cosplace", "eigenplaces")):
+        torch.manual_seed(seed)
+        state = GeoLocalizationNet(2048).state_dict()
+        state["aggregation.1.p"].fill_(3.0)
+        torch.save(state, target(key))
+    for key, clusters, pcs in (("patchnetvlad-mapillary-512", 16, 512), ("patchnetvlad-mapillary-4096", 16, 4096),
+                               ("patchnetvlad-pittsburgh-4096", 64, 4096)):
+        save_checkpoint(random_pnv_state(clusters, pcs), target(key))
+    tiny = {key: tiny_state(key) for key in ("megaloc", "boq-dinov2", "boq-resnet50", "salad")}
+    save_file({k: v.contiguous() for k, v in tiny["megaloc"].items()}, str(target("megaloc")))
+    torch.save(tiny["boq-dinov2"], target("boq-dinov2"))
+    torch.save(tiny["boq-resnet50"], target("boq-resnet50"))
+    torch.save({"epoch": 3, "global_step": 1200, "pytorch-lightning_version": "2.1.0", "state_dict": tiny["salad"]},
+               target("salad"))
+    target("delf").write_bytes(delf_standin_archive(scratch / "delf"))
+    changes = {}
+    for key, entry in WEIGHTS.items():
+        change = {}
+        digest = file_hash(target(key))
+        if entry.sha256:
+            change["sha256"] = digest
+        if entry.sha256_prefix:
+            change["sha256_prefix"] = digest[: len(entry.sha256_prefix)]
+        if key in tiny:
+            change["shapes"] = {name: str(tuple(tiny[key][name].shape)) for name in entry.shapes}
+        if change:
+            changes[key] = change
+    return changes
 
 
 @pytest.mark.torch
-def test_hdc_delf_from_the_wheel_downloads_and_loads_through_tensorflow_hub(wheel_venv, mirror, tmp_path):
-    """The mirror serves a self-made SavedModel with DELF's signature as TF Hub's compressed archive at
-    ``tfhub.dev/google/delf/1``; the installed wheel's ``evaluate --descriptor hdc-delf`` downloads it, unpacks
-    it into the weights folder and runs it through ``tensorflow_hub.load``."""
+def test_every_learned_descriptor_downloads_and_evaluates_from_the_wheel(wheel_venv, mirror, tmp_path):
+    """The rehearsal of a user's first run with every learned descriptor: the installed wheel downloads each
+    checkpoint through the mirror into the torch hub cache, checks its digest, loads it strictly (a checkpoint
+    that does not fit is one error, a failure here) and ``evaluate`` prints the result."""
     pytest.importorskip("tensorflow_hub", reason="the tf extra (make setup installs it)")
-    from delf_standin import delf_standin_archive
-
     www, url = mirror
-    target = mirror_path(www, WEIGHTS["delf"].url)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes(delf_standin_archive(tmp_path / "scratch"))
-    env = {"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache"),
-           "NVSLIB_WEIGHTS": str(tmp_path / "weights"), "TF_CPP_MIN_LOG_LEVEL": "2"}
-    out = run_installed(wheel_venv, "evaluate", "--dataset", "essex3in1", "--descriptor", "hdc-delf", "--json", env=env)
-    assert out.returncode == 0, out.stderr
-    assert (tmp_path / "weights" / WEIGHTS["delf"].filename / "saved_model.pb").is_file()
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert result["n_query"] == N and 0.0 <= result["auc"] <= 1.0
-    assert "Traceback" not in out.stderr
+    changes = stand_in_checkpoints(www, tmp_path / "scratch")
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NVSLIB_") and k != "PYTHONPATH"}
+    env.update({"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache"),
+                "TORCH_HOME": str(tmp_path / "torch"), "HF_HUB_OFFLINE": "1", "TF_CPP_MIN_LOG_LEVEL": "2",
+                "STAND_IN_ENTRIES": json.dumps(changes)})
+    checkpoints = tmp_path / "torch" / "hub" / "checkpoints"
+    report = []
+    for name, options, key, dataset in LEARNED_RUNS:
+        args = ["evaluate", "--dataset", dataset, "--descriptor", name, "--json"]
+        for option, value in options.items():
+            args += ["--option", f"{option}={value}"]
+        out = subprocess.run([str(wheel_venv["python"]), str(driver), *args], capture_output=True, text=True,
+                             timeout=900, cwd=wheel_venv["cwd"], env=env)
+        assert out.returncode == 0, (name, options, out.stderr[-3000:])
+        assert "Traceback" not in out.stderr
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        assert result["n_query"] == (111 if dataset == "corridor" else N) and 0.0 <= result["auc"] <= 1.0
+        landed = checkpoints / WEIGHTS[key].filename
+        assert landed.exists(), (key, sorted(p.name for p in checkpoints.iterdir()))
+        size = sum(f.stat().st_size for f in landed.rglob("*")) if landed.is_dir() else landed.stat().st_size
+        entry = WEIGHTS[key]
+        digest = ("published SHA-256" if entry.sha256 else "published prefix" if entry.sha256_prefix else "none published")
+        where = urlsplit(entry.url)
+        report.append(f"{name} {options or ''} <- {where.netloc}{where.path} ({size / 2**20:.1f} MiB; digest: {digest}): "
+                      f"{dataset} AUC {result['auc']:.4f}, {result['n_query']} queries, {result['seconds']:.1f} s")
+    print("\n".join(report))
+    assert {run[2] for run in LEARNED_RUNS} == set(WEIGHTS)  # every checkpoint of the registry was served and loaded

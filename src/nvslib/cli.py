@@ -14,7 +14,7 @@ from typing import Callable
 
 import pandas as pd
 
-from .errors import DatasetError, NvslibError
+from .errors import ConfigError, DatasetError, NvslibError
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
 
@@ -60,7 +60,8 @@ def cmd_descriptors(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from . import datasets, descriptors, experiment
 
-    descriptor = descriptors.get(args.descriptor)  # every name is checked before anything is loaded or downloaded
+    # every name and option is checked before anything is loaded or downloaded
+    descriptor = descriptors.get(args.descriptor, **_options(args.option))
     datasets.spec(args.dataset)
     dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download)
     result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=_progress(args))
@@ -97,6 +98,23 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _options(pairs: list[str] | None) -> dict:
+    """``["backbone=resnet50", "batch_size=4"]`` -> ``{"backbone": "resnet50", "batch_size": 4}`` (Python literals
+    where a value reads as one, otherwise the string)."""
+    import ast
+
+    options = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--option takes KEY=VALUE, got {pair!r} (e.g. --option backbone=resnet50)")
+        try:
+            options[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            options[key] = value
+    return options
+
+
 def _progress(args: argparse.Namespace) -> bool:
     """Progress bars only on a terminal, and never with --json: errors stay one line on stderr."""
     return not getattr(args, "json", False) and sys.stderr.isatty()
@@ -113,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="AUC, recall@K and R@100P of one descriptor on one dataset")
     p.add_argument("--dataset", required=True)
     p.add_argument("--descriptor", required=True)
+    p.add_argument("--option", action="append", metavar="KEY=VALUE",
+                   help="a descriptor option, repeatable (e.g. --option backbone=resnet50; `nvslib descriptors` lists them)")
     p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--no-cache", action="store_true", help="neither read nor write the descriptor cache")

@@ -6,6 +6,8 @@ recognition, IROS 2015. Upstream: stschubert/VPR_Tutorial ``feature_extraction/f
 (``AlexNetConv3Extractor``): ImageNet AlexNet ``features[:7]``, 224x224 input, flattened and projected to
 4096-D by ``standard_normal`` (seed 0) with unit-norm rows. Checked by tests/test_upstream.py against
 torchvision's own transforms and model on the same weights.
+
+Upstream commit read: stschubert/VPR_Tutorial@5ced9458273a4fbef7d8a9c6bc58bc2a22b39b63.
 """
 
 from __future__ import annotations

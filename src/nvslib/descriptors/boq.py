@@ -4,6 +4,9 @@ Paper: Ali-bey et al., BoQ: a place is worth a bag of learnable queries, CVPR 20
 amaralibey/Bag-of-Queries ``src/backbones.py`` and ``src/boq.py``; preprocessing as its README:
 ``ToTensor``, ``Resize(322, 322)`` bicubic antialiased on the tensor (ResNet-50: 384 x 384),
 ``Normalize``. Networks: :mod:`.nets.boq`, :mod:`.nets.dinov2`, :mod:`.nets.vpr`.
+
+Upstream commits read: amaralibey/Bag-of-Queries@1a4965ea7dfd9bd0dd846adf7a0e430f68101d12
+(``src/backbones.py``), @fb61976bd2d6ee8612f991d53947a9280f406123 (``src/boq.py``).
 """
 
 from __future__ import annotations

@@ -17,6 +17,10 @@ As VPR-Bench's ``VPR_Techniques/CoHOG_Python/CoHOG.py`` and its Cython HOG
 
 The score depends on the query's goodness, so S is not symmetric. A query with
 no good region (upstream: 0/0) is scored over all its regions.
+
+Upstream: MubarizZaffar/VPR-Bench, ``CoHOG.py`` as stored at ac73c37707c6929cb626f3596910c6fb48edf605 and
+``hog.pyx`` at 72d3b66756da70c426ec8f67126f7ade1d9130c6; the check is the benchmark's own precomputed
+Corridor matrix, which ``tests/test_vprbench.py`` reproduces.
 """
 
 from __future__ import annotations

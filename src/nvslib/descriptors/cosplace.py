@@ -5,6 +5,9 @@ Berton et al., EigenPlaces: training viewpoint robust models for visual place re
 Upstream: gmberton/CosPlace ``cosplace_model/cosplace_network.py`` and gmberton/EigenPlaces
 ``eigenplaces_model/eigenplaces_network.py`` (``GeoLocalizationNet``), loaded as VPR_Tutorial's
 ``CosPlaceFeatureExtractor`` / ``EigenPlacesFeatureExtractor`` do. Network: :mod:`.nets.geolocalization`.
+
+Upstream commits read: gmberton/CosPlace@7a6f8f69e98f0c9003db7469c58723a1f7d1c9d8,
+gmberton/EigenPlaces@5325b16264b94840d4761b7e7b0e0b5e8272215b.
 """
 
 from __future__ import annotations

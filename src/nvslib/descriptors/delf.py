@@ -5,6 +5,9 @@ Papers: Noh et al., Large-scale image retrieval with attentive deep local featur
 CVPR 2021. Upstream: stschubert/VPR_Tutorial ``feature_extraction/feature_extractor_local.py``
 (``DELF``, ``https://tfhub.dev/google/delf/1``) and ``feature_aggregation/hdc.py``
 (:mod:`nvslib.descriptors.hdc`). Needs TensorFlow (``pip install 'nvslib[tf]'``).
+
+Upstream commits read: stschubert/VPR_Tutorial@24c08d232564700e93ba8e3f2e72b6c15b0e9b25
+(``feature_extractor_local.py``), @28136448d096e592548647d781529c6730d51e45 (``hdc.py``).
 """
 
 from __future__ import annotations

@@ -15,6 +15,9 @@
   vocabulary and no whitening.
 * Aggregation: hard assignment to the nearest word, residual sums per word,
   intra-normalisation (L2 per word), then L2 over the whole vector; cosine similarity.
+
+No upstream code is followed (Torii et al.'s is MATLAB, with a vocabulary and PCA trained elsewhere):
+this is written from the paper and VLFeat's ``vl_phow`` scales, and tested on its own properties.
 """
 
 from __future__ import annotations

@@ -11,6 +11,8 @@ and bundled (summed) into one holistic vector. This follows VPR_Tutorial's
 The aggregation accepts any local features. ``hdc-sift`` (registered here) uses
 OpenCV SIFT (at most 200 keypoints, the DELF budget VPR_Tutorial uses) and needs
 no weights; ``hdc-delf`` (:mod:`nvslib.descriptors.delf`) feeds it DELF.
+
+Upstream commit read: stschubert/VPR_Tutorial@28136448d096e592548647d781529c6730d51e45.
 """
 
 from __future__ import annotations

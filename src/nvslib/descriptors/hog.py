@@ -12,6 +12,8 @@ are the defaults here. On Corridor images decoded by IJG libjpeg 9 (VPR-Bench's
 decoder) this gives the benchmark's precomputed score matrix to 1e-5
 (``tests/test_vprbench.py``); pip's OpenCV and Pillow decode with libjpeg-turbo,
 whose slightly different pixels move Corridor's AUC from 0.309 to 0.316.
+
+Upstream commit read: MubarizZaffar/VPR-Bench@1f78cf83661886840ba4ef9ac3d66a01db2f1458 (``HOG_VPR.py``).
 """
 
 from __future__ import annotations

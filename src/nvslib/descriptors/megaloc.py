@@ -4,6 +4,9 @@ Paper: Berton & Masone, MegaLoc: one retrieval to place them all, CVPRW 2025. Up
 ``megaloc_model.py`` (the network and its module names) and gmberton/VPR-methods-evaluation (the
 preprocessing: ``ToTensor``, ``Normalize``; the model itself resizes to the nearest multiple of 14,
 antialiased). Networks: :mod:`.nets.dinov2`, :mod:`.nets.sinkhorn`, :mod:`.nets.vpr`.
+
+Upstream commit read: gmberton/MegaLoc@4a23a2b02376baf919367a5a7d8be20e4cd402bb (``megaloc_model.py``:
+its own ViT, no mask token, written-out attention, position offset 0.1, no antialiasing).
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ class MegaLoc(ReleaseDescriptor):
         return transforms.Compose([transforms.ToTensor(), transforms.Normalize(list(IMAGENET_MEAN), list(IMAGENET_STD))])
 
     def network(self, state):
-        from .nets.dinov2 import DinoV2, dims, vit_shape
+        from .nets.dinov2 import DinoV2, vit_shape
+        from .nets.layers import dims
         from .nets.sinkhorn import sinkhorn_shape
         from .nets.vpr import MegaLocAggregator, MegaLocNet
 

@@ -15,6 +15,9 @@ VPR_Tutorial ``feature_extraction/feature_extractor_patchnetvlad.py``.
   VPR_Tutorial does. Matching is batched over references, memory-bounded.
 
 Network: :mod:`.nets.patchnetvlad`.
+
+Upstream commit read: stschubert/VPR_Tutorial@080f6416a8ee81958dc38fae6e76db2d4d44c825
+(``feature_extractor_patchnetvlad.py``); the network is the ``patchnetvlad`` 0.1.8 wheel's.
 """
 
 from __future__ import annotations

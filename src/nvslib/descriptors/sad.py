@@ -8,6 +8,9 @@ patch normalisation to [0, 255] (rounded; a flat patch becomes NaN), and
 similarity ``-mean |a - b|`` over the entries that are not NaN in either image.
 This module reproduces that exactly (Pillow's greyscale and bilinear resize, as
 torchvision's transforms call them) but vectorised.
+
+Upstream commit read: stschubert/VPR_Tutorial@5ced9458273a4fbef7d8a9c6bc58bc2a22b39b63
+(``feature_extraction/feature_extractor_holistic.py``, ``SAD``).
 """
 
 from __future__ import annotations

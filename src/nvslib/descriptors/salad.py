@@ -4,6 +4,8 @@ Paper: Izquierdo & Civera, Optimal transport aggregation for visual place recogn
 Upstream: serizba/salad ``models/backbones/dinov2.py`` and ``models/aggregators/salad.py``;
 preprocessing as its ``eval.py``: ``Resize(322, 322)`` bilinear on the image, ``ToTensor``,
 ``Normalize``. Networks: :mod:`.nets.dinov2`, :mod:`.nets.sinkhorn`, :mod:`.nets.vpr`.
+
+Upstream commit read: serizba/salad@3e39fa6dd66e15611ca157a622a88f9a19cbb55e (both files).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .dinov2 import dims
+from .layers import dims
 
 
 class BoQBlock(nn.Module):

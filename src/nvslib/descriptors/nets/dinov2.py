@@ -1,7 +1,22 @@
-"""DINOv2's ViT with its module names (facebookresearch/dinov2 ``dinov2/models/vision_transformer.py``,
-``dinov2/layers/``): ``cls_token``, ``pos_embed``, ``mask_token``, ``patch_embed.proj``,
-``blocks.N.{norm1, attn.qkv, attn.proj, ls1.gamma, norm2, mlp.fc1, mlp.fc2, ls2.gamma}``, ``norm``;
-64-dimensional heads, LayerNorm eps 1e-6. The backbone of MegaLoc, BoQ (DINOv2) and SALAD."""
+"""DINOv2's ViT, the backbone of MegaLoc, BoQ (DINOv2) and SALAD, built from transformers' ``Dinov2Model``.
+
+Paper: Oquab et al., DINOv2: learning robust visual features without supervision, TMLR 2024. Upstream:
+facebookresearch/dinov2 ``dinov2/models/vision_transformer.py`` (the hub code the three methods load; read
+at commit 027a9ac3ac5ac2efcaeef5281519a37996a22af4: ``interpolate_pos_encoding``, ``prepare_tokens_with_masks``).
+
+The network is transformers' (maintained, with its SDPA and eager attention); two things are nvslib's:
+
+* the checkpoints' key names: the hub's (``cls_token``, ``pos_embed``, ``mask_token``, ``patch_embed.proj``,
+  ``blocks.N.{norm1, attn.qkv, attn.proj, ls1.gamma, norm2, mlp.fc1, mlp.fc2, ls2.gamma}``, ``norm``), mapped
+  to transformers' when a state dict is loaded and back when one is read, so a published checkpoint loads
+  strictly and the strict key check names the hub's keys;
+* the position embeddings' resampling to another grid: the hub code's (bicubic, ``scale_factor=(n + 0.1) / M``,
+  no antialiasing), where transformers resamples to ``size=n``; at the 322x322 inputs of BoQ and SALAD the
+  two differ by up to 0.4 in a token.
+
+``tests/test_modern.py`` checks this module against nvslib 0.3's own ViT (``tests/dinov2_reference.py``) on
+the same weights, on the checkpoint's grid and a resampled one, with either attention.
+"""
 
 from __future__ import annotations
 
@@ -12,123 +27,139 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ...errors import WeightsError
+from ...errors import ConfigError, WeightsError
+
+try:
+    from transformers import Dinov2Config, Dinov2Model
+    from transformers.models.dinov2.modeling_dinov2 import Dinov2Embeddings
+except ImportError as exc:
+    raise ConfigError(f"MegaLoc, BoQ (DINOv2) and SALAD build their DINOv2 backbone with transformers ({exc}); "
+                      "install with: pip install 'nvslib[torch]'") from None
 
 
-class Attention(nn.Module):
-    """``explicit``: ``softmax(q k^T * scale) v`` as MegaLoc's own copy computes it; otherwise
-    ``scaled_dot_product_attention`` as DINOv2's current code."""
+class HubPositionEmbeddings(Dinov2Embeddings):
+    """transformers' DINOv2 embeddings with the hub code's resampling of the position embeddings."""
 
-    def __init__(self, dim: int, explicit: bool = False):
-        super().__init__()
-        self.heads, self.explicit = dim // 64, explicit
-        self.qkv = nn.Linear(dim, 3 * dim)
-        self.proj = nn.Linear(dim, dim)
-
-    def forward(self, x):
-        B, N, C = x.shape
-        qkv = self.qkv(x).reshape(B, N, 3, self.heads, C // self.heads)
-        if self.explicit:
-            q, k, v = qkv.permute(2, 0, 3, 1, 4)
-            attn = ((q @ k.transpose(-2, -1)) * (C // self.heads) ** -0.5).softmax(dim=-1)
-            x = (attn @ v).transpose(1, 2).reshape(B, N, C)
-        else:
-            q, k, v = (t.transpose(1, 2) for t in torch.unbind(qkv, 2))
-            x = F.scaled_dot_product_attention(q, k, v).transpose(1, 2).contiguous().view(B, N, C)
-        return self.proj(x)
+    def interpolate_pos_encoding(self, embeddings: torch.Tensor, height: int, width: int) -> torch.Tensor:
+        npatch, N = embeddings.shape[1] - 1, self.position_embeddings.shape[1] - 1
+        if npatch == N and height == width:
+            return self.position_embeddings
+        pos_embed = self.position_embeddings.float()
+        class_pos_embed, patch_pos_embed = pos_embed[:, 0], pos_embed[:, 1:]
+        patch = self.patch_size if isinstance(self.patch_size, int) else self.patch_size[0]
+        rows, cols, M = height // patch, width // patch, int(math.sqrt(N))
+        patch_pos_embed = F.interpolate(patch_pos_embed.reshape(1, M, M, -1).permute(0, 3, 1, 2), mode="bicubic",
+                                        antialias=False, scale_factor=((rows + 0.1) / M, (cols + 0.1) / M))
+        patch_pos_embed = patch_pos_embed.permute(0, 2, 3, 1).view(1, -1, embeddings.shape[-1])
+        return torch.cat((class_pos_embed.unsqueeze(0), patch_pos_embed), dim=1).to(embeddings.dtype)
 
 
-class LayerScale(nn.Module):
-    def __init__(self, dim: int):
-        super().__init__()
-        self.gamma = nn.Parameter(torch.ones(dim))
-
-    def forward(self, x):
-        return x * self.gamma
-
-
-class Mlp(nn.Module):
-    def __init__(self, dim: int):
-        super().__init__()
-        self.fc1 = nn.Linear(dim, 4 * dim)
-        self.act = nn.GELU()
-        self.fc2 = nn.Linear(4 * dim, dim)
-
-    def forward(self, x):
-        return self.fc2(self.act(self.fc1(x)))
-
-
-class Block(nn.Module):
-    def __init__(self, dim: int, explicit: bool = False):
-        super().__init__()
-        self.norm1, self.attn, self.ls1 = nn.LayerNorm(dim, eps=1e-6), Attention(dim, explicit), LayerScale(dim)
-        self.norm2, self.mlp, self.ls2 = nn.LayerNorm(dim, eps=1e-6), Mlp(dim), LayerScale(dim)
-
-    def forward(self, x):
-        x = x + self.ls1(self.attn(self.norm1(x)))
-        return x + self.ls2(self.mlp(self.norm2(x)))
-
-
-class PatchEmbed(nn.Module):
-    def __init__(self, dim: int, patch_size: int):
-        super().__init__()
-        self.proj = nn.Conv2d(3, dim, kernel_size=patch_size, stride=patch_size)
-
-    def forward(self, x):
-        return self.proj(x).flatten(2).transpose(1, 2)
+def _hub_to_transformers(layer_names: tuple[str, ...]) -> dict[str, str]:
+    """Per-block and global key renames, hub name -> transformers name (the fused ``qkv`` is split apart)."""
+    q, k, v, o = layer_names
+    return {"cls_token": "embeddings.cls_token", "pos_embed": "embeddings.position_embeddings",
+            "mask_token": "embeddings.mask_token", "patch_embed.proj.weight": "embeddings.patch_embeddings.projection.weight",
+            "patch_embed.proj.bias": "embeddings.patch_embeddings.projection.bias", "norm.weight": "layernorm.weight",
+            "norm.bias": "layernorm.bias",
+            **{f"blocks.{{}}.{hub}": f"encoder.layer.{{}}.{ours}" for hub, ours in (
+                ("norm1.weight", "norm1.weight"), ("norm1.bias", "norm1.bias"), ("norm2.weight", "norm2.weight"),
+                ("norm2.bias", "norm2.bias"), ("mlp.fc1.weight", "mlp.fc1.weight"), ("mlp.fc1.bias", "mlp.fc1.bias"),
+                ("mlp.fc2.weight", "mlp.fc2.weight"), ("mlp.fc2.bias", "mlp.fc2.bias"), ("ls1.gamma", "layer_scale1.lambda1"),
+                ("ls2.gamma", "layer_scale2.lambda1"), ("attn.proj.weight", f"attention.{o}.weight"),
+                ("attn.proj.bias", f"attention.{o}.bias"))},
+            "qkv": (f"attention.{q}", f"attention.{k}", f"attention.{v}")}
 
 
 class DinoV2(nn.Module):
-    """``vit_base`` for the defaults."""
+    """``vit_base`` for the defaults; ``explicit_attention``: ``softmax(q k^T * scale) v`` written out (transformers'
+    eager attention), as MegaLoc's own copy of the ViT computes it; otherwise scaled-dot-product attention, as
+    DINOv2's current hub code."""
 
     def __init__(self, embed_dim: int = 768, depth: int = 12, num_patches: int = 1369, patch_size: int = 14,
                  mask_token: bool = True, explicit_attention: bool = False):
         super().__init__()
-        self.patch_size, self.embed_dim = patch_size, embed_dim
-        self.patch_embed = PatchEmbed(embed_dim, patch_size)
-        self.cls_token = nn.Parameter(torch.zeros(1, 1, embed_dim))
-        self.pos_embed = nn.Parameter(torch.zeros(1, num_patches + 1, embed_dim))
-        if mask_token:
-            self.mask_token = nn.Parameter(torch.zeros(1, embed_dim))
-        self.blocks = nn.ModuleList([Block(embed_dim, explicit_attention) for _ in range(depth)])
-        self.norm = nn.LayerNorm(embed_dim, eps=1e-6)
+        self.patch_size, self.embed_dim, self.depth, self.has_mask_token = patch_size, embed_dim, depth, mask_token
+        config = Dinov2Config(hidden_size=embed_dim, num_hidden_layers=depth, num_attention_heads=embed_dim // 64,
+                              intermediate_size=4 * embed_dim, patch_size=patch_size,
+                              image_size=int(round(math.sqrt(num_patches))) * patch_size, layer_norm_eps=1e-6,
+                              layerscale_value=1.0, hidden_act="gelu", qkv_bias=True)
+        config._attn_implementation = "eager" if explicit_attention else "sdpa"
+        self.model = Dinov2Model(config)
+        self.model.embeddings = HubPositionEmbeddings(config)
+        names = self.model.state_dict()
+        self._layer_names = (("q_proj", "k_proj", "v_proj", "o_proj") if "encoder.layer.0.attention.q_proj.weight" in names
+                             else ("attention.query", "attention.key", "attention.value", "output.dense"))  # transformers < 5
+        self.register_state_dict_post_hook(_state_to_hub_names)
+        self.register_load_state_dict_pre_hook(_state_from_hub_names)
 
-    def interpolate_pos_encoding(self, x, w, h):
-        """DINOv2's: bicubic, scale factors with its 0.1 offset, no antialiasing (``w`` is the height)."""
-        npatch, N = x.shape[1] - 1, self.pos_embed.shape[1] - 1
-        if npatch == N and w == h:
-            return self.pos_embed
-        pos_embed = self.pos_embed.float()
-        class_pos_embed, patch_pos_embed = pos_embed[:, 0], pos_embed[:, 1:]
-        w0, h0, M = w // self.patch_size, h // self.patch_size, int(math.sqrt(N))
-        patch_pos_embed = F.interpolate(patch_pos_embed.reshape(1, M, M, -1).permute(0, 3, 1, 2), mode="bicubic",
-                                        antialias=False, scale_factor=((w0 + 0.1) / M, (h0 + 0.1) / M))
-        patch_pos_embed = patch_pos_embed.permute(0, 2, 3, 1).view(1, -1, x.shape[-1])
-        return torch.cat((class_pos_embed.unsqueeze(0), patch_pos_embed), dim=1).to(x.dtype)
+    @property
+    def pos_embed(self) -> nn.Parameter:
+        return self.model.embeddings.position_embeddings
 
-    def tokens(self, x):
-        """``prepare_tokens_with_masks`` (no masks), then every block; ``(B, 1 + patches, C)``."""
-        _, _, w, h = x.shape
-        x = self.patch_embed(x)
-        x = torch.cat((self.cls_token.expand(x.shape[0], -1, -1), x), dim=1)
-        x = x + self.interpolate_pos_encoding(x, w, h)
-        for block in self.blocks:
-            x = block(x)
-        return x
+    def tokens(self, x: torch.Tensor) -> torch.Tensor:
+        """The class token and the patch tokens after every block, before the final norm; ``(B, 1 + patches, C)``."""
+        return self.model.encoder(self.model.embeddings(x)).last_hidden_state
+
+    def norm(self, tokens: torch.Tensor) -> torch.Tensor:
+        """The final LayerNorm (the hub's ``norm``)."""
+        return self.model.layernorm(tokens)
+
+
+def _renames(net: DinoV2) -> list[tuple[str, str]]:
+    """``(hub name, transformers name)`` of every tensor but the fused ``qkv``."""
+    table = _hub_to_transformers(net._layer_names)
+    pairs = [(hub, ours) for hub, ours in table.items() if "{}" not in hub and hub != "qkv"]
+    if not net.has_mask_token:
+        pairs = [(hub, ours) for hub, ours in pairs if hub != "mask_token"]
+    for i in range(net.depth):
+        pairs += [(hub.format(i), ours.format(i)) for hub, ours in table.items() if "{}" in hub]
+    return pairs
+
+
+def _qkv(net: DinoV2, i: int) -> tuple[str, ...]:
+    return tuple(f"encoder.layer.{i}.{name}" for name in _hub_to_transformers(net._layer_names)["qkv"])
+
+
+def _state_to_hub_names(net: DinoV2, state: dict, prefix: str, local_metadata) -> None:
+    """The hub's names, in the hub's order (``cls_token``, ``pos_embed``, ``mask_token``, ``patch_embed``,
+    the blocks, ``norm``)."""
+    inner = prefix + "model."
+    hub = {name: state.pop(inner + ours) for name, ours in _renames(net)}
+    for i in range(net.depth):
+        for part in ("weight", "bias"):
+            hub[f"blocks.{i}.attn.qkv.{part}"] = torch.cat([state.pop(f"{inner}{n}.{part}") for n in _qkv(net, i)])
+    state.pop(inner + "embeddings.mask_token", None)
+    order = ["cls_token", "pos_embed", "mask_token", "patch_embed.proj.weight", "patch_embed.proj.bias"]
+    block = ["norm1.weight", "norm1.bias", "attn.qkv.weight", "attn.qkv.bias", "attn.proj.weight", "attn.proj.bias",
+             "ls1.gamma", "norm2.weight", "norm2.bias", "mlp.fc1.weight", "mlp.fc1.bias", "mlp.fc2.weight",
+             "mlp.fc2.bias", "ls2.gamma"]
+    order += [f"blocks.{i}.{name}" for i in range(net.depth) for name in block] + ["norm.weight", "norm.bias"]
+    for name in order:
+        if name in hub:
+            state[prefix + name] = hub.pop(name)
+
+
+def _state_from_hub_names(net: DinoV2, state: dict, prefix: str, local_metadata, strict, missing_keys,
+                          unexpected_keys, error_msgs) -> None:
+    inner = prefix + "model."
+    for hub, ours in _renames(net):
+        if prefix + hub in state:
+            state[inner + ours] = state.pop(prefix + hub)
+    if not net.has_mask_token:
+        state[inner + "embeddings.mask_token"] = net.model.embeddings.mask_token.detach().clone()
+    for i in range(net.depth):
+        for part in ("weight", "bias"):
+            fused = state.pop(f"{prefix}blocks.{i}.attn.qkv.{part}", None)
+            if fused is not None:
+                for name, tensor in zip(_qkv(net, i), fused.chunk(3)):
+                    state[f"{inner}{name}.{part}"] = tensor
 
 
 def vit_shape(state: dict, prefix: str) -> dict[str, Any]:
-    """DINOv2 architecture parameters from a checkpoint's tensors under ``prefix``."""
+    """DINOv2 architecture parameters from a checkpoint's tensors under ``prefix`` (the hub's key names)."""
     pos = state.get(prefix + "pos_embed")
     if pos is None:
         raise WeightsError(f"no {prefix}pos_embed in the checkpoint: not a DINOv2 backbone")
     depth = len({k.split(".")[len(prefix.split("."))] for k in state if k.startswith(prefix + "blocks.")})
     return {"embed_dim": int(pos.shape[-1]), "depth": depth, "num_patches": int(pos.shape[1]) - 1,
             "mask_token": prefix + "mask_token" in state}
-
-
-def dims(state: dict, key: str, axis: int = 0) -> int:
-    """One dimension of a checkpoint tensor, or the error that it is missing."""
-    if key not in state:
-        raise WeightsError(f"no {key} in the checkpoint")
-    return int(state[key].shape[axis])

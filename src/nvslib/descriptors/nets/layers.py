@@ -6,6 +6,15 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ...errors import WeightsError
+
+
+def dims(state: dict, key: str, axis: int = 0) -> int:
+    """One dimension of a checkpoint tensor, or the error that it is missing."""
+    if key not in state:
+        raise WeightsError(f"no {key} in the checkpoint")
+    return int(state[key].shape[axis])
+
 
 class L2Norm(nn.Module):
     """L2 normalisation along ``dim``."""

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .dinov2 import dims
+from .layers import dims
 
 
 def log_otp_solver(log_a, log_b, M, num_iters: int = 20, reg: float = 1.0):
