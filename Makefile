@@ -28,9 +28,10 @@ $(STAMP): pyproject.toml constraints.txt Makefile
 
 setup: $(STAMP)
 
-# The tests never touch the network (notebooks run in their own kernels, hence the variables here too).
+# The tests never touch the network (notebooks run in their own kernels, hence the variables here too);
+# the 25 slowest are listed at the end, to keep the suite fast.
 test: $(STAMP)
-	NVSLIB_OFFLINE=1 HF_HUB_OFFLINE=1 $(PY) -m pytest -rs --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
+	NVSLIB_OFFLINE=1 HF_HUB_OFFLINE=1 $(PY) -m pytest -rs --durations=25 --nbval-lax --nbval-current-env tests $(wildcard notebooks/*.ipynb)
 
 # BOOK_ARGS passes options to the build, e.g. make book BOOK_ARGS="--only grid --jobs 2"
 book: $(STAMP)
@@ -41,6 +42,8 @@ benchmarks: $(STAMP)
 	$(PY) benchmarks/fidelity.py
 	$(PY) benchmarks/descriptors.py
 	$(PY) benchmarks/grid.py
+	$(PY) benchmarks/learned.py
+	$(PY) benchmarks/plan.py
 
 clean:
 	rm -rf _build book/results

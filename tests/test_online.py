@@ -25,6 +25,7 @@ import threading
 from pathlib import Path
 from urllib.parse import urlsplit
 
+import numpy as np
 import pytest
 
 from conftest import make_essex, make_gardenspoint, make_npz_dataset, zip_tree
@@ -140,6 +141,37 @@ def test_a_pinned_checkpoint_rejects_a_wrong_file_and_keeps_nothing(mirror, tmp_
     assert not any((tmp_path / "weights").iterdir())
 
 
+@pytest.mark.torch
+@pytest.mark.parametrize("damage, message", [
+    ("html", "returned a web page instead of the file"),
+    ("truncated", "cannot read checkpoint .*ResNet50_2048_cosplace.pth: .*delete it to download it again"),
+])
+def test_a_damaged_checkpoint_without_a_published_checksum_gets_one_clear_error(mirror, tmp_path, monkeypatch, damage,
+                                                                               message):
+    """CosPlace publishes no checksum: an HTML page in place of the file is refused on download (nothing is kept),
+    and a file cut short is refused on loading, with the file named and what to do."""
+    import torch
+
+    from nvslib import descriptors
+    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
+
+    www, _ = mirror
+    target = mirror_path(www, WEIGHTS["cosplace"].url)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if damage == "html":
+        target.write_text("<!DOCTYPE html><html><body>Rate limit exceeded</body></html>")
+    else:
+        buffer = io.BytesIO()
+        torch.save(GeoLocalizationNet(2048).state_dict(), buffer)
+        target.write_bytes(buffer.getvalue()[: len(buffer.getvalue()) // 3])
+    monkeypatch.setenv("NVSLIB_WEIGHTS", str(tmp_path / "weights"))
+    with pytest.raises(WeightsError, match=message) as info:
+        descriptors.get("cosplace").describe([np.zeros((48, 64, 3), np.uint8)])
+    assert "\n" not in str(info.value)
+    kept = sorted(p.name for p in (tmp_path / "weights").iterdir()) if (tmp_path / "weights").exists() else []
+    assert kept == ([] if damage == "html" else [WEIGHTS["cosplace"].filename])
+
+
 def test_delf_downloads_as_tf_hubs_compressed_saved_model(mirror, tmp_path, monkeypatch):
     """``hdc-delf`` fetches ``tfhub.dev/google/delf/1?tf-hub-format=compressed`` (what tensorflow_hub.resolve does)
     and unpacks it into the folder ``tensorflow_hub.load`` reads offline. (TensorFlow itself is not installed here:
@@ -225,12 +257,13 @@ def test_first_online_run_from_the_wheel(wheel_venv, mirror, tmp_path):
     out = run_installed(wheel_venv, "datasets", "--download", *names, env=env)
     assert out.returncode == 0, out.stderr
     assert all(f"downloaded {n} into {tmp_path / 'data'}" in out.stdout for n in names), out.stdout
+    print(out.stdout)
     for name in names:
         out = run_installed(wheel_venv, "evaluate", "--dataset", name, "--descriptor", "sad", "--json", env=env)
         assert out.returncode == 0, (name, out.stderr)
         result = json.loads(out.stdout.strip().splitlines()[-1])
         assert result["n_query"] == (111 if name == "corridor" else N)
-        print(f"{name}: downloaded, verified; sad AUC {result['auc']:.4f} over {result['n_query']} queries")
+        print(f"{name}: sad AUC {result['auc']:.4f} over {result['n_query']} queries")
 
 
 # ------------------------------------------------------------------ every learned descriptor, from the wheel

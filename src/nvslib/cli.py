@@ -30,7 +30,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
 
     for name in args.download or []:
         folder = datasets.download(name, root=args.root)
-        print(f"downloaded {name} into {folder} (verified)")
+        print(f"downloaded {name} into {folder} (checked: {datasets.spec(name).source.checks})")
     rows = [
         {"name": s.name, "title": s.title, "present": s.is_present(args.root), "path": str(s.path(args.root))}
         for s in datasets.DATASETS.values()
@@ -126,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("datasets", help="list the datasets and whether each is present")
     p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
     p.add_argument("--download", nargs="+", metavar="NAME",
-                   help="download these datasets into the data root (verified), even where a bundled copy exists")
+                   help="download these datasets into the data root (checked), even where a bundled copy exists")
     sub.add_parser("descriptors", help="list the descriptors and whether their weights are present")
     p = sub.add_parser("evaluate", help="AUC, recall@K and R@100P of one descriptor on one dataset")
     p.add_argument("--dataset", required=True)

@@ -121,6 +121,12 @@ class ArchiveSource:
     url: str
     sha256: str | None = None
 
+    @property
+    def checks(self) -> str:
+        """What a download of this source verifies, in words."""
+        digest = "the archive's SHA-256" if self.sha256 else "no checksum is published; the archive unpacked"
+        return f"{digest}, the reference and query folders found"
+
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
         from .download import retrieve
 
@@ -155,6 +161,10 @@ class FileListSource:
         pairs = (line.split() for line in text.splitlines() if line and not line.startswith("#"))
         return {name: digest for name, digest in pairs}
 
+    @property
+    def checks(self) -> str:
+        return f"the SHA-256 of each of its {len(self.registry())} files"
+
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
         from .download import retrieve
         from .progress import tqdm
@@ -180,6 +190,7 @@ class RenderedSource:
     n: int = 200
     version: int = 3  # bump when the rendered images change: a new cache folder is rendered
     url: str = "rendered locally by nvslib.scenes (no download)"
+    checks: str = "rendered here, nothing downloaded"
 
     def fetch(self, target: Path, spec: "DatasetSpec") -> None:
         from .scenes import write_street_images

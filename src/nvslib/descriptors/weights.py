@@ -190,7 +190,8 @@ def load_state_dict(key: str, path: str | os.PathLike | None = None) -> tuple[di
         else:
             checkpoint = _load_weights_only(torch, file)
     except Exception as exc:
-        raise WeightsError(f"cannot read checkpoint {file}: {str(exc).splitlines()[0]}") from None
+        fix = "" if path is not None else "; delete it to download it again (a file cut short on the way?)"
+        raise WeightsError(f"cannot read checkpoint {file}: {str(exc).splitlines()[0]}{fix}") from None
     if isinstance(checkpoint, dict) and "state_dict" in checkpoint:
         checkpoint = checkpoint["state_dict"]
     if not isinstance(checkpoint, dict) or not all(isinstance(v, torch.Tensor) for v in checkpoint.values()):
