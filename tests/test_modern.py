@@ -248,8 +248,8 @@ def test_weights_table_sizes_are_the_architectures():
 
 def test_the_transformers_backbone_gives_the_hub_vits_tokens_on_the_same_weights():
     """nets.dinov2 (transformers' ``Dinov2Model``, the hub's key names mapped, the hub's resampling of the position
-    embeddings) against nvslib 0.3's own ViT (tests/dinov2_reference.py): the same state dict under the same keys
-    and in the same order, loaded strictly, and the same tokens, before and after the final norm, on the checkpoint's
+    embeddings) against nvslib 0.3's own ViT (tests/dinov2_reference.py): the same state dict under the same keys,
+    loaded strictly, and the same tokens, before and after the final norm, on the checkpoint's
     position grid, on 322x322 (resampled, as BoQ and SALAD resize) and on a non-square input (MegaLoc), with
     scaled-dot-product and with written-out attention, with and without a mask token. Measured: equal bit for bit."""
     import pickle
@@ -267,7 +267,7 @@ def test_the_transformers_backbone_gives_the_hub_vits_tokens_on_the_same_weights
                     block.ls2.gamma.uniform_(0.5, 1.5)
             state = reference.state_dict()
             ours = DinoV2(**shape).eval()
-            assert list(ours.state_dict()) == list(state)
+            assert set(ours.state_dict()) == set(state)
             ours.load_state_dict(state, strict=True)
             assert all(torch.equal(ours.state_dict()[k], v) for k, v in state.items())  # and back
             ours = pickle.loads(pickle.dumps(ours))

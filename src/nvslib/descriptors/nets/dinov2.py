@@ -54,22 +54,6 @@ class HubPositionEmbeddings(Dinov2Embeddings):
         return torch.cat((class_pos_embed.unsqueeze(0), patch_pos_embed), dim=1).to(embeddings.dtype)
 
 
-def _hub_to_transformers(layer_names: tuple[str, ...]) -> dict[str, str]:
-    """Per-block and global key renames, hub name -> transformers name (the fused ``qkv`` is split apart)."""
-    q, k, v, o = layer_names
-    return {"cls_token": "embeddings.cls_token", "pos_embed": "embeddings.position_embeddings",
-            "mask_token": "embeddings.mask_token", "patch_embed.proj.weight": "embeddings.patch_embeddings.projection.weight",
-            "patch_embed.proj.bias": "embeddings.patch_embeddings.projection.bias", "norm.weight": "layernorm.weight",
-            "norm.bias": "layernorm.bias",
-            **{f"blocks.{{}}.{hub}": f"encoder.layer.{{}}.{ours}" for hub, ours in (
-                ("norm1.weight", "norm1.weight"), ("norm1.bias", "norm1.bias"), ("norm2.weight", "norm2.weight"),
-                ("norm2.bias", "norm2.bias"), ("mlp.fc1.weight", "mlp.fc1.weight"), ("mlp.fc1.bias", "mlp.fc1.bias"),
-                ("mlp.fc2.weight", "mlp.fc2.weight"), ("mlp.fc2.bias", "mlp.fc2.bias"), ("ls1.gamma", "layer_scale1.lambda1"),
-                ("ls2.gamma", "layer_scale2.lambda1"), ("attn.proj.weight", f"attention.{o}.weight"),
-                ("attn.proj.bias", f"attention.{o}.bias"))},
-            "qkv": (f"attention.{q}", f"attention.{k}", f"attention.{v}")}
-
-
 class DinoV2(nn.Module):
     """``vit_base`` for the defaults; ``explicit_attention``: ``softmax(q k^T * scale) v`` written out (transformers'
     eager attention), as MegaLoc's own copy of the ViT computes it; otherwise scaled-dot-product attention, as
@@ -106,37 +90,38 @@ class DinoV2(nn.Module):
 
 
 def _renames(net: DinoV2) -> list[tuple[str, str]]:
-    """``(hub name, transformers name)`` of every tensor but the fused ``qkv``."""
-    table = _hub_to_transformers(net._layer_names)
-    pairs = [(hub, ours) for hub, ours in table.items() if "{}" not in hub and hub != "qkv"]
-    if not net.has_mask_token:
-        pairs = [(hub, ours) for hub, ours in pairs if hub != "mask_token"]
+    """``(hub name, transformers name)`` of every tensor but the fused ``qkv`` (``(hub, (q, k, v))`` per block)."""
+    pairs = [("cls_token", "embeddings.cls_token"), ("pos_embed", "embeddings.position_embeddings"),
+             ("patch_embed.proj.weight", "embeddings.patch_embeddings.projection.weight"),
+             ("patch_embed.proj.bias", "embeddings.patch_embeddings.projection.bias"),
+             ("norm.weight", "layernorm.weight"), ("norm.bias", "layernorm.bias")]
+    if net.has_mask_token:
+        pairs.append(("mask_token", "embeddings.mask_token"))
+    output = net._layer_names[3]
     for i in range(net.depth):
-        pairs += [(hub.format(i), ours.format(i)) for hub, ours in table.items() if "{}" in hub]
+        hub, ours = f"blocks.{i}.", f"encoder.layer.{i}."
+        for name in ("norm1", "norm2", "mlp.fc1", "mlp.fc2"):
+            pairs += [(f"{hub}{name}.{part}", f"{ours}{name}.{part}") for part in ("weight", "bias")]
+        pairs += [(f"{hub}attn.proj.{part}", f"{ours}attention.{output}.{part}") for part in ("weight", "bias")]
+        pairs += [(f"{hub}ls1.gamma", f"{ours}layer_scale1.lambda1"), (f"{hub}ls2.gamma", f"{ours}layer_scale2.lambda1")]
     return pairs
 
 
-def _qkv(net: DinoV2, i: int) -> tuple[str, ...]:
-    return tuple(f"encoder.layer.{i}.{name}" for name in _hub_to_transformers(net._layer_names)["qkv"])
+def _qkv(net: DinoV2, i: int, part: str) -> tuple[str, list[str]]:
+    """The hub's fused ``qkv`` tensor of block ``i`` and transformers' three that it splits into."""
+    return (f"blocks.{i}.attn.qkv.{part}",
+            [f"encoder.layer.{i}.attention.{name}.{part}" for name in net._layer_names[:3]])
 
 
 def _state_to_hub_names(net: DinoV2, state: dict, prefix: str, local_metadata) -> None:
-    """The hub's names, in the hub's order (``cls_token``, ``pos_embed``, ``mask_token``, ``patch_embed``,
-    the blocks, ``norm``)."""
     inner = prefix + "model."
-    hub = {name: state.pop(inner + ours) for name, ours in _renames(net)}
+    for hub, ours in _renames(net):
+        state[prefix + hub] = state.pop(inner + ours)
+    state.pop(inner + "embeddings.mask_token", None)  # without a mask token: an unused parameter of transformers'
     for i in range(net.depth):
         for part in ("weight", "bias"):
-            hub[f"blocks.{i}.attn.qkv.{part}"] = torch.cat([state.pop(f"{inner}{n}.{part}") for n in _qkv(net, i)])
-    state.pop(inner + "embeddings.mask_token", None)
-    order = ["cls_token", "pos_embed", "mask_token", "patch_embed.proj.weight", "patch_embed.proj.bias"]
-    block = ["norm1.weight", "norm1.bias", "attn.qkv.weight", "attn.qkv.bias", "attn.proj.weight", "attn.proj.bias",
-             "ls1.gamma", "norm2.weight", "norm2.bias", "mlp.fc1.weight", "mlp.fc1.bias", "mlp.fc2.weight",
-             "mlp.fc2.bias", "ls2.gamma"]
-    order += [f"blocks.{i}.{name}" for i in range(net.depth) for name in block] + ["norm.weight", "norm.bias"]
-    for name in order:
-        if name in hub:
-            state[prefix + name] = hub.pop(name)
+            fused, split = _qkv(net, i, part)
+            state[prefix + fused] = torch.cat([state.pop(inner + name) for name in split])
 
 
 def _state_from_hub_names(net: DinoV2, state: dict, prefix: str, local_metadata, strict, missing_keys,
@@ -149,10 +134,10 @@ def _state_from_hub_names(net: DinoV2, state: dict, prefix: str, local_metadata,
         state[inner + "embeddings.mask_token"] = net.model.embeddings.mask_token.detach().clone()
     for i in range(net.depth):
         for part in ("weight", "bias"):
-            fused = state.pop(f"{prefix}blocks.{i}.attn.qkv.{part}", None)
-            if fused is not None:
-                for name, tensor in zip(_qkv(net, i), fused.chunk(3)):
-                    state[f"{inner}{name}.{part}"] = tensor
+            fused, split = _qkv(net, i, part)
+            if prefix + fused in state:
+                for name, tensor in zip(split, state.pop(prefix + fused).chunk(3)):
+                    state[inner + name] = tensor
 
 
 def vit_shape(state: dict, prefix: str) -> dict[str, Any]:
