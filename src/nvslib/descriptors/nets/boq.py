@@ -1,6 +1,7 @@
 """BoQ's aggregator (amaralibey/Bag-of-Queries ``src/boq.py``): ``proj_c`` (3x3 conv), ``norm_input``,
 ``boqs.N.{encoder, queries, self_attn, norm_q, cross_attn, norm_out}`` (torch's own transformer
-modules), ``fc``."""
+modules), ``fc``. Read at
+amaralibey/Bag-of-Queries@fb61976bd2d6ee8612f991d53947a9280f406123."""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """CosPlace's and EigenPlaces' ``GeoLocalizationNet('ResNet50', dim)`` (gmberton/CosPlace
 ``cosplace_model/cosplace_network.py``, gmberton/EigenPlaces ``eigenplaces_model/eigenplaces_network.py``):
-module names ``backbone.*`` and ``aggregation.{1.p, 3.weight, 3.bias}``."""
+module names ``backbone.*`` and ``aggregation.{1.p, 3.weight, 3.bias}``. Read at gmberton/CosPlace@7a6f8f69e98f0c9003db7469c58723a1f7d1c9d8
+and gmberton/EigenPlaces@5325b16264b94840d4761b7e7b0e0b5e8272215b."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """Patch-NetVLAD's model (QVPR/Patch-NetVLAD ``patchnetvlad/models/models_generic.py`` ``get_model``,
 ``patchnetvlad/models/netvlad.py``, ``patchnetvlad/models/local_matcher.py``): ``encoder`` = VGG-16
 conv layers up to conv5_3 (ReLU and pool removed), ``pool`` = (Patch)NetVLAD with ``conv.weight`` and
-``centroids`` (vladv1, no bias), ``WPCA`` = 1x1 conv to ``num_pcs`` + L2 (none when ``num_pcs`` is None)."""
+``centroids`` (vladv1, no bias), ``WPCA`` = 1x1 conv to ``num_pcs`` + L2 (none when ``num_pcs`` is None). The
+``patchnetvlad`` 0.1.8 wheel is the tests' reference (tests/test_upstream.py, end to end on the same weights)."""
 
 from __future__ import annotations
 

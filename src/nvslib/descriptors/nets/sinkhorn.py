@@ -1,6 +1,7 @@
 """SALAD's aggregation (serizba/salad ``models/aggregators/salad.py``; MegaLoc's ``FeatureAggregator``,
 gmberton/MegaLoc ``megaloc_model.py``): ``token_features``, ``cluster_features``, ``score`` (1x1
-convolutions), ``dust_bin``; optimal-transport assignment by 3 Sinkhorn iterations."""
+convolutions), ``dust_bin``; optimal-transport assignment by 3 Sinkhorn iterations. Read at
+serizba/salad@3e39fa6dd66e15611ca157a622a88f9a19cbb55e and gmberton/MegaLoc@4a23a2b02376baf919367a5a7d8be20e4cd402bb."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""The backbone + aggregator networks of MegaLoc, BoQ and SALAD, with their checkpoints' module names."""
+"""The backbone + aggregator networks of MegaLoc, BoQ and SALAD, with their checkpoints' module names:
+BoQ's ``src/backbones.py`` (amaralibey/Bag-of-Queries@1a4965ea7dfd9bd0dd846adf7a0e430f68101d12), SALAD's
+``models/backbones/dinov2.py`` (serizba/salad@3e39fa6dd66e15611ca157a622a88f9a19cbb55e), MegaLoc's
+``MegaLoc`` and ``Aggregator`` (gmberton/MegaLoc@4a23a2b02376baf919367a5a7d8be20e4cd402bb)."""
 
 from __future__ import annotations
 
