@@ -7,8 +7,10 @@ descriptor resizes them as its upstream extractor does. Per descriptor, in a fre
 peak memory is its own): seconds per image (best of two passes over the images, after one warm-up
 image), matching time per image pair where the method has its own matcher (Patch-NetVLAD), and peak
 resident memory (CPU) or peak allocated GPU memory (CUDA). SAD is measured in the same run, on the
-same images, as the unit. HDC-DELF needs TensorFlow (``pip install 'nvslib[tf]'``); without it the
-line says so.
+same images, as the unit. HDC-DELF runs a SavedModel with DELF's signature and the published network's
+size (``tests/delf_standin.py``, ``architecture="resnet50"``: ResNet-50 to conv4, the attention head, PCA to 40)
+through ``tensorflow_hub``, as nvslib loads the published module; it needs TensorFlow (``pip install
+'nvslib[tf]'``), without which its line says so.
 
 Run: .venv/bin/python benchmarks/learned.py [--device cpu|cuda] [--images 3]
 """
@@ -87,6 +89,26 @@ def best_of(fn, repeats: int = 2) -> float:
     return min(times)
 
 
+def measure_delf(n: int, queue) -> None:
+    """Runs in its own process: hdc-delf on a DELF-sized SavedModel read through tensorflow_hub."""
+    import os
+    import tempfile
+
+    from delf_standin import save_delf_standin
+
+    from nvslib import descriptors
+    from nvslib.descriptors.weights import WEIGHTS
+
+    with tempfile.TemporaryDirectory() as folder:
+        os.environ["NVSLIB_WEIGHTS"] = folder
+        save_delf_standin(Path(folder) / WEIGHTS["delf"].filename, architecture="resnet50")
+        d = descriptors.get("hdc-delf")
+        imgs = images(n)
+        d.describe(imgs[:1])  # warm-up (loads the module)
+        seconds = best_of(lambda: d.describe(imgs[1:])) / n
+    queue.put((seconds, float("nan"), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
+
+
 def measure(label: str, device: str, n: int, queue) -> None:
     """Runs in its own process: build, warm up, time describe (and match), report peak memory."""
     import torch
@@ -120,7 +142,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     parser.add_argument("--images", type=int, default=3)
-    parser.add_argument("--only", nargs="*", default=list(CASES), help="descriptors to measure (default: all)")
+    parser.add_argument("--only", nargs="*", default=[*CASES, "hdc-delf"], help="descriptors to measure (default: all)")
     args = parser.parse_args()
     from nvslib import descriptors
 
@@ -134,9 +156,19 @@ def main() -> None:
           f"SAD {unit * 1e3:.2f} ms an image (the unit)")
     print(f"{'descriptor':18s} {'s/image':>9s} {'x SAD':>9s} {'match s/pair':>13s} {'peak MiB':>9s}")
     context = mp.get_context("spawn")
-    for label in [c for c in CASES if c in args.only or c.split(" ")[0] in args.only]:
+    labels = [c for c in [*CASES, "hdc-delf"] if c in args.only or c.split(" ")[0] in args.only]
+    for label in labels:
+        if label == "hdc-delf":
+            try:
+                import tensorflow_hub  # noqa: F401
+            except ImportError:
+                print("hdc-delf           not measured: needs TensorFlow (pip install 'nvslib[tf]')")
+                continue
+            if args.device == "cuda":
+                print("hdc-delf           on the CPU (nvslib runs DELF where TensorFlow puts it)")
         queue = context.Queue()
-        process = context.Process(target=measure, args=(label, args.device, args.images, queue))
+        target, task = (measure_delf, (args.images, queue)) if label == "hdc-delf" else (measure, (label, args.device, args.images, queue))
+        process = context.Process(target=target, args=task)
         process.start()
         process.join()
         if process.exitcode != 0:
@@ -145,11 +177,6 @@ def main() -> None:
         seconds, match, peak = queue.get()
         matching = f"{match:13.3f}" if match == match else f"{'-':>13s}"
         print(f"{label:18s} {seconds:9.2f} {seconds / unit:9.0f} {matching} {peak:9.0f}")
-    try:
-        import tensorflow  # noqa: F401
-        print("hdc-delf           (TensorFlow present: run nvslib's descriptors benchmark with the DELF weights)")
-    except ImportError:
-        print("hdc-delf           not measured: needs TensorFlow (pip install 'nvslib[tf]') and the DELF module")
 
 
 if __name__ == "__main__":
