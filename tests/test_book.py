@@ -191,3 +191,27 @@ def test_book_chapters_draw_their_figures_whatever_the_shell_backend(tmp_path, m
     book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
     nb = json.loads((tmp_path / "results" / "11_fidelity.ipynb").read_text())
     assert any("image/png" in o.get("data", {}) for c in nb["cells"] for o in c.get("outputs", []))
+
+
+def test_make_book_fetches_before_it_plans_and_plan_alone_says_what_it_left_out(tmp_path, monkeypatch, capsys):
+    """On a first online run the datasets and weights are not on disk yet: ``make book`` fetches them (for the
+    largest profile auto may pick) before it plans, so the plan and the profile count them; ``--plan`` downloads
+    nothing and names what it could not count."""
+    calls = []
+    monkeypatch.setattr(book, "fetch_inputs", lambda names, used, record: calls.append(("fetch", sorted(used))) or {})
+    monkeypatch.setattr(book, "plan_lines", lambda chapters: calls.append(("plan",)) or [])
+    monkeypatch.setattr(book, "run_chapters", lambda *a, **k: calls.append(("run", k.get("fetch"))) or [])
+    monkeypatch.setattr(book, "write_build_summary", lambda *a, **k: None)
+    spec = tiny_spec(tmp_path, name="descriptors", notebook="07_descriptors",
+                     parameters={"datasets": ["corridor"], "descriptors_used": ["sad", "cosplace"]})
+    assert book.main(["--spec", str(spec), "--profile", "full", "--no-html", "--jobs", "1"]) == 0
+    assert [c[0] for c in calls] == ["fetch", "plan", "run"] and calls[-1] == ("run", False)
+    assert "cosplace" in calls[0][1]
+    calls.clear()
+    monkeypatch.setenv("NVSLIB_WEIGHTS", str(tmp_path / "no-weights"))
+    assert book.main(["--spec", str(spec), "--profile", "full", "--plan", "--jobs", "1"]) == 0
+    assert [c[0] for c in calls] == ["plan"]
+    import re
+
+    assert re.search(r"\[plan\] not counted: descriptors [a-z, -]*cosplace[a-z, -]* \(weights not on disk\)",
+                     capsys.readouterr().out)

@@ -431,8 +431,13 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
 
+def unavailable_record() -> Path:
+    """Where :func:`fetch_inputs` writes what could not be had (read by the chapters' kernels)."""
+    return book_root() / "_build" / "logs" / "unavailable.json"
+
+
 def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = False,
-                 estimates: dict[str, float] | None = None) -> list[dict]:
+                 estimates: dict[str, float] | None = None, fetch: bool = True) -> list[dict]:
     """Execute the chapters (from :func:`chapters_of`) that changed since the last build, ``jobs`` at a time.
 
     A chapter is skipped when its notebook, parameters, the library's code, the
@@ -440,7 +445,8 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     in ``book/results/.build.json``). Pending chapters run longest first (by the
     last build's times), each in its own process and kernel. With ``estimates``
     (the plan's seconds per chapter, :func:`nvslib.plan.chapter_seconds`), each
-    finished chapter's line says how much is left (:func:`nvslib.plan.time_left`).
+    finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). ``fetch=False``: the
+    caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before planning).
     """
     from . import plan
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -450,8 +456,9 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     record_path = book_root() / "book" / "results" / ".build.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else {}
     names, descriptor_names = inputs_of(chapters)
-    unavailable = book_root() / "_build" / "logs" / "unavailable.json"
-    fetch_inputs(names, descriptor_names, unavailable)
+    unavailable = unavailable_record()
+    if fetch or not unavailable.is_file():
+        fetch_inputs(names, descriptor_names, unavailable)
     os.environ[UNAVAILABLE_ENV] = str(unavailable)  # the chapters' kernels inherit it: nothing is tried twice
     code, data = source_fingerprint(), data_fingerprint(names)
     weights = {k: is_present(k) for k in WEIGHTS}
@@ -511,6 +518,20 @@ def plan_lines(chapters: list[dict]):
         loaded += load_datasets(["rendered"])[0]
     usable, _ = load_descriptors(used)
     return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
+
+
+def not_counted(chapters: list[dict]) -> str:
+    """The plan's closing line with ``--plan`` (which downloads nothing): the datasets and descriptors it could not
+    count because their files are not on disk, which ``make book`` downloads before it plans."""
+    names, used = inputs_of(chapters)
+    datasets_missing = [n for n in names if n != "rendered" and not datasets_module.spec(n).is_present()]
+    weights_missing = [n for n in used if descriptors_module.get(n).weights and not descriptors_module.get(n).weights_present()]
+    if not datasets_missing and not weights_missing:
+        return "[plan] every dataset and weights file is on disk: nothing is left out"
+    parts = ([f"datasets {', '.join(datasets_missing)}"] if datasets_missing else []) + (
+        [f"descriptors {', '.join(weights_missing)} (weights not on disk)"] if weights_missing else [])
+    return (f"[plan] not counted: {'; '.join(parts)}. `make book` downloads them first (where the network allows) "
+            "and counts them in its plan before any chapter runs")
 
 
 def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: float) -> tuple[str, dict[str, float]]:
@@ -589,6 +610,9 @@ def main(argv: list[str] | None = None) -> int:
 
         jobs = max(1, args.jobs or os.cpu_count() or 1)
         profile = args.profile
+        if not args.plan:  # fetch first, so that the plan (and the auto profile) counts what will be computed
+            names, used = inputs_of(chapters_of(spec, args.only, "full" if profile == "auto" else profile))
+            fetch_inputs(names, used, unavailable_record())
         if profile == "auto":
             profile, estimates = choose_profile(spec, args.only, jobs, args.budget)
             print("[plan] estimates: " + ", ".join(f"{p} {m:.0f} min" for p, m in estimates.items()) +
@@ -597,6 +621,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
         lines = plan_lines(chapters)
         print(plan.format_plan(lines, min(jobs, len(chapters) or 1)), flush=True)
+        if args.plan:
+            print(not_counted(chapters), flush=True)
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2
@@ -605,7 +631,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ[PROFILE_ENV] = profile  # the chapters' provenance boxes name it
     start = time.perf_counter()
     try:
-        timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines))
+        timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False)
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2
