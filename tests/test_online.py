@@ -222,10 +222,13 @@ def wheel_venv(tmp_path_factory):
     return {"python": python, "bin": venv / "bin", "names": names, "cwd": work}
 
 
-def run_installed(wheel_venv, *args, env=None):
+def run_installed(wheel_venv, *args, env=None, program=None, timeout=600):
+    """``program`` (default: the wheel's ``nvslib`` command) with ``args``, outside the source tree, with none of
+    this environment's ``NVSLIB_*`` variables or ``PYTHONPATH``, and ``env`` added."""
     environment = {k: v for k, v in os.environ.items() if not k.startswith("NVSLIB_") and k != "PYTHONPATH"}
     environment.update(env or {})
-    return subprocess.run([str(wheel_venv["bin"] / "nvslib"), *args], capture_output=True, text=True, timeout=600,
+    command = program or [str(wheel_venv["bin"] / "nvslib")]
+    return subprocess.run([*command, *args], capture_output=True, text=True, timeout=timeout,
                           cwd=wheel_venv["cwd"], env=environment)
 
 
@@ -362,18 +365,16 @@ def test_every_learned_descriptor_downloads_and_evaluates_from_the_wheel(wheel_v
     changes = stand_in_checkpoints(www, tmp_path / "scratch")
     driver = tmp_path / "driver.py"
     driver.write_text(DRIVER)
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NVSLIB_") and k != "PYTHONPATH"}
-    env.update({"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache"),
-                "TORCH_HOME": str(tmp_path / "torch"), "HF_HUB_OFFLINE": "1", "TF_CPP_MIN_LOG_LEVEL": "2",
-                "STAND_IN_ENTRIES": json.dumps(changes)})
+    env = {"NVSLIB_MIRROR": url, "NVSLIB_DATA": str(tmp_path / "data"), "NVSLIB_CACHE": str(tmp_path / "cache"),
+           "TORCH_HOME": str(tmp_path / "torch"), "HF_HUB_OFFLINE": "1", "TF_CPP_MIN_LOG_LEVEL": "2",
+           "STAND_IN_ENTRIES": json.dumps(changes)}
     checkpoints = tmp_path / "torch" / "hub" / "checkpoints"
     report = []
     for name, options, key, dataset in LEARNED_RUNS:
         args = ["evaluate", "--dataset", dataset, "--descriptor", name, "--json"]
         for option, value in options.items():
             args += ["--option", f"{option}={value}"]
-        out = subprocess.run([str(wheel_venv["python"]), str(driver), *args], capture_output=True, text=True,
-                             timeout=900, cwd=wheel_venv["cwd"], env=env)
+        out = run_installed(wheel_venv, *args, env=env, program=[str(wheel_venv["python"]), str(driver)], timeout=900)
         assert out.returncode == 0, (name, options, out.stderr[-3000:])
         assert "Traceback" not in out.stderr
         result = json.loads(out.stdout.strip().splitlines()[-1])

@@ -525,7 +525,7 @@ def not_counted(chapters: list[dict]) -> str:
     count because their files are not on disk, which ``make book`` downloads before it plans."""
     names, used = inputs_of(chapters)
     datasets_missing = [n for n in names if n != "rendered" and not datasets_module.spec(n).is_present()]
-    weights_missing = [n for n in used if descriptors_module.get(n).weights and not descriptors_module.get(n).weights_present()]
+    weights_missing = list(load_descriptors(used)[1])
     if not datasets_missing and not weights_missing:
         return "[plan] every dataset and weights file is on disk: nothing is left out"
     parts = ([f"datasets {', '.join(datasets_missing)}"] if datasets_missing else []) + (

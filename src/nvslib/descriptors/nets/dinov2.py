@@ -90,7 +90,7 @@ class DinoV2(nn.Module):
 
 
 def _renames(net: DinoV2) -> list[tuple[str, str]]:
-    """``(hub name, transformers name)`` of every tensor but the fused ``qkv`` (``(hub, (q, k, v))`` per block)."""
+    """``(hub name, transformers name)`` of every tensor but the fused ``qkv`` (:func:`_qkv`)."""
     pairs = [("cls_token", "embeddings.cls_token"), ("pos_embed", "embeddings.position_embeddings"),
              ("patch_embed.proj.weight", "embeddings.patch_embeddings.projection.weight"),
              ("patch_embed.proj.bias", "embeddings.patch_embeddings.projection.bias"),
