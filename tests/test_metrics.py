@@ -100,3 +100,61 @@ def test_bad_inputs():
         metrics.auc(np.eye(2), EYE2, n_thresh=1)
     with pytest.raises(ConfigError, match="k must be"):
         metrics.recall_at_k(np.eye(2), EYE2, k=0)
+
+
+def recallAtK_as_the_paper_calls_it(S, GT, K=1):
+    """VPR_Tutorial's ``recallAtK`` written out as the paper's ``demo.py`` calls it (``recallAtK(S, GThard, K=K)``):
+    hard ground truth only, queries without a match dropped, every reference ranked."""
+    GT = GT.astype("bool")
+    j = GT.sum(0) > 0
+    S, GT = S[:, j], GT[:, j]
+    i = S.argsort(0)[-K:, :]
+    j = np.tile(np.arange(i.shape[1]), [K, 1])
+    GT = GT[i, j]
+    return np.sum(GT.sum(0) > 0) / GT.shape[1]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_default_recall_at_k_is_the_papers_recallAtK(seed):
+    rng = np.random.default_rng(seed)
+    n_ref, n_query = rng.integers(20, 60, 2)
+    S = rng.normal(size=(n_ref, n_query))  # no ties
+    hard = rng.random((n_ref, n_query)) < 0.05
+    hard[:, 0] = False  # a query without a match is left out
+    soft = hard | (rng.random((n_ref, n_query)) < 0.2)
+    for k in (1, 5, 10, 25, 100):
+        expected = recallAtK_as_the_paper_calls_it(S, hard, K=min(k, n_ref))
+        assert metrics.recall_at_k(S, hard, k) == expected  # to the last digit
+        assert metrics.summary(S, hard, soft, ks=(k,))[f"recall@{k}"] == expected  # gt_soft given, not used
+    assert metrics.summary(S, hard, soft)["auc"] == metrics.auc(S, hard, soft)  # the AUC keeps createPR's GTsoft
+
+
+def test_the_tolerant_rule_differs_and_is_only_used_where_named():
+    """A query whose top reference is a tolerated neighbour: wrong under the paper's rule, right under the
+    tolerant one, which only an explicit ``tolerated=`` or ``recall_rule="tolerant"`` selects."""
+    S = np.array([[0.9, 0.1], [0.5, 0.8], [0.2, 0.3]])
+    hard = np.array([[False, False], [True, True], [False, False]])
+    soft = hard | np.array([[True, False], [False, False], [False, False]])
+    assert metrics.recall_at_k(S, hard, 1) == 0.5
+    assert metrics.recall_at_k(S, hard, 1, tolerated=soft) == 1.0
+    assert metrics.summary(S, hard, soft)["recall@1"] == 0.5
+    assert metrics.summary(S, hard, soft, recall_rule="tolerant")["recall@1"] == 1.0
+    assert metrics.best_match(S, hard).tolist() == [0, 1] and metrics.best_match(S, hard, tolerated=soft).tolist() == [1, 1]
+    with pytest.raises(ConfigError, match="recall rule"):
+        metrics.summary(S, hard, soft, recall_rule="soft")
+    with pytest.raises(ConfigError, match="tolerated=gt_soft"):
+        metrics.recall_at_k(S, hard, soft)  # the old positional gt_soft: one clear error
+
+
+def test_every_recall_in_the_library_uses_the_papers_rule(corridor):
+    """Corridor / SAD: recall@1/5/10 = 0.4144 / 0.6306 / 0.7027 under the paper's rule (0.486 / 0.658 / 0.730
+    under the tolerant one), through experiment.evaluate and augment's place scores alike."""
+    from nvslib import augment, descriptors, experiment
+
+    result = experiment.evaluate(corridor, descriptors.get("sad"), progress=False)
+    assert [round(result[f"recall@{k}"], 4) for k in (1, 5, 10)] == [0.4144, 0.6306, 0.7027]
+    assert round(result["auc"], 4) == 0.2925
+    S = experiment.similarity_matrix(corridor, descriptors.get("sad"), progress=False)
+    assert augment.scores(S, corridor) == experiment.scores(S, corridor)
+    tolerant = metrics.summary(S, corridor.gt_hard, corridor.gt_soft, recall_rule="tolerant")
+    assert [round(tolerant[f"recall@{k}"], 3) for k in (1, 5, 10)] == [0.486, 0.658, 0.730]

@@ -280,13 +280,13 @@ def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "
 
 
 def top1_correct(S: np.ndarray, dataset: Dataset) -> np.ndarray:
-    """Per query with a true match: is its answer a true match (the rule and queries of recall@1)?"""
-    return metrics.hits_at_k(S, dataset.gt_hard, dataset.gt_soft, 1)
+    """Per query with a true match: is its answer a true match (the paper's recall@1: hard ground truth only)?"""
+    return metrics.hits_at_k(S, dataset.gt_hard, 1)
 
 
 def top1(S: np.ndarray, dataset: Dataset) -> np.ndarray:
     """Per query, the place recall@1 takes as its answer."""
-    return metrics.best_match(S, dataset.gt_hard, dataset.gt_soft)
+    return metrics.best_match(S, dataset.gt_hard)
 
 
 def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:

@@ -47,7 +47,8 @@ def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool 
 
 
 def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
-    """The five metrics of :data:`METRIC_KEYS` for a similarity matrix."""
+    """The five metrics of :data:`METRIC_KEYS` for a similarity matrix (recall@K by the paper's rule,
+    :data:`nvslib.metrics.RECALL_RULES`)."""
     return metrics.summary(S, dataset.gt_hard, dataset.gt_soft, ks=(1, 5, 10))
 
 
@@ -225,7 +226,7 @@ class GridSpec:
     how far they move (``levels``: level names or fixed :class:`~nvslib.synthesis.Viewpoint` objects), which
     draws (``seeds``) and the viewpoint sampling ``preset``. A frozen, hashable value: :func:`run_grid`
     takes it (or its fields as keywords), every cached row's key holds its fields
-    (:meth:`row_key`, the same key as before the spec existed: caches stay warm), and the grid chapters
+    (:meth:`row_key`, with the metric rules' version), and the grid chapters
     of ``book/chapters.yml`` (grid, uncertainty, controls) give its fields by name, checked under
     every profile by the tests.
     ``ks`` is kept largest first (the largest draw renders every view; smaller ones reuse them)."""
@@ -274,7 +275,8 @@ class GridSpec:
         """The cache key of one finished row (``resolved``: ``synthesizer`` bound to the cell's dataset)."""
         return stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
                             "synth_name": synthesizer.name, "target": cell.target, "k": k,
-                            "level": level_label(cell.level), "seed": cell.seed, "preset": self.preset})
+                            "level": level_label(cell.level), "seed": cell.seed, "preset": self.preset,
+                            "metrics": metrics.RULES_VERSION})
 
 
 def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, spec: GridSpec,
@@ -428,7 +430,8 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     configured = {(ds.name, d.name): d.for_dataset(ds) for ds in datasets for d in descriptors}  # e.g. a learned vocabulary
     for ds in datasets:
         for d in (configured[ds.name, d.name] for d in descriptors):
-            key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True})
+            key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True,
+                               "metrics": metrics.RULES_VERSION})
             base = results_cache.get(key)
             if base is None:  # a warm grid needs neither the base features nor S
                 bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)

@@ -167,16 +167,20 @@ def similarity_image(S: np.ndarray, dataset: Dataset, ax=None, title: str = ""):
     return ax
 
 
-def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, title: str = "", axes=None):
-    """recall@N and precision@N, N = 1..n_max, one line per label: ``{label: (S, dataset)}``."""
+def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, title: str = "", axes=None,
+                rule: str = metrics.DEFAULT_RECALL_RULE):
+    """recall@N and precision@N, N = 1..n_max, one line per label: ``{label: (S, dataset)}``, under the recall
+    ``rule`` (:data:`nvslib.metrics.RECALL_RULES`; default the paper's, hard ground truth only), named on the axes."""
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), constrained_layout=True)
     n = np.arange(1, n_max + 1)
     for label, (S, dataset) in curves.items():
-        axes[0].plot(n, metrics.recall_at_n(S, dataset.gt_hard, dataset.gt_soft, n_max), marker=".", label=label)
-        axes[1].plot(n, metrics.precision_at_n(S, dataset.gt_hard, dataset.gt_soft, n_max), marker=".", label=label)
-    axes[0].set(xlabel="N", ylabel="recall@N", ylim=(0, 1.02), title=f"{title} recall@N".strip())
-    axes[1].set(xlabel="N", ylabel="precision@N", ylim=(0, 1.02), title=f"{title} precision@N".strip())
+        tolerated = metrics.tolerated_for(rule, dataset.gt_soft)
+        axes[0].plot(n, metrics.recall_at_n(S, dataset.gt_hard, n_max, tolerated=tolerated), marker=".", label=label)
+        axes[1].plot(n, metrics.precision_at_n(S, dataset.gt_hard, n_max, tolerated=tolerated), marker=".", label=label)
+    which = "hard GT, the paper's rule" if rule == "paper" else "tolerant rule"
+    axes[0].set(xlabel="N", ylabel=f"recall@N ({which})", ylim=(0, 1.02), title=f"{title} recall@N".strip())
+    axes[1].set(xlabel="N", ylabel=f"precision@N ({which})", ylim=(0, 1.02), title=f"{title} precision@N".strip())
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
