@@ -21,7 +21,7 @@ def main():
     rows = []
     for name in ("sad", "hog", "hdc-sift", "cohog", "densevlad"):
         start = time.perf_counter()
-        d = descriptors.get(name).for_dataset(ds)
+        d = descriptors.get(name).bind(ds)
         feats = d.describe(images)
         t_describe = time.perf_counter() - start
         start = time.perf_counter()

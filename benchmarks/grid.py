@@ -43,7 +43,7 @@ def main():
     args = parser.parse_args()
     ds = datasets.load(args.dataset, download=False)
     descriptor, synth = descriptors.get(args.descriptor), synthesis.get("warp")
-    bound = synth.for_dataset(ds)  # what run_grid uses: the dataset's depth prior and frame
+    bound = synth.bind(ds)  # what run_grid uses: the dataset's depth prior and frame
     with tempfile.TemporaryDirectory() as cache:
         os.environ["NVSLIB_CACHE"] = cache
         t0 = time.perf_counter()

@@ -32,15 +32,16 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["NVSLIB_CACHE"] = str(Path(tmp) / "cache")
         os.environ.setdefault("NVSLIB_OFFLINE", "1")
-        from nvslib import book, plan
+        from nvslib import plan
+        from nvslib.book import build
 
         chapters = [{**c, "output": str(Path(tmp) / "results" / Path(c["notebook"]).name)} for c in CHAPTERS]
         spec = Path(tmp) / "chapters.yml"
         spec.write_text(yaml.safe_dump({"chapters": chapters}))
-        lines = book.plan_lines(book.chapters_of(spec))
+        lines = build.plan_lines(build.chapters_of(spec))
         estimate = plan.total_seconds(lines)
         start = time.perf_counter()
-        book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
+        build.run_chapters(build.chapters_of(spec), jobs=1, force=True)
         measured = time.perf_counter() - start
     print(plan.format_plan(lines, 1))
     print(f"\nplan estimate {estimate:.0f} s, measured {measured:.0f} s: measured / estimate = {measured / estimate:.2f} "

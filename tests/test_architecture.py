@@ -134,3 +134,22 @@ def test_every_method_file_names_its_paper_and_the_upstream_commit_it_was_checke
         doc = ast.get_docstring(ast.parse(file.read_text())) or ""
         assert re.search(r"Paper|Papers|Origin|\(\w[^()]*\d{4}\)", doc), f"{file.name}: no paper"
         assert re.search(r"\b[0-9a-f]{40}\b", doc) or "No upstream code is followed" in doc, f"{file.name}: no upstream commit"
+
+
+def test_the_chapter_api_never_imports_the_build_driver():
+    """A chapter's kernel imports ``nvslib.book`` (the chapter API): nothing it reaches, at module level or
+    inside functions, is the build driver."""
+    edges = graph()
+    seen, todo = set(), ["nvslib.book.chapter", "nvslib.book"]
+    while todo:
+        node = todo.pop()
+        if node not in seen:
+            seen.add(node)
+            todo += list(edges.get(node, ()))
+    assert "nvslib.book.build" not in seen, sorted(seen)
+
+
+def test_no_module_is_over_450_lines():
+    """A module that grows past 450 lines does several jobs: split it by job."""
+    long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py") if (n := len(p.read_text().splitlines())) > 450}
+    assert not long, long

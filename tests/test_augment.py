@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nvslib import augment, datasets, descriptors, fidelity, scenes, synthesis
+from nvslib import augment, datasets, descriptors, experiment, fidelity, scenes, synthesis
 from nvslib.errors import ConfigError
 from nvslib.synthesis import Motion
 
@@ -49,19 +49,21 @@ def test_duplicate_views_change_nothing_under_max_pooling(corridor, name):
     exactly as they were (a view counted as a place would change the shape, the ranks or the AUC)."""
     d = descriptors.get(name)
     motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=2), 0)
-    with_views = augment.augment(corridor, augment.Duplicates(), motions)
+    duplicates, _ = augment.controls()
+    with_views = augment.augment(corridor, duplicates, motions)
     assert len(with_views.view_paths) == 2 * corridor.n_reference
     base = augment.place_similarity(augment.Augmented(corridor), d)
     for rule in augment.POOLING:
         S = augment.place_similarity(with_views, d, rule)
         assert S.shape == (corridor.n_reference, corridor.n_query)
         np.testing.assert_array_equal(S, base)
-        assert augment.scores(S, corridor) == augment.scores(base, corridor)
+        assert experiment.scores(S, corridor) == experiment.scores(base, corridor)
 
 
 def test_far_places_are_real_images_of_other_places(corridor):
     motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=2), 0)
-    views = augment.augment(corridor, augment.OtherPlaces(), motions)
+    _, far_places = augment.controls()
+    views = augment.augment(corridor, far_places, motions)
     refs = {corridor.reference_image(i).tobytes(): i for i in range(corridor.n_reference)}
     for path, place in zip(views.view_paths, views.view_places):
         other = refs[datasets.load_image(path).tobytes()]
@@ -72,7 +74,7 @@ def test_views_are_made_once(corridor, monkeypatch):
     motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=1), 3)
     first = augment.augment(corridor, augment.Synthesized(synthesis.get("warp"), "warp"), motions)
     calls = []
-    monkeypatch.setattr(augment.Synthesized, "view", lambda *a: calls.append(a))
+    monkeypatch.setattr(synthesis.get("warp").__class__, "synthesize", lambda *a, **k: calls.append(a))
     again = augment.augment(corridor, augment.Synthesized(synthesis.get("warp"), "warp"), motions)
     assert again.view_paths == first.view_paths and not calls
 
@@ -86,5 +88,29 @@ def test_the_street_oracle_and_true_depth(tmp_path):
     view = synthesis.get("warp", inpaint="none").synthesize(ds.reference_image(1), motion, depth=scenes.true_depth(ds.reference_paths[1]))
     psnr, _ = fidelity.masked_psnr_ssim(view.image, exact, view.mask)
     assert psnr > 25 and view.mask.mean() > 0.85  # the turn right uncovers a strip at the right border
-    np.testing.assert_array_equal(true.view(ds, 1, motion, 0), view.image)
-    np.testing.assert_array_equal(augment.Exact(lambda i, m: scenes.exact_view(i, m)).view(ds, 1, motion, 0), exact)
+    np.testing.assert_array_equal(datasets.load_image(true.bind(ds).view_file(ds, 1, motion, 0)), view.image)
+    exact_file = augment.Exact(lambda i, m: scenes.exact_view(i, m)).view_file(ds, 1, motion, 0)
+    np.testing.assert_array_equal(datasets.load_image(exact_file), exact)
+
+
+def test_the_views_of_both_runners_share_one_cache(corridor):
+    """An extra view of a place and an injected view from the same synthesizer, source and pose are one file."""
+    from nvslib import views
+
+    warp = synthesis.get("warp").bind(corridor)
+    motion = Motion(right=0.3)
+    by_augment = augment.Synthesized(synthesis.get("warp"), "warp").bind(corridor).view_file(corridor, 5, motion, 0)
+    assert by_augment == views.synthesize_cached(warp, corridor.reference_paths[5], motion)
+    assert by_augment.is_relative_to(views.view_path(views.maker_key(warp), corridor.reference_paths[5], motion).parents[2])
+
+
+def test_an_unbound_component_is_refused_where_a_bound_one_is_needed(corridor):
+    """Binding happens in the runners, once; a function that needs a bound component checks it."""
+    from nvslib import experiment as exp
+
+    with pytest.raises(ConfigError, match="densevlad.*bind"):
+        exp.base_similarity(corridor, descriptors.get("densevlad"))
+    with pytest.raises(ConfigError, match="warp.*bind"):
+        augment.Synthesized(synthesis.get("warp")).view_file(corridor, 0, Motion(0.2), 0)
+    bound = descriptors.get("sad").bind(corridor)
+    assert bound.bind(corridor) is bound  # binding twice is binding once

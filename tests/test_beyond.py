@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nvslib import datasets, descriptors, experiment, fidelity, scenes, stats, synthesis
+from nvslib import datasets, descriptors, experiment, fidelity, metrics, scenes, stats, synthesis
 from nvslib.errors import ConfigError
 
 
@@ -91,8 +91,9 @@ def test_rendered_scene_is_consistent_with_the_camera_model():
 def test_rendered_street_dataset(tmp_path):
     ds = datasets.write_street_dataset(tmp_path, n=6)
     assert ds.n_reference == ds.n_query == 6
-    r = experiment.evaluate(ds, descriptors.get("sad"), progress=False)
-    assert r["recall@1"] >= 0.5  # the offset traverse is recognisable
+    S = experiment.similarity_matrix(ds, descriptors.get("sad"), progress=False)
+    # places 0.3 m apart: the offset traverse is recognisable only within the tolerance (the tolerant rule)
+    assert metrics.summary(S, ds.gt_hard, ds.gt_soft, recall_rule="tolerant")["recall@1"] >= 0.5
 
 
 def test_fidelity_study_rows():

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from nvslib import book
+from nvslib.book import build
 
 REPO = Path(__file__).resolve().parents[1]
 SPEC = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
@@ -39,7 +40,7 @@ def test_every_grid_chapter_of_every_profile_is_a_valid_grid_spec(profile):
     from nvslib import experiment
 
     fields = set(experiment.GridSpec.__dataclass_fields__)
-    grids = [c for c in book.chapters_of(REPO / "book" / "chapters.yml", None, profile) if {"ks", "levels"} <= set(c.get("parameters", {}))]
+    grids = [c for c in build.chapters_of(REPO / "book" / "chapters.yml", None, profile) if {"ks", "levels"} <= set(c.get("parameters", {}))]
     assert len(grids) >= 3  # grid, uncertainty, controls (the others name one k or level, or angles)
     for chapter in grids:
         experiment.GridSpec(**{k: v for k, v in chapter["parameters"].items() if k in fields})
@@ -61,7 +62,7 @@ def test_tagging_hides_injected_parameters(tmp_path):
                     {"cell_type": "markdown", "metadata": {}, "source": "text"}], "metadata": {}, "nbformat": 4, "nbformat_minor": 5}
     path = tmp_path / "x.ipynb"
     path.write_text(json.dumps(nb))
-    book._tag_cells(path)
+    build._tag_cells(path)
     cells = json.loads(path.read_text())["cells"]
     assert "remove-cell" in cells[0]["metadata"]["tags"] and "hide-cell" in cells[1]["metadata"]["tags"]
     assert cells[2]["metadata"] == {"tags": []}
@@ -151,7 +152,7 @@ def test_book_pages_carry_no_logs_warnings_or_progress(tmp_path, monkeypatch):
     """A chapter built by the book runner: warnings and library logs go to its log file, not the page."""
     pytest.importorskip("papermill")
     monkeypatch.setenv("NVSLIB_DATA", str(tmp_path / "empty"))
-    book.run_chapters(book.chapters_of(tiny_spec(tmp_path)), jobs=1, force=True)
+    build.run_chapters(build.chapters_of(tiny_spec(tmp_path)), jobs=1, force=True)
     nb = json.loads((tmp_path / "results" / "02_inclusion.ipynb").read_text())
     streams = [o for c in nb["cells"] for o in c.get("outputs", []) if o.get("output_type") == "stream" and o["name"] == "stderr"]
     assert streams == []
@@ -168,13 +169,13 @@ def test_an_unchanged_chapter_is_not_re_executed(tmp_path, monkeypatch):
     saved = record.read_text() if record.is_file() else None
     try:
         spec = tiny_spec(tmp_path, name="inclusion-test")
-        first = book.run_chapters(book.chapters_of(spec), jobs=1)
+        first = build.run_chapters(build.chapters_of(spec), jobs=1)
         output = tmp_path / "results" / "02_inclusion.ipynb"
         stamp = output.stat().st_mtime_ns
-        second = book.run_chapters(book.chapters_of(spec), jobs=1)
+        second = build.run_chapters(build.chapters_of(spec), jobs=1)
         assert not first[0].get("skipped") and second[0].get("skipped")
         assert output.stat().st_mtime_ns == stamp
-        changed = book.run_chapters(book.chapters_of(tiny_spec(tmp_path, name="inclusion-test", parameters={"datasets": ["corridor"], "ks": [10]})), jobs=1)
+        changed = build.run_chapters(build.chapters_of(tiny_spec(tmp_path, name="inclusion-test", parameters={"datasets": ["corridor"], "ks": [10]})), jobs=1)
         assert not changed[0].get("skipped")  # new parameters: executed again
     finally:
         if saved is None:
@@ -188,7 +189,7 @@ def test_book_chapters_draw_their_figures_whatever_the_shell_backend(tmp_path, m
     monkeypatch.setenv("MPLBACKEND", "Agg")  # as CI and many headless shells set it
     spec = tiny_spec(tmp_path, name="fidelity-test", notebook="11_fidelity",
                      parameters={"descriptors_used": ["sad"], "positions": [0.0], "angles": [5], "datasets": []})
-    book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
+    build.run_chapters(build.chapters_of(spec), jobs=1, force=True)
     nb = json.loads((tmp_path / "results" / "11_fidelity.ipynb").read_text())
     assert any("image/png" in o.get("data", {}) for c in nb["cells"] for o in c.get("outputs", []))
 
@@ -198,18 +199,18 @@ def test_make_book_fetches_before_it_plans_and_plan_alone_says_what_it_left_out(
     largest profile auto may pick) before it plans, so the plan and the profile count them; ``--plan`` downloads
     nothing and names what it could not count."""
     calls = []
-    monkeypatch.setattr(book, "fetch_inputs", lambda names, used, record: calls.append(("fetch", sorted(used))) or {})
-    monkeypatch.setattr(book, "plan_lines", lambda chapters: calls.append(("plan",)) or [])
-    monkeypatch.setattr(book, "run_chapters", lambda *a, **k: calls.append(("run", k.get("fetch"))) or [])
-    monkeypatch.setattr(book, "write_build_summary", lambda *a, **k: None)
+    monkeypatch.setattr(build, "fetch_inputs", lambda names, used, record: calls.append(("fetch", sorted(used))) or {})
+    monkeypatch.setattr(build, "plan_lines", lambda chapters: calls.append(("plan",)) or [])
+    monkeypatch.setattr(build, "run_chapters", lambda *a, **k: calls.append(("run", k.get("fetch"))) or [])
+    monkeypatch.setattr(build, "write_build_summary", lambda *a, **k: None)
     spec = tiny_spec(tmp_path, name="descriptors", notebook="07_descriptors",
                      parameters={"datasets": ["corridor"], "descriptors_used": ["sad", "cosplace"]})
-    assert book.main(["--spec", str(spec), "--profile", "full", "--no-html", "--jobs", "1"]) == 0
+    assert build.main(["--spec", str(spec), "--profile", "full", "--no-html", "--jobs", "1"]) == 0
     assert [c[0] for c in calls] == ["fetch", "plan", "run"] and calls[-1] == ("run", False)
     assert "cosplace" in calls[0][1]
     calls.clear()
     monkeypatch.setenv("NVSLIB_WEIGHTS", str(tmp_path / "no-weights"))
-    assert book.main(["--spec", str(spec), "--profile", "full", "--plan", "--jobs", "1"]) == 0
+    assert build.main(["--spec", str(spec), "--profile", "full", "--plan", "--jobs", "1"]) == 0
     assert [c[0] for c in calls] == ["plan"]
     import re
 

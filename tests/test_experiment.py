@@ -77,10 +77,10 @@ def test_the_grid_spec_is_one_checked_hashable_value_shared_by_run_grid_and_the_
     assert spec.ks == (6, 2) and spec.seeds == (1, 0) and spec.levels == ("small", Viewpoint(0, 30, 0))
     assert hash(spec) == hash(experiment.GridSpec(targets=("query",), ks=(6, 2), levels=("small", Viewpoint(0, 30, 0)), seeds=(1, 0)))
     cell = spec.cells([essex], [descriptors.get("sad")])[0]
-    keys = {spec.row_key(cell, 2, "data", descriptors.get("sad"), WARP, WARP)}
-    for changed in (dict(preset="published-code"), dict(seeds=[2])):
+    keys = {spec.row_key(cell, 2, "data", descriptors.get("sad"), WARP)}
+    for changed in (dict(preset="elevation-only"), dict(seeds=[2])):
         other = experiment.GridSpec(**{**spec.__dict__, **changed})
-        keys.add(other.row_key(other.cells([essex], [descriptors.get("sad")])[0], 2, "data", descriptors.get("sad"), WARP, WARP))
+        keys.add(other.row_key(other.cells([essex], [descriptors.get("sad")])[0], 2, "data", descriptors.get("sad"), WARP))
     assert len(keys) == 3  # every field is in the key
     by_spec = experiment.run_grid([essex], [descriptors.get("sad")], WARP, experiment.GridSpec(ks=[3], levels=["small"]), progress=False)
     by_fields = experiment.run_grid([essex], [descriptors.get("sad")], WARP, ks=[3], levels=["small"], progress=False)

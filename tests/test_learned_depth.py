@@ -221,10 +221,31 @@ def test_genwarp_falls_back_to_transformers_zoedepth_when_the_checkouts_does_not
     assert view.depth.min() > 0 and len(genwarp_checkout.calls) == 2
 
 
-def test_genwarp_set_up_keeps_nvslibs_torch():
-    """The set-up steps never install GenWarp's requirements.txt (torch 2.0.1, opencv-python) and add timm 0.6.7."""
+def test_genwarp_set_up_follows_genwarps_readme_and_keeps_nvslibs_torch():
+    """The set-up steps clone ZoeDepth into extern/ZoeDepth and add requirements_dev.txt's timm 0.6.7 (GenWarp's
+    README), never install GenWarp's requirements.txt (torch 2.0.1, opencv-python) or matplotlib 3.6.2, and the
+    README gives the same steps."""
     from nvslib.synthesis import genwarp
 
-    assert "torch" not in " ".join(genwarp.GENWARP_REQUIREMENTS).replace("torchvision", "")
-    assert not any(r.startswith(("torch", "opencv-python")) for r in genwarp.GENWARP_REQUIREMENTS)
-    assert "timm==0.6.7" in genwarp.GENWARP_REQUIREMENTS and "do not run `pip install -r requirements.txt`" in genwarp.SETUP_STEPS
+    packages = [*genwarp.GENWARP_REQUIREMENTS, *genwarp.ZOEDEPTH_REQUIREMENTS]
+    assert not any(r.startswith(("torch", "opencv-python", "matplotlib")) for r in packages)
+    assert "timm==0.6.7" in genwarp.ZOEDEPTH_REQUIREMENTS and "do not run `pip install -r requirements.txt`" in genwarp.SETUP_STEPS
+    clone = "git clone https://github.com/isl-org/ZoeDepth.git extern/ZoeDepth"
+    assert clone in genwarp.SETUP_STEPS
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert clone in readme and "timm==0.6.7" in readme
+
+
+def test_genwarp_says_which_depth_model_it_uses_when_the_checkout_has_no_zoedepth(genwarp_checkout, tmp_path):
+    """No extern/ZoeDepth in the checkout (GenWarp's README clones it there): one warning line names the
+    transformers model used instead and the command that adds the checkout's own."""
+    import warnings
+
+    zoe = tiny_zoedepth(tmp_path / "zoe")
+    synth = synthesis.get("genwarp", device="cpu", half_precision=False, resolution=64, depth_model=zoe)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        synth.synthesize(scene_image((60, 80)), Viewpoint(5, 8, 0.15), seed=1)
+        synth.synthesize(scene_image((60, 80)), Viewpoint(5, 8, 0.15), seed=2)
+    said = [str(w.message) for w in caught if "ZoeDepth" in str(w.message)]
+    assert len(said) == 1 and "Intel/zoedepth-nyu" in said[0] and "git clone https://github.com/isl-org/ZoeDepth.git" in said[0]

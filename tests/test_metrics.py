@@ -148,13 +148,13 @@ def test_the_tolerant_rule_differs_and_is_only_used_where_named():
 
 def test_every_recall_in_the_library_uses_the_papers_rule(corridor):
     """Corridor / SAD: recall@1/5/10 = 0.4144 / 0.6306 / 0.7027 under the paper's rule (0.486 / 0.658 / 0.730
-    under the tolerant one), through experiment.evaluate and augment's place scores alike."""
+    under the tolerant one); the extra-views study scores with the same function (nvslib.augment has none)."""
     from nvslib import augment, descriptors, experiment
 
     result = experiment.evaluate(corridor, descriptors.get("sad"), progress=False)
     assert [round(result[f"recall@{k}"], 4) for k in (1, 5, 10)] == [0.4144, 0.6306, 0.7027]
     assert round(result["auc"], 4) == 0.2925
     S = experiment.similarity_matrix(corridor, descriptors.get("sad"), progress=False)
-    assert augment.scores(S, corridor) == experiment.scores(S, corridor)
+    assert augment.scores is experiment.scores
     tolerant = metrics.summary(S, corridor.gt_hard, corridor.gt_soft, recall_rule="tolerant")
     assert [round(tolerant[f"recall@{k}"], 3) for k in (1, 5, 10)] == [0.486, 0.658, 0.730]

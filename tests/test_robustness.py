@@ -142,14 +142,14 @@ def test_run_grid_checks_every_option_before_work(ks, message, fixture_root):
 
 def test_a_chapter_parameter_of_the_wrong_type_is_one_clear_error(tmp_path):
     pytest.importorskip("papermill")
-    from nvslib import book
+    from nvslib.book import build
 
     spec = tmp_path / "chapters.yml"
     spec.write_text(yaml.safe_dump({"chapters": [{
         "name": "grid", "notebook": "notebooks/04_grid.ipynb", "output": str(tmp_path / "out" / "04_grid.ipynb"),
         "parameters": {"datasets": [], "ks": "ten"}}]}))
     with pytest.raises(NvslibError, match="1 chapter\\(s\\) failed: grid"):
-        book.run_chapters(book.chapters_of(spec), jobs=1, force=True)
+        build.run_chapters(build.chapters_of(spec), jobs=1, force=True)
     assert not (tmp_path / "out" / "04_grid.ipynb").exists()  # no half-executed chapter in the book
 
 

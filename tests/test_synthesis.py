@@ -234,7 +234,7 @@ def test_level_sampling_and_presets():
     vps = synthesis.sample_viewpoints("medium", 200, 0)
     assert all(5 <= v.azimuth <= 10 and 5 <= v.elevation <= 10 and 0.11 <= v.radius <= 0.2 for v in vps)
     assert all(float(v.elevation).is_integer() and round(v.radius * 100) == pytest.approx(v.radius * 100) for v in vps)
-    published = synthesis.sample_viewpoints("large", 50, 1, preset="published-code")
+    published = synthesis.sample_viewpoints("large", 50, 1, preset="elevation-only")
     assert all(v.azimuth == 0 and 10 <= v.elevation <= 20 for v in published)
     signed = synthesis.sample_viewpoints("small", 200, 2, preset="signed")
     assert min(v.azimuth for v in signed) < 0 < max(v.azimuth for v in signed)

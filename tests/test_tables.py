@@ -88,7 +88,7 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     monkeypatch.setattr(plan, "cached_count", lambda d, paths: 0)
     street = SimpleNamespace(n_reference=200, reference_paths=[f"{i}.png" for i in range(200)],
                              reference_image=lambda i: np.zeros((120, 160, 3), np.uint8))
-    sad = SimpleNamespace(for_dataset=lambda ds: "sad configured")
+    sad = SimpleNamespace(bind=lambda ds: "sad configured")
     p = {"places": 50, "per_place": 2, "seeds": [0, 1], "query_offsets": [0.0, 1.0, 2.0], "descriptors_used": ["sad", "hog"],
          "learned_depth": []}
     warp, exact, described = plan.street_lines("extra_views", p, street, {"sad": sad})

@@ -14,35 +14,37 @@ Arms (:class:`ViewSource` implementations, one interface):
 
 * :class:`Synthesized`: any registered synthesizer, with its own depth (a
   dataset's prior, a learned depth) or, on the rendered street, the true depth;
+  the controls are registered synthesizers too (:func:`controls`): ``identity``
+  (the reference image itself: what pooling alone does) and ``far-place`` (a real
+  image of a far place: distractors);
 * :class:`Exact`: on the rendered street, the exact image from the same pose
-  (the oracle: what a perfect synthesizer would give);
-* :class:`Duplicates`: the reference image itself (what pooling alone does);
-* :class:`OtherPlaces`: a real reference image of a far place (distractors).
+  (the oracle: what a perfect synthesizer would give).
 
-Views are made once and cached as image files (keyed by the arm, the source
-image's content, the motion and the seed), so their features are cached too.
+Views are made once, in the one view cache of :mod:`nvslib.views` (keyed by what
+made them, the source image's content, the motion and, for a stochastic
+synthesizer, the seed), so their features are cached too. Scores are the grid's
+(:func:`nvslib.experiment.scores`), computed over places.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
 import pandas as pd
-from PIL import Image
 
 from . import metrics, stats
-from .cache import atomic_write, file_hash, stable_hash
-from .datasets import Dataset, load_image
+from .cache import stable_hash
+from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .determinism import fixed_threads
 from .errors import ConfigError
+from .experiment import scores
 from .features import describe_paths
-from .paths import cache_dir
 from .synthesis import Motion, Synthesizer
-from .synthesis.base import FarPlace
+from .views import cached_view, maker_key, synthesize_cached, view_path
 
 POOLING = ("max", "top2")
 
@@ -90,38 +92,50 @@ def draw_motions(n_places: int, spec: MotionSpec, seed: int) -> list[list[Motion
 
 
 class ViewSource(Protocol):
-    """Makes the view of reference place ``index`` of ``dataset`` moved by ``motion``."""
+    """Makes (and caches, :mod:`nvslib.views`) the view of reference place ``index`` of ``dataset`` moved by ``motion``."""
 
     label: str
 
-    def key(self) -> str:
-        """What the views depend on besides the source image, the motion and the seed (for the cache)."""
+    def bind(self, dataset: Dataset) -> "ViewSource":
+        """This source configured for ``dataset`` (its synthesizer bound to it)."""
 
-    def view(self, dataset: Dataset, index: int, motion: Motion, seed: int) -> np.ndarray:
-        """The view, ``(H, W, 3)`` uint8."""
+    def view_file(self, dataset: Dataset, index: int, motion: Motion, seed: int, make: bool = True) -> Path:
+        """The view's image file, made on first use unless ``make`` is False."""
+
+
+def motion_slot(motion: Motion, n_places: int) -> int:
+    """A view's slot among a place's views, from its motion alone (the far-place control spreads a place's views
+    over different far places by it)."""
+    return int(stable_hash(motion.as_dict(), length=8), 16) % max(n_places // 4, 1)
 
 
 @dataclass
 class Synthesized:
-    """Views from a synthesizer (bound to the dataset: its prior and frame). ``depth`` gives the source
-    image's depth from its path (the rendered street's true depth, :func:`nvslib.scenes.true_depth`);
-    ``None``: the synthesizer's own depth source."""
+    """Views from a registered synthesizer, bound to the dataset (its prior and frame): a novel view synthesizer,
+    or one of the controls, ``identity`` (the reference image itself: duplicates) and ``far-place`` (a real image
+    of another place: distractors). ``depth`` gives the source image's depth from its path (the rendered street's
+    true depth, :func:`nvslib.scenes.true_depth`); ``None``: the synthesizer's own depth source."""
 
     synthesizer: Synthesizer
     label: str = ""
     depth: Callable[[Path], np.ndarray] | None = None
     depth_label: str = ""
-    _bound: dict = field(default_factory=dict, repr=False)
 
-    def key(self) -> str:
-        return f"{self.synthesizer.name}-{self.synthesizer.config_hash}-{self.depth_label or 'own'}"
+    def bind(self, dataset: Dataset) -> "Synthesized":
+        return replace(self, synthesizer=self.synthesizer.bind(dataset))
 
-    def view(self, dataset, index, motion, seed):
-        if dataset.name not in self._bound:
-            self._bound[dataset.name] = self.synthesizer.for_dataset(dataset)
-        path = dataset.reference_paths[index]
-        depth = self.depth(path) if self.depth is not None else None
-        return self._bound[dataset.name].synthesize(load_image(path), motion, depth=depth, seed=seed).image
+    def view_file(self, dataset, index, motion, seed, make=True):
+        paths = dataset.reference_paths
+        real = self.synthesizer.real_view(paths, index, motion_slot(motion, len(paths)))
+        if real is not None:  # a control that uses a real image of the dataset
+            return Path(real)
+        self.synthesizer.check_bound(dataset, "nvslib.augment")
+        source = paths[index]
+        if not make:
+            return view_path(maker_key(self.synthesizer, self.depth_label), source, motion,
+                             seed if self.synthesizer.stochastic else None)
+        depth = self.depth(source) if self.depth is not None else None
+        return synthesize_cached(self.synthesizer, source, motion, seed, depth=depth, depth_label=self.depth_label)
 
 
 @dataclass
@@ -131,40 +145,12 @@ class Exact:
     render: Callable[[int, Motion], np.ndarray]
     label: str = "oracle"
 
-    def key(self) -> str:
-        return "exact"
+    def bind(self, dataset: Dataset) -> "Exact":
+        return self
 
-    def view(self, dataset, index, motion, seed):
-        return self.render(index, motion)
-
-
-@dataclass
-class Duplicates:
-    """The reference image itself, once per motion: what pooling over a place's views does alone."""
-
-    label: str = "duplicates"
-
-    def key(self) -> str:
-        return "duplicates"
-
-    def view(self, dataset, index, motion, seed):
-        return dataset.reference_image(index)
-
-
-@dataclass
-class OtherPlaces:
-    """A real reference image of a far place (:meth:`FarPlace.pick`, shifted by the view's slot so that
-    a place's views are different far places): distractors added as views of the place."""
-
-    label: str = "far places"
-
-    def key(self) -> str:
-        return "far-place"
-
-    def view(self, dataset, index, motion, seed):
-        n = dataset.n_reference
-        slot = int(stable_hash(motion.as_dict(), length=8), 16) % max(n // 4, 1)
-        return dataset.reference_image((FarPlace.pick(n, index) + slot) % n)
+    def view_file(self, dataset, index, motion, seed, make=True):
+        path = view_path("exact", dataset.reference_paths[index], motion)
+        return cached_view(path, lambda: self.render(index, motion)) if make else path
 
 
 # ---------------------------------------------------------------------- the augmented database
@@ -180,37 +166,27 @@ class Augmented:
     motions: tuple[Motion, ...] = ()
 
 
-def view_file(source: ViewSource, dataset: Dataset, index: int, motion: Motion, seed: int, make: bool = True) -> Path:
-    """The cached image of one view, made on first use (atomic write) unless ``make`` is False."""
-    key = stable_hash({"source": file_hash(dataset.reference_paths[index]), "motion": motion.as_dict(), "seed": seed},
-                      length=24)
-    path = cache_dir() / "views" / f"augment-{source.key()}" / key[:2] / f"{key}.png"
-    if make and not path.is_file():
-        image = source.view(dataset, index, motion, seed)
-        atomic_write(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"))
-    return path
-
-
 def augment(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Motion]], seed: int = 0,
             n_jobs: int = 1, progress: bool = False) -> Augmented:
-    """Every reference place's views from ``source`` (``motions[i]``: those of place ``i``), the missing
-    ones made in ``n_jobs`` processes (joblib)."""
+    """Every reference place's views from ``source`` (bound to ``dataset`` here; ``motions[i]``: those of place
+    ``i``), the missing ones made in ``n_jobs`` processes (joblib)."""
     from joblib import Parallel, delayed
 
     from .progress import tqdm
 
     if len(motions) != dataset.n_reference:
         raise ConfigError(f"motions are given for {len(motions)} places, {dataset.name} has {dataset.n_reference}")
+    source = source.bind(dataset)
     jobs = [(i, m) for i, place in enumerate(motions) for m in place]
-    todo = [(i, m) for i, m in jobs if not view_file(source, dataset, i, m, seed, make=False).is_file()]
+    todo = [(i, m) for i, m in jobs if not source.view_file(dataset, i, m, seed, make=False).is_file()]
     if todo:
         runs = tqdm(todo, desc=f"views: {source.label}", disable=not progress)
         if n_jobs == 1:
             for i, m in runs:
-                view_file(source, dataset, i, m, seed)
+                source.view_file(dataset, i, m, seed)
         else:
-            Parallel(n_jobs=n_jobs)(delayed(view_file)(source, dataset, i, m, seed) for i, m in runs)
-    paths = [view_file(source, dataset, i, m, seed, make=False) for i, m in jobs]
+            Parallel(n_jobs=n_jobs)(delayed(source.view_file)(dataset, i, m, seed) for i, m in runs)
+    paths = [source.view_file(dataset, i, m, seed, make=False) for i, m in jobs]
     return Augmented(dataset, tuple(paths), np.array([i for i, _ in jobs], dtype=int), tuple(m for _, m in jobs))
 
 
@@ -235,12 +211,13 @@ def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rul
 def pairwise_parts(augmented: Augmented, descriptor: Descriptor,
                    progress: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
     """The descriptor's pairwise scores of the references and of the views against the queries
-    (``None`` without views); ``descriptor`` already configured for the dataset.
+    (``None`` without views); ``descriptor`` bound to the dataset (checked).
 
     Scored one image against all queries at a time: a matrix product's last bits depend on where a
     row falls in the BLAS kernel's tiles, so scoring the views as one block would give a view with
     a reference's features a score a rounding away from the reference's own."""
     dataset = augmented.dataset
+    descriptor.check_bound(dataset, "nvslib.augment")
     ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
     with fixed_threads():
@@ -275,7 +252,7 @@ def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "
     step (Patch-NetVLAD's per-query z-score) is applied to the pooled matrix, so
     duplicate views leave every score as it was.
     """
-    d = descriptor.for_dataset(augmented.dataset)
+    d = descriptor.bind(augmented.dataset)
     return pooled_similarity(augmented, d, pairwise_parts(augmented, d, progress), rule)
 
 
@@ -289,11 +266,6 @@ def top1(S: np.ndarray, dataset: Dataset) -> np.ndarray:
     return metrics.best_match(S, dataset.gt_hard)
 
 
-def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
-    """The paper's AUC and recall@1/5/10 over places."""
-    return metrics.summary(S, dataset.gt_hard, dataset.gt_soft, ks=(1, 5, 10))
-
-
 # ---------------------------------------------------------------------- the experiment
 
 
@@ -302,10 +274,13 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
              n_jobs: int = 1, progress: bool = False) -> pd.DataFrame:
     """One row per (descriptor, arm, pooling rule, seed) with AUC and recall@1/5/10 over places, and the
     per-query top-1 outcome (``correct``: a boolean array; ``top1``: the best place) for the per-query analysis. The arm
-    ``base`` (no views) has one row per descriptor and seed."""
+    ``base`` (no views) has one row per descriptor and seed. Scores are the grid's (:func:`nvslib.experiment.scores`),
+    over places; the descriptors and the arms are bound to ``dataset`` once, here."""
     rows = []
+    sources = [source.bind(dataset) for source in sources]
     for d in descriptors:
-        base_S = place_similarity(Augmented(dataset), d)
+        bound = d.bind(dataset)
+        base_S = place_similarity(Augmented(dataset), bound)
         base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
                 "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
         for seed in seeds:
@@ -313,7 +288,6 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
             motions = draw_motions(dataset.n_reference, spec, seed)
             for source in sources:
                 augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
-                bound = d.for_dataset(dataset)
                 parts = pairwise_parts(augmented, bound)  # scored once, pooled by every rule
                 for rule in rules:
                     S = pooled_similarity(augmented, bound, parts, rule)
@@ -350,7 +324,7 @@ def consistency(dataset: Dataset, source: ViewSource, exact: ViewSource, descrip
     its source image is? One row per view: ``gain`` = sim(view, exact) - sim(source, exact)."""
     synthetic = augment(dataset, source, motions, seed)
     truth = augment(dataset, exact, motions, seed)
-    d = descriptor.for_dataset(dataset)
+    d = descriptor.bind(dataset)
     sources = [dataset.reference_paths[i] for i in synthetic.view_places]
     feats = [describe_paths(d, list(paths)) for paths in (synthetic.view_paths, truth.view_paths, sources)]
     with fixed_threads():  # the descriptor's pairwise score (its whole-matrix step needs a whole matrix)
@@ -380,7 +354,15 @@ def street_sources(learned_depth: Sequence[str] = (), genwarp: bool = False) -> 
     sources += [Synthesized(synthesis.get("warp", depth=name), f"synthetic, {name}") for name in learned_depth]
     if genwarp:
         sources.append(Synthesized(synthesis.get("genwarp"), "synthetic, GenWarp"))
-    return [*sources, Exact(scenes.exact_view), Duplicates(), OtherPlaces()]
+    return [*sources, Exact(scenes.exact_view), *controls()]
+
+
+def controls() -> list[ViewSource]:
+    """The two controls, as registered synthesizers: ``identity`` (duplicates: the reference image itself, what
+    pooling alone does) and ``far-place`` (distractors: real images of other places)."""
+    from . import synthesis
+
+    return [Synthesized(synthesis.get("identity"), "duplicates"), Synthesized(synthesis.get("far-place"), "far places")]
 
 
 def changes(results: pd.DataFrame, rule: str = "max") -> pd.DataFrame:

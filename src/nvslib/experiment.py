@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import time
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -22,16 +22,17 @@ from .errors import ConfigError
 from .determinism import fixed_threads
 from .features import describe_paths
 from .paths import cache_dir
-from .synthesis import LEVELS, Synthesizer, Viewpoint, save_view, viewpoint_for
+from .synthesis import LEVELS, Synthesizer, Viewpoint, viewpoint_for
+from .views import synthesize_cached
 
 METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
 
 def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
                     progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(S_pairwise, reference_features, query_features)``; :func:`similarity_matrix` finalises S.
-
-    ``descriptor`` should already be configured for ``dataset`` (:meth:`Descriptor.for_dataset`)."""
+    """``(S_pairwise, reference_features, query_features)`` of a descriptor bound to ``dataset``
+    (:meth:`~nvslib.registry.Configurable.bind`, checked); :func:`similarity_matrix` finalises S."""
+    descriptor.check_bound(dataset, "base_similarity")
     ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
     with fixed_threads():
@@ -40,8 +41,8 @@ def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = 
 
 
 def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
-    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor``."""
-    descriptor = descriptor.for_dataset(dataset)
+    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor`` (bound to it here)."""
+    descriptor = descriptor.bind(dataset)
     raw = base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
     return np.asarray(descriptor.finalize_similarity(raw), dtype=np.float64)
 
@@ -82,24 +83,6 @@ TARGETS = ("query", "reference")
 def view_seed(seed: int, slot: int) -> int:
     """The seed of injection slot ``slot``: a 32-bit integer drawn from ``(seed, slot)`` alone."""
     return int(np.random.SeedSequence([int(seed), int(slot)]).generate_state(1)[0])
-
-
-def view_path(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint, seed: int | None = None) -> Path:
-    """Cache location of one synthesised view (PNG, keyed by synthesizer, image content, pose and,
-    for a stochastic synthesizer, the view's seed)."""
-    fields = {"source": file_hash(source), "viewpoint": viewpoint.as_dict()}
-    if synthesizer.stochastic:
-        fields["seed"] = seed
-    key = stable_hash(fields, length=24)
-    return cache_dir() / "views" / f"{synthesizer.name}-{synthesizer.config_hash}" / key[:2] / f"{key}.png"
-
-
-def synthesize_cached(synthesizer: Synthesizer, source: Path, viewpoint: Viewpoint, seed: int | None = None) -> Path:
-    """Path of the synthesised view, rendering and caching it on first use (atomic write)."""
-    path = view_path(synthesizer, source, viewpoint, seed)
-    if not path.is_file():
-        save_view(synthesizer.synthesize(load_image(source), viewpoint, seed=seed), path)
-    return path
 
 
 def level_label(level: str | Viewpoint) -> str:
@@ -154,8 +137,8 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
     seed
         Seeds both the choice of sources and the viewpoints.
     synthesizer
-        Any :class:`~nvslib.synthesis.Synthesizer`, configured for this dataset
-        by its ``for_dataset`` (depth prior, frame); views are cached on disk.
+        Any :class:`~nvslib.synthesis.Synthesizer`, bound to this dataset here (its depth prior and frame;
+        one already bound is used as it is); views are cached on disk (:mod:`nvslib.views`).
         A stochastic one gets the seed :func:`view_seed` ``(seed, slot)`` for
         the view of slot ``slot``, so a plan always gives the same views.
     preset
@@ -165,7 +148,7 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
         raise ConfigError(f"target must be 'query' or 'reference', got {target!r}")
     paths = dataset.paths(target)
     sources, viewpoints = injection_plan(len(paths), k, level, seed, preset)
-    bound = synthesizer.for_dataset(dataset) if k else synthesizer
+    bound = synthesizer.bind(dataset) if k else synthesizer
     new_paths = [
         bound.real_view(paths, int(s)) or synthesize_cached(bound, paths[s], vp, view_seed(seed, slot))
         for slot, (s, vp) in enumerate(tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
@@ -179,9 +162,8 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
         ref, qry = dataset.reference_paths + new_paths, dataset.query_paths
         hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[sources, :]], axis=0)
         soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[sources, :]], axis=0)
-    return Dataset(dataset.name, ref, qry, hard, soft, injected_target=target,
-                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints),
-                   scene=dataset.scene)
+    return replace(dataset, reference_paths=ref, query_paths=qry, gt_hard=hard, gt_soft=soft, injected_target=target,
+                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints))
 
 
 # ------------------------------------------------------------------ the grid
@@ -189,6 +171,7 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
 
 def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Descriptor, progress: bool) -> np.ndarray:
     """Pairwise S of an injected dataset: the base matrix plus only the new rows or columns."""
+    descriptor.check_bound(injected, "the grid")
     ref_features, qry_features = base_features
     n = len(injected.injected_sources)
     if n == 0:
@@ -270,10 +253,9 @@ class GridSpec:
         return [Cell(ds.name, d.name, t, lv, s) for ds in datasets for d in descriptors
                 for t in self.targets for lv in self.levels for s in self.seeds]
 
-    def row_key(self, cell: "Cell", k: int, fingerprint: str, descriptor: Descriptor, synthesizer: Synthesizer,
-                resolved: Synthesizer) -> str:
-        """The cache key of one finished row (``resolved``: ``synthesizer`` bound to the cell's dataset)."""
-        return stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": resolved.config_hash,
+    def row_key(self, cell: "Cell", k: int, fingerprint: str, descriptor: Descriptor, synthesizer: Synthesizer) -> str:
+        """The cache key of one finished row (``synthesizer`` bound to the cell's dataset)."""
+        return stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": synthesizer.config_hash,
                             "synth_name": synthesizer.name, "target": cell.target, "k": k,
                             "level": level_label(cell.level), "seed": cell.seed, "preset": self.preset,
                             "metrics": metrics.RULES_VERSION})
@@ -281,12 +263,13 @@ class GridSpec:
 
 def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, spec: GridSpec,
               fingerprint: str, progress: bool, base: tuple | None = None) -> list[dict[str, Any]]:
+    """One cell's rows; ``descriptor`` and ``synthesizer`` come bound to ``dataset`` (:func:`run_grid` binds them)."""
+    synthesizer.check_bound(dataset, "a grid cell")
     results = ArrayCache("grid")  # one small array per configuration row
     rows, todo = [], []
-    resolved = synthesizer.for_dataset(dataset)
     preset = spec.preset
     for k in spec.ks:
-        key = spec.row_key(cell, k, fingerprint, descriptor, synthesizer, resolved)
+        key = spec.row_key(cell, k, fingerprint, descriptor, synthesizer)
         cached = results.get(key)
         if cached is None:
             todo.append((k, key))
@@ -351,7 +334,7 @@ def check_grid(datasets, descriptors, synthesizer, spec: GridSpec, n_jobs, backe
         raise ConfigError(f"backend must be one of {', '.join(BACKENDS)} or None, got {backend!r}")
 
 
-def _run_cells_on_dask(cells, by_name, configured, synthesizer, spec, fingerprints, bases, cache_root, progress):
+def _run_cells_on_dask(cells, by_name, configured, synthesizers, spec, fingerprints, bases, cache_root, progress):
     """The cells as tasks of the current ``dask.distributed`` client: datasets, descriptors, the
     synthesizer and the base matrices are scattered once to every worker, not shipped with each task."""
     try:
@@ -369,9 +352,9 @@ def _run_cells_on_dask(cells, by_name, configured, synthesizer, spec, fingerprin
     descriptor_futures = dict(zip(pairs, client.scatter([configured[p] for p in pairs], broadcast=True)))
     base_pairs = sorted(bases)
     base_futures = dict(zip(base_pairs, client.scatter([bases[p] for p in base_pairs], broadcast=True))) if bases else {}
-    [synth_future] = client.scatter([synthesizer], broadcast=True)
+    synth_futures = dict(zip(names, client.scatter([synthesizers[n] for n in names], broadcast=True)))
     futures = [client.submit(_run_cell_in, cache_root, c, dataset_futures[c.dataset], descriptor_futures[c.dataset, c.descriptor],
-                             synth_future, spec, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
+                             synth_futures[c.dataset], spec, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
                              pure=False)
                for c in cells]
     from distributed import as_completed
@@ -427,7 +410,8 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}
     results_cache = ArrayCache("grid")
-    configured = {(ds.name, d.name): d.for_dataset(ds) for ds in datasets for d in descriptors}  # e.g. a learned vocabulary
+    configured = {(ds.name, d.name): d.bind(ds) for ds in datasets for d in descriptors}  # e.g. a learned vocabulary
+    synthesizers = {ds.name: synthesizer.bind(ds) for ds in datasets}  # the dataset's depth prior and frame
     for ds in datasets:
         for d in (configured[ds.name, d.name] for d in descriptors):
             key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True,
@@ -443,9 +427,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     cells = spec.cells(datasets, descriptors)
     cache_root = str(cache_dir())
     if backend == "dask":
-        results = _run_cells_on_dask(cells, by_name, configured, synthesizer, spec, fingerprints, bases, cache_root, progress)
+        results = _run_cells_on_dask(cells, by_name, configured, synthesizers, spec, fingerprints, bases, cache_root, progress)
     else:
-        jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizer, spec,
+        jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizers[c.dataset], spec,
                                       fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))
                 for c in cells)
         with parallel_config(backend=backend) if backend else nullcontext():

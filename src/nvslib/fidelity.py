@@ -52,7 +52,7 @@ def configured(descriptors: Sequence[Descriptor], dataset: Callable[[], datasets
     if not any(d.learns_from_data for d in descriptors):
         return list(descriptors)
     chosen = dataset()
-    return [d.for_dataset(chosen) for d in descriptors]
+    return [d.bind(chosen) for d in descriptors]
 
 
 def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints: Sequence[Viewpoint],
@@ -305,7 +305,7 @@ def offset_pair_gains(dataset: datasets.Dataset, other_side: Sequence, synthesiz
     """
     rows = []
     n = min(len(other_side), dataset.n_reference)
-    bound = synthesizer.for_dataset(dataset)
+    bound = synthesizer.bind(dataset)
     descriptors = configured(descriptors, lambda: dataset)
     for i in range(0, n, max(1, n // n_pairs)):
         image, other = dataset.reference_image(i), datasets.load_image(other_side[i])

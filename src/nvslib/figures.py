@@ -20,7 +20,7 @@ def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: in
 
     The synthesizer is configured for ``dataset`` first (its depth prior and frame). Returns the figure.
     """
-    synthesizer = synthesizer.for_dataset(dataset)
+    synthesizer = synthesizer.bind(dataset)
     query = dataset.query_image(query_index)
     matches = np.flatnonzero(dataset.gt_hard[:, query_index])
     ref_index = int(matches[0]) if matches.size else query_index

@@ -117,7 +117,7 @@ def seconds_per_view(synthesizer, dataset) -> float:
     from .synthesis import Viewpoint
 
     def measure() -> float:
-        bound = synthesizer.for_dataset(dataset)
+        bound = synthesizer.bind(dataset)
         image = dataset.query_image(0)
         bound.synthesize(image, Viewpoint(5.0, 5.0, 0.1), seed=0)  # warm-up: compilation, priors
         start = time.perf_counter()
@@ -171,7 +171,7 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     scored = offsets * places * (arms * seeds * places + synthesised + views + STREET_ARMS_COPIED * views)
     for name in parameters.get("descriptors_used", []):
         if name in usable:
-            d = usable[name].for_dataset(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
+            d = usable[name].bind(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
             lines.append(Line(chapter, "rendered street", name, places + offsets * places + synthesised + views,
                               cached_count(d, base), seconds_per_image(d, shape), scored, seconds_per_pair(d, shape)))
     return lines
@@ -212,7 +212,7 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
             for d in used:
                 if d not in usable:
                     continue
-                descriptor = usable[d].for_dataset(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
+                descriptor = usable[d].bind(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
                 pairs = ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query)
                 lines.append(Line(chapter["name"], name, d, len(base) + views, cached_count(descriptor, base),
                                   seconds_per_image(descriptor, shape), pairs, seconds_per_pair(descriptor, shape)))

@@ -7,6 +7,7 @@ registry rejects unknown names and options with one clear error, and
 
 from __future__ import annotations
 
+import copy
 from typing import Any, ClassVar, Generic, TypeVar
 
 from .cache import stable_hash
@@ -40,6 +41,36 @@ class Configurable:
         """Stable hash of name, version and the options that affect results."""
         cfg = {k: v for k, v in self.config.items() if k not in self.cache_irrelevant}
         return stable_hash({"name": self.name, "version": self.version, "config": cfg})
+
+    def for_dataset(self, dataset) -> "Configurable":
+        """This component configured for ``dataset`` (default: unchanged): a descriptor that learns from the data
+        (DenseVLAD's vocabulary) learns here, from the reference images only; a synthesizer takes the dataset's
+        scene prior and camera frame. Runners call :meth:`bind`, which calls this once per dataset."""
+        return self
+
+    @property
+    def learns_from_data(self) -> bool:
+        """True when :meth:`for_dataset` is this component's own: it configures itself from a dataset (a
+        vocabulary learned from the references, a depth prior and camera frame), so it must be bound first."""
+        return type(self).for_dataset is not Configurable.for_dataset
+
+    def bind(self, dataset) -> "Configurable":
+        """This component configured for ``dataset`` and marked as bound to it: the one way the runners
+        (:func:`nvslib.experiment.run_grid`, :func:`~nvslib.experiment.inject`, :func:`nvslib.augment.run_arms`, ...)
+        configure a component, once per dataset. Binding a component already bound to ``dataset`` (or to a
+        dataset it extends, such as an injected copy) returns it unchanged."""
+        if getattr(self, "_bound_to", None) == dataset.identity:
+            return self
+        bound = self.for_dataset(dataset)
+        bound = copy.copy(bound) if bound is self else bound  # the mark stays off the unbound original
+        bound._bound_to = dataset.identity
+        return bound
+
+    def check_bound(self, dataset, where: str) -> None:
+        """One clear error when a component that learns from data reaches ``where`` unbound to ``dataset``."""
+        if self.learns_from_data and getattr(self, "_bound_to", None) != dataset.identity:
+            raise ConfigError(f"{self.kind} {self.name!r} reached {where} without being configured for dataset "
+                              f"{dataset.name!r}; pass {self.kind}.bind(dataset) (the runners bind it for you)")
 
     def __repr__(self) -> str:
         options = ", ".join(f"{k}={v!r}" for k, v in self.config.items())

@@ -60,15 +60,9 @@ class Descriptor(Configurable):
         """Whole-matrix step after pairwise scoring (default: none; PatchNetVLAD z-scores each query)."""
         return S
 
-    def for_dataset(self, dataset) -> "Descriptor":
-        """This descriptor configured for ``dataset`` (default: unchanged). A descriptor that learns
-        from the data (DenseVLAD's vocabulary) learns here, from the reference images only."""
-        return self
-
-    @property
-    def learns_from_data(self) -> bool:
-        """True when :meth:`for_dataset` is this descriptor's own (it configures itself from a dataset)."""
-        return type(self).for_dataset is not Descriptor.for_dataset
+    def provenance(self) -> str:
+        """One line for a chapter's provenance box: the descriptor's name (and, for a plugin, its distribution)."""
+        return self.name
 
     def weights_present(self) -> bool:
         """True when every checkpoint this descriptor needs is on disk (or none is needed)."""

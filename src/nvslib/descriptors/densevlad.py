@@ -167,6 +167,6 @@ class DenseVLAD(Descriptor):
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
         if self._centroids is None:
             raise ConfigError("densevlad has no vocabulary yet: use it through nvslib.experiment (which learns one from "
-                              "the dataset's reference images), call descriptor.for_dataset(dataset), or pass vocabulary_file=")
+                              "the dataset's reference images), call descriptor.bind(dataset), or pass vocabulary_file=")
         c = self.config
         return np.stack([vlad(dense_rootsift(img, c["step"], max_side=c["max_side"]), self._centroids) for img in images])

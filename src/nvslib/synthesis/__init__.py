@@ -4,7 +4,7 @@
 >>> synthesis.available()
 ['identity', 'far-place', 'genwarp', 'warp']
 >>> view = synthesis.get("warp", depth="box").synthesize(img, synthesis.Viewpoint(5, 5, 0.1))  # doctest: +SKIP
->>> warp = synthesis.get("warp").for_dataset(corridor)  # the dataset's depth prior and camera frame  # doctest: +SKIP
+>>> warp = synthesis.get("warp").bind(corridor)  # the dataset's depth prior and camera frame  # doctest: +SKIP
 """
 
 from . import depth, frame, genwarp, warp  # noqa: F401  (registration)

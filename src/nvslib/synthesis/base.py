@@ -77,13 +77,9 @@ class Synthesizer(Configurable):
                    seed: int | None = None) -> View:
         raise NotImplementedError
 
-    def for_dataset(self, dataset) -> "Synthesizer":
-        """This synthesizer configured for the images of ``dataset`` (default: unchanged)."""
-        return self
-
-    def real_view(self, paths: Sequence[Path], source: int) -> Path | None:
+    def real_view(self, paths: Sequence[Path], source: int, slot: int = 0) -> Path | None:
         """A real image to use as the view of ``paths[source]`` instead of synthesising one (a control that
-        injects other real images); ``None`` (the default): synthesise."""
+        injects other real images; ``slot`` tells a place's views apart); ``None`` (the default): synthesise."""
         return None
 
     def with_frame(self, mask: np.ndarray | None, **options) -> "Synthesizer":
@@ -92,6 +88,10 @@ class Synthesizer(Configurable):
         bound = type(self)(**{**self.config, **options})
         bound._frame_mask = mask
         return bound
+
+    def provenance(self) -> str:
+        """One line for a chapter's provenance box: the synthesizer and the settings its views depend on."""
+        return self.name
 
     def unavailable_reason(self) -> str | None:
         """Why this synthesizer cannot run on this machine (a missing install, no GPU), or ``None``."""
@@ -148,11 +148,12 @@ class FarPlace(Synthesizer):
     summary = "control: a real image half the route away, given the source's ground truth"
 
     @staticmethod
-    def pick(n_images: int, source: int) -> int:
-        return (source + n_images // 2) % n_images
+    def pick(n_images: int, source: int, slot: int = 0) -> int:
+        """Half the route away from ``source``, shifted by ``slot`` (a place's several views: different places)."""
+        return (source + n_images // 2 + slot) % n_images
 
-    def real_view(self, paths, source):
-        return paths[self.pick(len(paths), source)]
+    def real_view(self, paths, source, slot=0):
+        return paths[self.pick(len(paths), source, slot)]
 
     def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
         raise ConfigError("'far-place' picks another image of the dataset; use it through nvslib.experiment.inject")

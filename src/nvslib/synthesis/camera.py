@@ -24,7 +24,9 @@ import numpy as np
 
 from ..errors import ConfigError
 
-# The paper's published generation script: a 19 mm lens on a 24 mm sensor.
+# GenWarp's example notebook (sony/genwarp examples/genwarp_inference.ipynb at b5c228a): focal_length_mm = 19
+# ("35mm full frame equivalent") through genwarp.ops.focal_length_to_fov(19, 24.): about 64.6 degrees. The paper
+# states no field of view; nvslib takes GenWarp's example default.
 DEFAULT_FOVY_DEG = math.degrees(2 * math.atan(24.0 / 19.0 / 2.0))  # ~64.6 degrees
 MAX_ABS_AZIMUTH = 180.0
 MAX_ABS_ELEVATION = 89.0
@@ -136,7 +138,7 @@ def _paper(rng, level: Level, n: int) -> list[Viewpoint]:
     return [Viewpoint(a, e, d) for a, e, d in zip(az, el, r)]
 
 
-def _published_code(rng, level: Level, n: int) -> list[Viewpoint]:
+def _elevation_only(rng, level: Level, n: int) -> list[Viewpoint]:
     el = _whole_degrees(rng, *level.angle, n)
     r = _radius_steps(rng, *level.radius, n)
     return [Viewpoint(0.0, e, d) for e, d in zip(el, r)]
@@ -150,7 +152,7 @@ def _signed(rng, level: Level, n: int) -> list[Viewpoint]:
 
 PRESETS: dict[str, Callable[[np.random.Generator, Level, int], list[Viewpoint]]] = {
     "paper": _paper,
-    "published-code": _published_code,
+    "elevation-only": _elevation_only,
     "signed": _signed,
 }
 """How viewpoints are drawn for a level.
@@ -159,8 +161,11 @@ PRESETS: dict[str, Callable[[np.random.Generator, Level, int], list[Viewpoint]]]
   the level's range (the paper writes ``{0, ..., 5}``), radius from its 0.01
   steps; signs are not randomised (the paper states non-negative ranges), so
   every view moves right and up.
-* ``published-code``: the paper's released script: azimuth fixed at 0, elevation
-  from whole degrees, radius from 0.01 steps.
+* ``elevation-only``: azimuth fixed at 0, elevation from whole degrees, radius
+  from 0.01 steps: the camera only rises and backs off. nvslib's variant, to
+  separate elevation from azimuth; the paper's generation notebook (``VPR.ipynb``,
+  which its README says is copied into GenWarp's examples) is not in any public
+  copy, so which of these it drew cannot be checked.
 * ``signed``: as ``paper``, with independent random signs on both angles.
 """
 

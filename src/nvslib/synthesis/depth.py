@@ -96,7 +96,7 @@ def box_depth(image: np.ndarray, K: np.ndarray, width: float = 2.0, height: floa
 
 # ------------------------------------------------------------------ learned depth
 
-ZOEDEPTH_DEFAULT = "Intel/zoedepth-nyu"  # ZoeD_N: what GenWarp's and the paper's scripts load
+ZOEDEPTH_DEFAULT = "Intel/zoedepth-nyu"  # ZoeD_N: what GenWarp's README and example notebook load (extern/ZoeDepth)
 DEPTH_ANYTHING_DEFAULT = "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf"
 
 

@@ -8,15 +8,23 @@ has it: point ``root`` (or ``$NVSLIB_GENWARP``) at the cloned repository.
 
 * **Camera.** Built from our :class:`~nvslib.synthesis.camera.Viewpoint` with
   the one convention of :mod:`nvslib.synthesis.camera`: :func:`genwarp_inputs`
-  returns GenWarp's ``rel_view_mtx`` (OpenGL axes) and projection matrices.
-  Non-square images are resized to GenWarp's square ``resolution`` and the
-  projection keeps the source's aspect ratio (``aspect_wh = W / H``, not
-  ``H / W``: the swap reported upstream in issue 12 distorts non-square views);
-  the output is resized back to the source size, as the paper's script does.
-* **Depth.** ZoeDepth ``ZoeD_N``, as GenWarp's examples and the paper's script
-  load it from ``extern/ZoeDepth`` of the checkout; when that folder is absent,
-  the same model through Hugging Face ``transformers`` (``Intel/zoedepth-nyu``,
-  :func:`nvslib.synthesis.depth.zoedepth_depth`).
+  returns GenWarp's ``rel_view_mtx`` (OpenGL axes) and projection matrices. The
+  field of view is GenWarp's example notebook's default (``examples/genwarp_inference.ipynb``
+  at b5c228a: a 19 mm lens, 35 mm-equivalent, through ``focal_length_to_fov(19, 24.)``).
+* **Non-square images.** GenWarp's example notebook (and its ``app.py``) crops a
+  non-square image to its shorter side, resizes it to the square ``resolution``
+  and uses ``aspect_wh = 1``. nvslib's choice differs, because a view must have
+  its source's size and field of view to be injected into a dataset: the whole
+  image is resized to the square (nothing is cropped away), the projection keeps
+  the source's aspect ratio (``aspect_wh = W / H``, not ``H / W``: the swap reported
+  upstream in issue 12 distorts non-square views), and the output is resized back
+  to the source size. The paper does not say what its generation notebook did
+  (``VPR.ipynb``, not in any public copy).
+* **Depth.** ZoeDepth ``ZoeD_N``, loaded from ``extern/ZoeDepth`` of the checkout
+  as GenWarp's README and example notebook do (the set-up steps below clone it);
+  when that folder is absent or its model does not load, the same model through
+  Hugging Face ``transformers`` (``Intel/zoedepth-nyu``,
+  :func:`nvslib.synthesis.depth.zoedepth_depth`), and one warning line says so.
 * **Seeds.** GenWarp draws its diffusion noise with ``torch.randn`` and no
   generator, so two calls on the same input differ. Every call here first seeds
   torch's global generators (CPU and CUDA) from the view's ``seed``
@@ -43,14 +51,20 @@ from .depth import ZOEDEPTH_DEFAULT
 
 # GenWarp's requirements.txt (sony/genwarp) less what would break nvslib's environment: its torch==2.0.1 and
 # torchvision==0.15.2 (older than nvslib's torch, which needs torch.serialization.safe_globals) and opencv-python
-# (clashes with opencv-python-headless); plus requirements_dev.txt's timm==0.6.7, without which the checkout's
-# ZoeDepth cannot load ZoeD_N ("Unexpected key(s) ... relative_position_index": sony/genwarp#2, isl-org/ZoeDepth#72).
+# (clashes with opencv-python-headless).
 GENWARP_REQUIREMENTS = ("diffusers", "accelerate", "transformers", "scipy", "omegaconf", "einops", "roma", "jaxtyping",
-                        "git+https://github.com/pesser/splatting", "timm==0.6.7")
+                        "git+https://github.com/pesser/splatting")
+# requirements_dev.txt's packages "For ZoeDepth" (GenWarp's README: "To use ZoeDepth, please install
+# requirements_dev.txt"): timm==0.6.7, without which the checkout's ZoeDepth cannot load ZoeD_N ("Unexpected key(s)
+# ... relative_position_index": sony/genwarp#2, isl-org/ZoeDepth#72), and matplotlib, which nvslib already has (its
+# pin, 3.6.2, would downgrade nvslib's matplotlib >= 3.8 and is not needed); jupyter is for GenWarp's notebooks only.
+ZOEDEPTH_REQUIREMENTS = ("timm==0.6.7",)
 SETUP_STEPS = (
-    "git clone https://github.com/sony/genwarp && cd genwarp && bash scripts/download_models.sh; "
+    "git clone https://github.com/sony/genwarp && cd genwarp && bash scripts/download_models.sh ./checkpoints "
+    "&& git clone https://github.com/isl-org/ZoeDepth.git extern/ZoeDepth; "
     "then, in nvslib's own environment (do not run `pip install -r requirements.txt`: it would replace nvslib's torch "
     "with torch 2.0.1 and add opencv-python): pip install " + " ".join(f"'{r}'" for r in GENWARP_REQUIREMENTS)
+    + " " + " ".join(f"'{r}'" for r in ZOEDEPTH_REQUIREMENTS)
     + "; then export NVSLIB_GENWARP=$PWD (a CUDA machine)"
 )
 INSTALL_HINT = "GenWarp is not installed: " + SETUP_STEPS + ", or pass root=..."
@@ -77,27 +91,29 @@ def seed_everything(seed: int) -> None:
 
 
 def load_checkout_zoedepth(root: Path, device: str):
-    """The checkout's ``extern/ZoeDepth`` ZoeD_N (what GenWarp's examples load), or ``None``.
+    """The checkout's ``extern/ZoeDepth`` ZoeD_N (what GenWarp's README and examples load), or ``None``.
 
-    ``None`` when the folder is absent, or when the model does not load (most often
-    a timm other than 0.6.7: "Unexpected key(s) ... relative_position_index"); then
-    ZoeDepth comes from ``transformers`` (:func:`nvslib.synthesis.depth.zoedepth_depth`)
-    and one warning says why.
+    ``None`` when the folder is absent (``git clone https://github.com/isl-org/ZoeDepth.git extern/ZoeDepth``
+    in the checkout adds it), or when the model does not load (most often a timm other than 0.6.7:
+    "Unexpected key(s) ... relative_position_index"); then ZoeDepth comes from ``transformers``
+    (:func:`nvslib.synthesis.depth.zoedepth_depth`) and one warning line says which model and why.
     """
+    import warnings
+
     zoe = Path(root) / "extern" / "ZoeDepth"
+    instead = f"using ZoeDepth from transformers ({ZOEDEPTH_DEFAULT}) instead"
     if not zoe.is_dir():
+        warnings.warn(f"GenWarp checkout has no extern/ZoeDepth ({zoe}); {instead}. For the checkout's own: "
+                      f"git clone https://github.com/isl-org/ZoeDepth.git {zoe}", RuntimeWarning, stacklevel=2)
         return None
     import torch
 
     try:
         return torch.hub.load(str(zoe), "ZoeD_N", source="local", pretrained=True, trust_repo=True).to(device)
     except Exception as exc:  # the checkout's own code: any failure means "use the other ZoeDepth"
-        import warnings
-
         reason = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
-        warnings.warn(f"GenWarp checkout's ZoeDepth ({zoe}) did not load ({type(exc).__name__}: {reason}); using "
-                      f"ZoeDepth from transformers ({ZOEDEPTH_DEFAULT}) instead. For the checkout's own, "
-                      "pip install 'timm==0.6.7'.", RuntimeWarning, stacklevel=2)
+        warnings.warn(f"GenWarp checkout's ZoeDepth ({zoe}) did not load ({type(exc).__name__}: {reason}); {instead}. "
+                      "For the checkout's own, pip install 'timm==0.6.7'.", RuntimeWarning, stacklevel=2)
         return None
 
 

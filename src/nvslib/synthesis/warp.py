@@ -262,8 +262,8 @@ class Warp(Synthesizer):
     renderer
         ``mesh`` (default) or ``splat`` (nvslib 0.1, for comparison).
     fovy_deg
-        Vertical field of view; default from the paper's script (19 mm lens on a
-        24 mm sensor, about 64.6 degrees).
+        Vertical field of view; default GenWarp's example notebook's (a 19 mm lens, 35 mm-equivalent, on
+        its 24 mm sensor height: about 64.6 degrees; see :data:`~nvslib.synthesis.DEFAULT_FOVY_DEG`).
     inpaint
         ``pushpull`` (default), ``telea``, ``ns`` or ``none`` (holes stay black).
     discontinuity, max_stretch
@@ -314,6 +314,13 @@ class Warp(Synthesizer):
             options["frame"] = "none" if mask is None else f"mask:{mask_hash(mask)}"
         return self.with_frame(mask, **options)
 
+    def provenance(self) -> str:
+        c = self.config
+        depth = "each dataset's scene prior" if c["depth"] == "scene" else str(c["depth"])
+        frame = {"scene": "kept where the dataset's camera has one", "none": "none", "detect": "detected per image"}.get(
+            c["frame"], "given")
+        return f"{self.name} ({c['renderer']} renderer; depth: {depth}; frame: {frame})"
+
     def _frame(self, image: np.ndarray) -> np.ndarray | None:
         frame = self.config["frame"]
         if frame == "detect":
@@ -322,7 +329,7 @@ class Warp(Synthesizer):
         if str(frame).startswith("mask:"):
             if self._frame_mask is None or self._frame_mask.shape != image.shape[:2]:
                 raise ConfigError(f"this synthesizer is bound to a frame mask of another camera ({frame}); "
-                                  "use the dataset's own for_dataset() or frame='detect'")
+                                  "bind it to the dataset (synthesizer.bind(dataset)) or use frame='detect'")
             return self._frame_mask
         return None
 

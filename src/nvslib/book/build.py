@@ -4,10 +4,8 @@
 executes each chapter's source notebook from ``notebooks/`` with the chapter's
 parameters into ``book/results/``, hides the injected-parameters cell, and
 builds the HTML with ``jupyter-book build .`` (``execute_notebooks: "off"``).
-
-The helpers below are what the chapters call to load what is present and to say
-what is missing, so a missing dataset or checkpoint is a marked gap, not a
-failed build.
+Before the chapters run it fetches what is missing once and prints the plan
+(:mod:`nvslib.plan`); the chapters themselves call :mod:`nvslib.book.chapter`.
 """
 
 from __future__ import annotations
@@ -20,14 +18,13 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
-from . import datasets as datasets_module
-from . import descriptors as descriptors_module
-from .errors import NvslibError
+from .. import datasets as datasets_module
+from .. import descriptors as descriptors_module
+from ..errors import NvslibError
+from .chapter import UNAVAILABLE_ENV, load_datasets, load_descriptors
+from .profiles import PROFILE_ENV, PROFILE_ORDER, PROFILES, chapters_of, inputs_of
 
 ROOT_ENV = "NVSLIB_BOOK_ROOT"  # the book folder (``_toc.yml``, ``book/``, ``notebooks/``); chapters' kernels inherit it
-PROFILE_ENV = "NVSLIB_PROFILE"
 BUDGET_ENV = "NVSLIB_BUDGET_MIN"
 DEFAULT_BUDGET_MIN = 120.0
 
@@ -36,185 +33,8 @@ def book_root() -> Path:
     """The book folder: ``$NVSLIB_BOOK_ROOT`` (``--root``), else this source checkout, else the working directory."""
     if os.environ.get(ROOT_ENV):
         return Path(os.environ[ROOT_ENV]).expanduser().resolve()
-    checkout = Path(__file__).resolve().parents[2]
+    checkout = Path(__file__).resolve().parents[3]
     return checkout if (checkout / "_toc.yml").is_file() else Path.cwd()
-
-
-# ------------------------------------------------------------------ profiles
-
-PROFILES = {
-    "full": "every chapter with every registered descriptor whose weights are present",
-    "paper": "the paper's tables and figures with the paper's descriptors and the weight-free ones; "
-             "the beyond-the-paper chapters with the weight-free descriptors",
-    "quick": "a first look: the fast weight-free descriptors (SAD, HOG, HDC-SIFT), two seeds, smaller sweeps",
-}
-PROFILE_ORDER = ("full", "paper", "quick")  # largest first: the default is the first whose estimate fits the budget
-QUICK_DESCRIPTORS = ("sad", "hog", "hdc-sift")
-QUICK_LIMITS = {"seeds": 2, "positions": 2, "query_offsets": 2}  # list parameters cut to their first values
-QUICK_VALUES = {"places": 60, "per_place": 2}
-
-
-def weight_free() -> list[str]:
-    """The registered descriptors that need no downloaded weights."""
-    return [n for n in descriptors_module.available() if not descriptors_module.get(n).weights]
-
-
-def apply_profile(chapters: list[dict], profile: str) -> list[dict]:
-    """The chapters with their descriptor lists (and, for ``quick``, sizes) set by ``profile``."""
-    import copy
-
-    from .tables import PAPER_DESCRIPTORS
-
-    if profile not in PROFILES:
-        raise NvslibError(f"unknown profile {profile!r}; choose one of {', '.join(PROFILES)}")
-    out = copy.deepcopy(chapters)
-    free = weight_free()
-    for chapter in out:
-        p = chapter.setdefault("parameters", {})
-        if "descriptors_used" not in p:
-            continue
-        if profile == "full":
-            p["descriptors_used"] = descriptors_module.available()
-        elif profile == "paper":
-            keep = set(free) | (set(PAPER_DESCRIPTORS) if chapter.get("part") == "paper" else set())
-            p["descriptors_used"] = [n for n in p["descriptors_used"] if n in keep]
-        else:
-            p["descriptors_used"] = [n for n in p["descriptors_used"] if n in QUICK_DESCRIPTORS] or list(QUICK_DESCRIPTORS[:1])
-    if profile == "quick":
-        for chapter in out:
-            p = chapter["parameters"]
-            for key, n in QUICK_LIMITS.items():
-                if isinstance(p.get(key), list):
-                    p[key] = p[key][:n]
-            p.update({k: v for k, v in QUICK_VALUES.items() if k in p})
-    return out
-
-
-def chapters_of(spec: Path, only: list[str] | None = None, profile: str | None = None) -> list[dict]:
-    """The chapters of ``spec`` (all, or those named in ``only``) under ``profile`` (``None``: as written)."""
-    chapters = yaml.safe_load(spec.read_text())["chapters"]
-    if only:
-        unknown = set(only) - {c["name"] for c in chapters}
-        if unknown:
-            raise NvslibError(f"no chapter named {', '.join(sorted(unknown))} in {spec}; chapters: {', '.join(c['name'] for c in chapters)}")
-        chapters = [c for c in chapters if c["name"] in only]
-    return chapters if profile is None else apply_profile(chapters, profile)
-
-
-def inputs_of(chapters: list[dict]) -> tuple[list[str], list[str]]:
-    """The datasets and descriptors the chapters ask for."""
-    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
-                   {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
-    used = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
-                  {c["parameters"]["descriptor_name"] for c in chapters if "descriptor_name" in c.get("parameters", {})})
-    return names, used
-
-
-def reproducible_output() -> None:
-    """Make the chapter's HTML tables byte-identical between runs.
-
-    pandas gives every ``Styler`` a random CSS id, and its text form shows a
-    memory address; both would make two runs of the same numbers differ. The
-    chapter's kernel shows Stylers through IPython's display-formatter registry
-    instead (pandas itself is left as it is): ids are a counter of the tables
-    shown (``T_nvs000``, ...), the text form the table's shape. Outside IPython
-    nothing is displayed, so nothing is done.
-    """
-    import itertools
-
-    from IPython import get_ipython
-    from pandas.io.formats.style import Styler
-
-    shell = get_ipython()
-    if shell is None:
-        return
-    counter = itertools.count()
-    formatters = shell.display_formatter.formatters
-    formatters["text/html"].for_type(Styler, lambda styler: styler.set_uuid(f"nvs{next(counter):03d}")._repr_html_())
-    formatters["text/plain"].for_type(
-        Styler, lambda styler, printer, cycle: printer.text(f"<Styler {styler.data.shape[0]} x {styler.data.shape[1]}>"))
-
-
-def setup_chapter() -> None:
-    """What every chapter runs first: quiet, reproducible output.
-
-    Progress bars are off; pandas shows three decimals; Styler tables are
-    byte-stable. In a book build (``$NVSLIB_BUILD_LOG`` set by ``make book``),
-    Python warnings, library logs (pooch's download messages among them) and
-    whatever C libraries write to stderr go to the chapter's log file, not the page.
-    """
-    import logging
-    import os
-    import warnings
-
-    import pandas as pd
-
-    os.environ["TQDM_DISABLE"] = "1"  # tqdm >= 4.66 reads it for every new bar
-    log_path = os.environ.get("NVSLIB_BUILD_LOG")
-    if log_path:  # a book build: everything that is not the chapter's content goes to the chapter's log file
-        build_log = open(log_path, "a", buffering=1)
-        os.dup2(build_log.fileno(), 2)  # C libraries' own writes to stderr too (the kernel would show them)
-
-        def to_build_log(message, category, filename, lineno, file=None, line=None):
-            build_log.write(warnings.formatwarning(message, category, filename, lineno, line))
-
-        warnings.showwarning = to_build_log
-        handler = logging.StreamHandler(build_log)
-        handler.setFormatter(logging.Formatter("[%(name)s] %(message)s"))
-        import pooch
-
-        loggers = [logging.getLogger(name) for name in ("", "nvslib", "transformers", "urllib3")]
-        loggers.append(pooch.get_logger())  # pooch's own Logger, not in logging's registry
-        for logger in loggers:
-            logger.handlers[:] = [handler]
-            logger.propagate = logger is loggers[0]
-    pd.set_option("display.precision", 3)
-    reproducible_output()
-
-
-UNAVAILABLE_ENV = "NVSLIB_BOOK_UNAVAILABLE"  # a JSON file: {dataset or checkpoint: why}, written once per book build
-
-
-def _unavailable() -> dict[str, str]:
-    """What the book build already tried to fetch and could not (so a chapter does not try again)."""
-    path = os.environ.get(UNAVAILABLE_ENV)
-    return json.loads(Path(path).read_text()) if path and Path(path).is_file() else {}
-
-
-def load_datasets(names, download: bool = True):
-    """Load the named datasets that can be had; returns ``(loaded, {name: reason})``.
-
-    In a book build a dataset whose download already failed once is not tried again.
-    """
-    for name in names:
-        datasets_module.spec(name)  # every name is checked before anything is loaded or downloaded
-    loaded, missing = [], {}
-    failed = _unavailable()
-    for name in names:
-        key = f"dataset:{datasets_module.spec(name).name}"
-        try:
-            loaded.append(datasets_module.load(name, download=download and key not in failed))
-        except NvslibError as exc:
-            missing[name] = failed.get(key, str(exc))
-    return loaded, missing
-
-
-def load_descriptors(names):
-    """Build the named descriptors whose weights are present; returns ``(usable, {name: reason})``."""
-    usable, missing = [], {}
-    built = [descriptors_module.get(name) for name in names]  # unknown names fail here, before any work
-    failed = _unavailable()
-    for d in built:
-        if d.weights and not d.weights_present():
-            from .descriptors.weights import WEIGHTS, path_of
-
-            reasons = [failed[f"weights:{k}"] for k in d.weights if f"weights:{k}" in failed]
-            files = ", ".join(f"{WEIGHTS[k].filename} ({WEIGHTS[k].url})" for k in d.weights)
-            missing[d.name] = reasons[0] if reasons else (
-                f"weights not on disk: {files}; put them in {path_of(d.weights[0]).parent} (or set NVSLIB_WEIGHTS)")
-            continue
-        usable.append(d)
-    return usable, missing
 
 
 def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str]:
@@ -223,8 +43,8 @@ def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str
     Prints one line per thing that could not be had and writes ``{what: why}`` to
     ``record``, which the chapters read (:data:`UNAVAILABLE_ENV`) instead of trying again.
     """
-    from .descriptors.weights import fetch
-    from .paths import offline
+    from ..descriptors.weights import fetch
+    from ..paths import offline
 
     failed: dict[str, str] = {}
     for name in dataset_names:
@@ -248,94 +68,6 @@ def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str
     record.parent.mkdir(parents=True, exist_ok=True)
     record.write_text(json.dumps(failed, indent=1, sort_keys=True))
     return failed
-
-
-def scene_of(name: str):
-    """The registry :class:`~nvslib.datasets.Scene` of a dataset (its depth prior), without loading it."""
-    return datasets_module.spec(name).scene
-
-
-def load_depth_sources(names):
-    """The learned depth sources whose weights are on disk; returns ``(present, {name: reason})``."""
-    from .synthesis import depth
-
-    for name in names:
-        depth.check_source(name)
-    present, missing = [], {}
-    for name in names:
-        if depth.weights_present(name):
-            present.append(name)
-        else:
-            model = depth.default_model(name)
-            missing[name] = (f"its weights ({model}) are not on disk; they download from https://huggingface.co/{model} "
-                             "on first use with network access (pip install 'nvslib[torch,depth]')")
-    return present, missing
-
-
-def _short_reason(name: str, why: str) -> str:
-    spec = datasets_module.DATASETS.get(name)
-    if spec is not None and ("not present" in why or "could not download" in why):
-        url = getattr(spec.source, "url", None) or getattr(spec.source, "base_url", "")
-        return (f"not on this machine; <code>nvslib.datasets.load(\"{name}\")</code> downloads it from "
-                f"<a href=\"{url}\">its official source</a> into <code>{spec.path()}</code>")
-    return why
-
-
-def _synthesizer_detail(synthesizer) -> str:
-    from html import escape
-
-    c = synthesizer.config
-    if synthesizer.name != "warp":
-        return ""
-    depth = "each dataset's scene prior" if c["depth"] == "scene" else f"<code>{escape(str(c['depth']))}</code>"
-    frame = {"scene": "kept where the dataset's camera has one", "none": "none", "detect": "detected per image"}.get(c["frame"], "given")
-    return f" ({escape(c['renderer'])} renderer; depth: {depth}; frame: {frame})"
-
-
-def what_made_this(loaded, missing_datasets, used_descriptors, missing_descriptors, synthesizer=None, note: str = "",
-                   missing_other: dict[str, str] | None = None):
-    """The chapter's provenance as one compact admonition (the same on every chapter): what ran,
-    and a collapsed list of what was missing and how to get it. Returns an ``IPython.display.HTML``."""
-    from html import escape
-
-    from IPython.display import HTML
-
-    def names(items):
-        return ", ".join(f"<code>{escape(i)}</code>" for i in items) or "none"
-
-    parts = [f"<b>Datasets:</b> {names(f'{d.name} ({d.n_reference}x{d.n_query})' for d in loaded)}"]
-    if used_descriptors is not None:
-        parts.append(f"<b>Descriptors:</b> {names(d.name for d in used_descriptors)}")
-    if synthesizer is not None:
-        parts.append(f"<b>Synthesizer:</b> <code>{escape(synthesizer.name)}</code>" + _synthesizer_detail(synthesizer))
-    body = "; ".join(parts) + "."
-    if note:
-        body += f" {note}"
-    from .datasets import DATASETS
-
-    for d in loaded:
-        spec = DATASETS.get(d.name)
-        if spec is not None and not spec.in_paper:
-            body += (f" <i>{escape(spec.title)}</i> is not a paper dataset ({escape(spec.citation)}); it stays out of "
-                     "every comparison with the paper.")
-    profile = os.environ.get(PROFILE_ENV)
-    if profile in PROFILES:
-        body += f" <b>Profile:</b> <code>{escape(profile)}</code>"
-        body += (" (every registered descriptor whose weights are present)." if profile == "full" else
-                 f": this chapter runs fewer descriptors than the <code>full</code> profile ({escape(PROFILES[profile])}); "
-                 "<code>make book BOOK_ARGS=\"--profile full\"</code> runs them all.")
-    missing = [f"<li>dataset <code>{escape(n)}</code> (shown as n/a): {_short_reason(n, why)}</li>" for n, why in missing_datasets.items()]
-    missing += [f"<li>descriptor <code>{escape(n)}</code> (shown as n/a): {escape(why)}</li>" for n, why in missing_descriptors.items()]
-    missing += [f"<li>{escape(n)} (not run): {escape(why)}</li>" for n, why in (missing_other or {}).items()]
-    details = ""
-    if missing:
-        counts = [f"{len(missing_datasets)} datasets", f"{len(missing_descriptors)} descriptors"]
-        if missing_other:
-            counts.append(f"{len(missing_other)} other")
-        details = (f"<details><summary>Not in this build: {', '.join(counts)} (click for how to get them)</summary>"
-                   f"<ul>{''.join(missing)}</ul></details>")
-    return HTML(f'<div class="admonition note nvslib-provenance"><p class="admonition-title">What made this chapter</p>'
-                f"<p>{body}</p>{details}</div>")
 
 
 def _tag_cells(path: Path) -> None:
@@ -363,10 +95,10 @@ def source_fingerprint() -> str:
     """Hash of the library's code and package data: a chapter is re-run when nvslib changes."""
     import hashlib
 
-    from . import __version__
+    from .. import __version__
 
     digest = hashlib.sha256(__version__.encode())
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parents[1]
     for path in sorted(package.rglob("*")):
         if path.is_file() and path.suffix in (".py", ".csv", ".txt", ".yml") and "__pycache__" not in path.parts:
             digest.update(str(path.relative_to(package)).encode())
@@ -448,10 +180,10 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). ``fetch=False``: the
     caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before planning).
     """
-    from . import plan
+    from .. import plan
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from .descriptors.weights import WEIGHTS, is_present
+    from ..descriptors.weights import WEIGHTS, is_present
 
     record_path = book_root() / "book" / "results" / ".build.json"
     record = json.loads(record_path.read_text()) if record_path.is_file() else {}
@@ -510,12 +242,13 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
 def plan_lines(chapters: list[dict]):
     """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed;
     nothing is downloaded (the rendered street is made, once, as the build would)."""
-    from . import plan
+    from .. import plan
 
     names, used = inputs_of(chapters)
-    loaded, _ = load_datasets([n for n in names if n != "rendered"], download=False)
-    if "rendered" in names or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
-        loaded += load_datasets(["rendered"])[0]
+    generated = [n for n, s in datasets_module.DATASETS.items() if s.generated]  # rendered here, not downloaded
+    loaded, _ = load_datasets([n for n in names if n not in generated], download=False)
+    if set(names) & set(generated) or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
+        loaded += load_datasets(generated)[0]
     usable, _ = load_descriptors(used)
     return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
 
@@ -524,7 +257,7 @@ def not_counted(chapters: list[dict]) -> str:
     """The plan's closing line with ``--plan`` (which downloads nothing): the datasets and descriptors it could not
     count because their files are not on disk, which ``make book`` downloads before it plans."""
     names, used = inputs_of(chapters)
-    datasets_missing = [n for n in names if n != "rendered" and not datasets_module.spec(n).is_present()]
+    datasets_missing = [n for n in names if not datasets_module.spec(n).generated and not datasets_module.spec(n).is_present()]
     weights_missing = list(load_descriptors(used)[1])
     if not datasets_missing and not weights_missing:
         return "[plan] every dataset and weights file is on disk: nothing is left out"
@@ -537,7 +270,7 @@ def not_counted(chapters: list[dict]) -> str:
 def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: float) -> tuple[str, dict[str, float]]:
     """The largest profile whose estimated chapter time (on ``jobs`` chapters at a time) fits ``budget_min``
     minutes, and every profile's estimate; ``quick`` when none fits."""
-    from . import plan
+    from .. import plan
 
     estimates = {}
     for profile in PROFILE_ORDER:
@@ -560,7 +293,7 @@ def write_build_summary(chapters: list[dict], profile: str, out: Path) -> None:
             where = "**not on this machine**: `n/a` in every table (downloaded on first use with network access)"
         elif ds.is_bundled_copy():
             where = "bundled with nvslib"
-        elif isinstance(ds.source, datasets_module.RenderedSource):
+        elif ds.generated:
             where = f"rendered by nvslib ({ds.source.n} places), not in the paper"
         else:
             where = f"from `{ds.path()}`"
@@ -606,7 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     print("[book] datasets present: " + ", ".join(f"{n}={'yes' if p else 'no'}" for n, p in present.items()), flush=True)
     print(f"[book] data root: {datasets_module.data_root()}", flush=True)
     try:
-        from . import plan
+        from .. import plan
 
         jobs = max(1, args.jobs or os.cpu_count() or 1)
         profile = args.profile

@@ -1,0 +1,132 @@
+"""Loading a registered dataset: find it (data root, bundled copy, cache), download it when missing, check it."""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Sequence
+
+from PIL import Image, UnidentifiedImageError
+
+from ..errors import DatasetError
+from ..images import list_images
+from ..paths import data_root, mirrored, offline
+from .dataset import Dataset
+from .registry import DATASETS, DatasetSpec, spec
+
+
+def _check_headers(paths: Sequence[Path]) -> None:
+    """Open every image header (cheap) so a non-image file is reported at load time."""
+    for path in paths:
+        try:
+            with Image.open(path):
+                pass
+        except (UnidentifiedImageError, OSError) as exc:
+            raise DatasetError(f"cannot read image {path}: {exc}. Replace or remove this file.") from None
+
+
+def load(name: str, root: str | os.PathLike | None = None, download: bool = True) -> Dataset:
+    """Load a registered dataset, downloading it first when missing.
+
+    Parameters
+    ----------
+    name
+        One of :data:`DATASETS` (case-insensitive): ``gardenspoint``, ``sfu``,
+        ``stlucia``, ``corridor``, ``essex3in1``.
+    root
+        Data root; defaults to ``$NVSLIB_DATA`` (see :mod:`nvslib.paths`).
+    download
+        Fetch the dataset from its official source when it is not present.
+        ``$NVSLIB_OFFLINE=1`` turns downloads off globally.
+
+    Raises
+    ------
+    ConfigError
+        Unknown dataset name.
+    DatasetError
+        Missing dataset that could not be downloaded, ground truth that does not
+        match the images, or an unreadable image; the message says what to do.
+    """
+    s = spec(name)
+    folder = s.path(root)
+    if not s.is_present(root):
+        rendered = s.generated
+        if not download or (offline() and not rendered):
+            raise DatasetError(f"dataset {s.name!r} is not present: {s.manual_instructions(root)}")
+        attempt = (s.name, str(folder), mirrored(s.url))  # one try per process, place and source: cells do not retry
+        if not rendered and attempt in _FAILED_DOWNLOADS:
+            raise DatasetError(_FAILED_DOWNLOADS[attempt])
+        try:
+            _download(s, folder, root)
+        except DatasetError as exc:
+            _FAILED_DOWNLOADS[attempt] = str(exc)
+            raise
+    if s.is_bundled_copy(root):
+        verify_bundled(s)
+    reference = list_images(folder / s.reference_dir)
+    query = list_images(folder / s.query_dir)
+    for side, files in (("reference", reference), ("query", query)):
+        if not files:
+            raise DatasetError(f"no images in {folder / (s.reference_dir if side == 'reference' else s.query_dir)}")
+    _check_headers(reference + query)
+    fetch = getattr(s.ground_truth, "fetch", None)  # a ground-truth file published apart from the images
+    if fetch is not None and download and not offline():
+        fetch(folder)
+    truth = s.ground_truth(folder, len(reference), len(query))
+    return Dataset(s.name, reference, query, truth.hard, truth.soft, scene=s.scene, ground_truth_note=truth.note,
+                   origin=s.title)
+
+
+_FAILED_DOWNLOADS: dict[tuple[str, str, str], str] = {}
+
+
+def download(name: str, root: str | os.PathLike | None = None) -> Path:
+    """Download a registered dataset into the data root from its official source (or ``$NVSLIB_MIRROR``),
+    verified, even when a bundled copy exists; returns its folder. Nothing is done when it is already there."""
+    s = spec(name)
+    if s.generated:
+        return load(name, root).reference_paths[0].parent.parent
+    folder = data_root(root) / s.folder
+    if not s._holds(folder):
+        if offline():
+            raise DatasetError(f"cannot download {s.name!r}: NVSLIB_OFFLINE is set; {s.manual_instructions(root)}")
+        _download(s, folder, root)
+    return folder
+
+
+@lru_cache(maxsize=None)
+def _verified_bundle(name: str, folder: str) -> None:
+    s = DATASETS[name]
+    from ..download import sha256_of
+
+    for relative, digest in s.source.registry().items():
+        path = Path(folder) / relative
+        if not path.is_file() or sha256_of(path) != digest:
+            raise DatasetError(f"the {s.title} copy bundled with nvslib is damaged ({path} is missing or differs from its "
+                               f"SHA-256 in corridor_sha256.txt); reinstall nvslib, or {s.manual_instructions()}")
+
+
+def verify_bundled(s: DatasetSpec) -> None:
+    """Check every file of the bundled copy against the package's SHA-256 list (once per process)."""
+    _verified_bundle(s.name, str(s.bundled_path()))
+
+
+def _download(s: DatasetSpec, folder: Path, root: str | os.PathLike | None) -> None:
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        if folder.exists() and not any(folder.iterdir()):
+            folder.rmdir()
+        if folder.exists():
+            raise DatasetError(
+                f"{folder} exists but lacks {s.reference_dir}/ or {s.query_dir}/; "
+                f"remove it to re-download, or {s.manual_instructions(root)}"
+            )
+        s.source.fetch(folder, s)
+    except DatasetError:
+        raise
+    except Exception as exc:  # network, checksum, permissions, bad archive
+        raise DatasetError(
+            f"could not download dataset {s.name!r} ({type(exc).__name__}: {exc}); "
+            f"{s.manual_instructions(root)}"
+        ) from None

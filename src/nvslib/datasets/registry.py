@@ -1,0 +1,230 @@
+"""The registry of datasets: one :class:`DatasetSpec` per name, with its source, layout, ground-truth
+rule and scene prior, declared once and read by the loaders, the CLI, the tables and the book."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Callable
+
+from ..errors import ConfigError
+from ..paths import cache_dir, data_root
+from .dataset import Scene
+from .groundtruth import GroundTruth, PublishedFile, gt_identity, gt_npz, gt_npz_hard, gt_vprbench
+from .sources import ArchiveSource, FileListSource, RenderedSource
+
+PAPER_REPOSITORY = "https://raw.githubusercontent.com/zawadsadat/nvs-vpr-eval/692e87101fd6d065682bdba51743f5ef33d3a8ba/"
+ESSEX3IN1_GT_URL = PAPER_REPOSITORY + "images/ESSEX3IN1/GT_original.npz"  # the paper's base-set ground truth
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """Everything needed to find, fetch and parse one dataset."""
+
+    name: str
+    title: str
+    folder: str
+    reference_dir: str
+    query_dir: str
+    ground_truth: Callable[[Path, int, int], GroundTruth]
+    source: ArchiveSource | FileListSource | RenderedSource
+    layout: str
+    ground_truth_rule: str
+    label: str
+    citation: str = ""
+    scene: Scene = Scene()
+    in_paper: bool = True
+    bundled: str | None = None  # folder under the package's data/ that ships a copy
+    second_traverse: str | None = None  # a folder beside the reference: the same places from a lateral offset
+
+    def _holds(self, folder: Path) -> bool:
+        return (folder / self.reference_dir).is_dir() and (folder / self.query_dir).is_dir()
+
+    def bundled_path(self) -> Path | None:
+        """The copy shipped inside the package, when this dataset has one and it is installed."""
+        if self.bundled is None:
+            return None
+        folder = Path(str(resources.files("nvslib").joinpath("data", self.bundled)))
+        return folder if self._holds(folder) else None
+
+    def path(self, root: str | os.PathLike | None = None) -> Path:
+        """Where the dataset is read from: the data root's copy, else the bundled one, else where it will be fetched."""
+        if self.generated and root is None:  # generated data: with the cache, not in a (read-only) mirror
+            return cache_dir() / "datasets" / f"{self.folder}-v{self.source.version}-{self.source.n}"
+        folder = data_root(root) / self.folder
+        if not self._holds(folder) and self.bundled_path() is not None:
+            return self.bundled_path()
+        return folder
+
+    def is_present(self, root: str | os.PathLike | None = None) -> bool:
+        return self._holds(self.path(root))
+
+    def is_bundled_copy(self, root: str | os.PathLike | None = None) -> bool:
+        return self.bundled_path() is not None and self.path(root) == self.bundled_path()
+
+    def locate(self, tree: Path) -> Path | None:
+        """Folder at or up to three levels below ``tree`` that holds both image folders."""
+        for depth in range(4):
+            for candidate in sorted(tree.glob("/".join(["*"] * depth)) if depth else [tree]):
+                if (candidate / self.reference_dir).is_dir() and (candidate / self.query_dir).is_dir():
+                    return candidate
+        return None
+
+    @property
+    def url(self) -> str:
+        return self.source.url
+
+    @property
+    def generated(self) -> bool:
+        """True for a dataset nvslib renders itself (nothing to download)."""
+        return isinstance(self.source, RenderedSource)
+
+    def manual_instructions(self, root: str | os.PathLike | None = None) -> str:
+        url = self.url
+        return (
+            f"put the {self.title} dataset in {self.path(root)} with the layout {self.layout} "
+            f"(official source: {url}), or set NVSLIB_DATA to the folder that holds "
+            f"'{self.folder}/'"
+        )
+
+
+
+DATASETS: dict[str, DatasetSpec] = {
+    spec.name: spec
+    for spec in [
+        DatasetSpec(
+            name="gardenspoint",
+            title="GardensPoint Walking",
+            folder="GardensPoint",
+            reference_dir="day_right",
+            query_dir="night_right",
+            second_traverse="day_left",
+            ground_truth=gt_identity,
+            source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/GardensPoint_Walking.zip"),
+            layout="day_left/, day_right/ (reference), night_right/ (query), Image000.jpg ...",
+            ground_truth_rule="frame-for-frame: gt_hard = eye(200), gt_soft = gt_hard dilated by +/-8 rows "
+                              "(the paper's code and VPR_Tutorial's demo.py)",
+            label="GardensPoint",
+            citation="Glover, Gardens Point Walking dataset (QUT), via VPR_Tutorial",
+            scene=Scene("ground", {"camera_height": 1.6, "far": 30.0},
+                        note="hand-held walk on campus paths: open ground, buildings and trees some 10-40 m away"),
+        ),
+        DatasetSpec(
+            name="sfu",
+            title="SFU Mountain",
+            folder="SFU",
+            reference_dir="dry",
+            query_dir="jan",
+            ground_truth=gt_npz_hard,
+            source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/SFU.zip"),
+            layout="dry/ (reference), jan/ (query), GT.npz",
+            ground_truth_rule="gt_hard = GT.npz's GThard; gt_soft = gt_hard dilated by +/-8 rows, not the file's GTsoft "
+                              "(the paper's SFUDataset.load, zawadsadat/nvs-vpr-eval datasets/load_dataset.py)",
+            label="SFU",
+            citation="Bruce et al., SFU Mountain dataset, via VPR_Tutorial",
+            scene=Scene("box", {"width": 8.0, "height": None, "camera_height": 1.0, "far": 40.0, "wall_height": 15.0},
+                        note="a robot on forest trails: a path some 8 m wide between trees, open sky, camera about 1 m high"),
+        ),
+        DatasetSpec(
+            name="stlucia",
+            title="StLucia (small)",
+            folder="StLucia_small",
+            reference_dir="100909_0845",
+            query_dir="180809_1545",
+            ground_truth=gt_npz,
+            source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/StLucia_small.zip"),
+            layout="100909_0845/ (reference), 180809_1545/ (query), GT.npz",
+            ground_truth_rule="GT.npz as published: GThard and GTsoft (the paper's StLuciaDataset.load and VPR_Tutorial)",
+            label="StLucia",
+            citation="Glover et al., St Lucia multiple times of day, via VPR_Tutorial",
+            scene=Scene("box", {"width": 20.0, "height": None, "camera_height": 1.5, "far": 50.0, "lateral": -2.0,
+                                "wall_height": 8.0},
+                        note="a car on suburban streets: a 20 m street between houses and trees, driving on the left (2 m left of centre), open sky"),
+        ),
+        DatasetSpec(
+            name="corridor",
+            title="Corridor",
+            folder="Corridor",
+            reference_dir="ref",
+            query_dir="query",
+            ground_truth=gt_vprbench,
+            source=FileListSource(
+                "https://raw.githubusercontent.com/MubarizZaffar/VPR-Bench/"
+                "77ad30f3684476717188c67d7f3f66be19f832af/datasets/corridor/",
+                "corridor_sha256.txt",
+            ),
+            layout="ref/, query/, ground_truth_new.npy (VPR-Bench)",
+            ground_truth_rule="gt_hard = the matches listed in VPR-Bench's ground_truth_new.npy (+/-2 frames); "
+                              "gt_soft = gt_hard dilated by +/-8 rows (the paper's evaluation code)",
+            label="Corridor",
+            bundled="corridor",
+            citation="Milford, Vision-based place recognition: how low can you go?, IJRR 2013",
+            scene=Scene("box", {"width": 2.0, "height": 2.6, "camera_height": 1.2, "far": 25.0}, frame=True,
+                        note="an office corridor about 2 m wide and 2.6 m high, seen through a fisheye lens (dark circular frame)"),
+        ),
+        DatasetSpec(
+            name="essex3in1",
+            title="ESSEX3IN1",
+            folder="ESSEX3IN1",
+            reference_dir="reference_combined",
+            query_dir="query_combined",
+            ground_truth=PublishedFile(ESSEX3IN1_GT_URL, "GT_original.npz"),
+            source=ArchiveSource(
+                "https://github.com/MubarizZaffar/ESSEX3IN1-Dataset/archive/HEAD.zip"
+            ),
+            layout="reference_combined/0..209.jpg, query_combined/0..209.jpg (VPR-Bench), GT_original.npz (the paper's)",
+            ground_truth_rule="GThard and GTsoft as stored in the paper's images/ESSEX3IN1/GT_original.npz "
+                              "(zawadsadat/nvs-vpr-eval at 692e871, read as its ESSEX3IN1Dataset.load reads GT.npz: rows "
+                              "= the references, columns cut to the queries), downloaded on first use; the commit pins "
+                              "the file (no SHA-256 is published). Without it: VPR-Bench's identity with +/-8 rows, "
+                              "marked as not the paper's ground truth",
+            label="ESSEX3IN1",
+            citation="Zaffar et al., ESSEX3IN1, 2020",
+            scene=Scene("box", {"width": 4.0, "height": 3.0, "camera_height": 1.5, "far": 15.0},
+                        note="indoor and campus scenes at close range (treated as indoor): a 4 m wide, 3 m high room or passage"),
+        ),
+        DatasetSpec(
+            name="rendered",
+            title="Rendered street (nvslib)",
+            folder="RenderedStreet",
+            reference_dir="reference",
+            query_dir="query",
+            ground_truth=gt_identity,
+            source=RenderedSource(),
+            layout="reference/0000.png.., query/0000.png.. (frame-for-frame, rendered by nvslib.scenes)",
+            ground_truth_rule="frame-for-frame by construction (query i is taken at reference i's position along the "
+                              "street): gt_hard = eye, gt_soft = gt_hard dilated by +/-8 rows",
+            label="Rendered street (not in the paper)",
+            in_paper=False,
+            citation="rendered by nvslib.scenes: a curved street with exact geometry, façades textured with "
+                     "scikit-image's brick and gravel photographs; reference on the centre line, query 0.25 m right, "
+                     "turned 2 deg",
+            scene=Scene("box", {"width": 12.0, "height": None, "camera_height": 1.6, "far": 22.7, "wall_height": 13.6},
+                        note="the rendered street's own geometry, straightened: façades 12 m apart and 13.6 m high, "
+                             "the bend closing the view about 23 m ahead"),
+        ),
+    ]
+}
+
+
+def spec(name: str) -> DatasetSpec:
+    """The registered :class:`DatasetSpec` for ``name`` (case-insensitive)."""
+    key = name.strip().lower().replace("_", "").replace("-", "")
+    aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1",
+               "renderedstreet": "rendered", "renderedcanyon": "rendered", "renderedcorridor": "rendered"}
+    key = aliases.get(key, key)
+    if key not in DATASETS:
+        raise ConfigError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}")
+    return DATASETS[key]
+
+
+def available(root: str | os.PathLike | None = None) -> dict[str, bool]:
+    """Map each registered dataset name to whether it is present under the data root."""
+    return {name: s.is_present(root) for name, s in DATASETS.items()}
+
+
+def key_of(name: str) -> str:
+    """The canonical name of a registered dataset (checked: an unknown name is one clear error)."""
+    return spec(name).name
