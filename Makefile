@@ -18,7 +18,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e ".[torch,depth,dask,book,test]"
+	$(PY) -m pip install -q -c constraints.txt -e ".[torch,depth,dask,parquet,book,test]"
 	$(PY) -m pip install -q -c constraints.txt --no-deps "patchnetvlad==0.1.8"
 	$(PY) -m pip install -q -c constraints.txt tensorflow-cpu "setuptools<81"
 	$(PY) -m pip install -q -c constraints.txt --no-deps tensorflow-hub tf-keras

@@ -10,6 +10,7 @@ parts:
       - file: book/results/12_reference_grid
       - file: book/results/05_novel_views
       - file: book/results/06_pr_curves
+      - file: book/results/15_reproduction
   - caption: Beyond the paper
     chapters:
       - file: book/results/08_uncertainty

@@ -1,15 +1,16 @@
 # One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters.
 # part: paper (the paper's tables and figures) or beyond; the profiles (nvslib.book.PROFILES) read it.
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
+# Descriptors are selected from the registry: a list of names, {tags: [...], names: [...]} or all (every registered
+# descriptor, plugins included). Tags: paper (the paper's seven), vprbench (VPR-Bench's baselines), modern (today's
+# learned), stand-in (HDC-SIFT), quick, learned, weight-free. Tables order them as the paper does, then the registry.
 defaults: &defaults
   datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
-  # the paper's seven, VPR-Bench's baselines, nvslib's HDC-SIFT, today's learned descriptors (n/a without weights)
-  descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, cohog, densevlad, hdc-sift,
-                     megaloc, boq, salad]
+  descriptors_used: all   # the paper's seven, VPR-Bench's baselines, HDC-SIFT, today's learned (n/a without weights)
 # The ten-seed chapters leave out CoHOG and DenseVLAD: their region matching and dense SIFT would add
 # hours on two cores (see benchmarks/descriptors.py); add them to descriptors_used to include them.
 seeded: &seeded
-  descriptors_used: [netvlad, hdc-delf, patchnetvlad, cosplace, eigenplaces, alexnet, sad, hog, hdc-sift, megaloc, boq, salad]
+  descriptors_used: {tags: [paper, modern, stand-in], names: [hog]}
 chapters:
   - name: baseline
     part: paper
@@ -38,24 +39,28 @@ chapters:
       preset: paper
   - name: grid
     part: paper
+    title: "Table IV: number of views and size of viewpoint change"
     notebook: notebooks/04_grid.ipynb
     output: book/results/04_grid.ipynb
     parameters:
       <<: *defaults
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
+      targets: [query]
       ks: [10, 50, 100]
       levels: [medium, large]
       seeds: [0]
       preset: paper
   - name: reference_grid
     part: paper
-    notebook: notebooks/12_reference_grid.ipynb
+    title: Reference injection grid
+    notebook: notebooks/04_grid.ipynb   # the grid notebook, with the views injected into the reference set
     output: book/results/12_reference_grid.ipynb
     parameters:
       <<: *defaults
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
+      targets: [reference]
       ks: [10, 50, 100]
       levels: [small, medium, large]
       seeds: [0]
@@ -82,13 +87,19 @@ chapters:
       k: 100
       level: large
       seed: 0
+  - name: reproduction
+    part: paper
+    notebook: notebooks/15_reproduction.ipynb
+    output: book/results/15_reproduction.ipynb
+    parameters:
+      datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
+      descriptors_used: {tags: [paper]}
   - name: descriptors
     part: paper
     notebook: notebooks/07_descriptors.ipynb
     output: book/results/07_descriptors.ipynb
     parameters:
-      descriptors_used: [sad, hog, cohog, densevlad, hdc-sift, alexnet, netvlad, patchnetvlad, cosplace, eigenplaces, hdc-delf,
-                         megaloc, boq, salad]
+      descriptors_used: all
       datasets: [corridor]
   - name: uncertainty
     part: beyond
@@ -131,7 +142,7 @@ chapters:
     notebook: notebooks/11_fidelity.ipynb
     output: book/results/11_fidelity.ipynb
     parameters:
-      descriptors_used: [sad, hog, hdc-sift, alexnet, netvlad, cosplace, eigenplaces]
+      descriptors_used: {tags: [quick], names: [alexnet, netvlad, cosplace, eigenplaces]}
       positions: [0.0, 3.0, 6.0, 9.0, 12.0]
       angles: [5, 10, 20, 30, 45]
       datasets: [gardenspoint]
@@ -156,7 +167,7 @@ chapters:
     notebook: notebooks/14_extra_views.ipynb
     output: book/results/14_extra_views.ipynb
     parameters:
-      descriptors_used: [sad, hog, hdc-sift]
+      descriptors_used: {tags: [quick]}
       query_offsets: [0.0, 0.5, 1.0, 2.0]
       places: 200
       seeds: [0, 1, 2]

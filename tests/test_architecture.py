@@ -127,7 +127,7 @@ def test_every_method_file_names_its_paper_and_the_upstream_commit_it_was_checke
 
     import sys
 
-    files = {Path(sys.modules[cls.__module__].__file__) for cls in descriptors.REGISTRY.values()
+    files = {Path(sys.modules[cls.__module__].__file__) for cls in descriptors.DESCRIPTORS.classes.values()
              if cls.__module__.startswith("nvslib.")}
     assert len(files) >= 12
     for file in sorted(files):

@@ -42,6 +42,15 @@ def mirror_path(www: Path, url: str) -> Path:
     return www / parts.netloc / parts.path.lstrip("/")
 
 
+def essex_paper_gt() -> dict[str, np.ndarray]:
+    """A stand-in for the paper's images/ESSEX3IN1/GT_original.npz at the fixture's size: more columns than queries
+    (the loader cuts them) and a GTsoft that is not +/-8 rows (so reading it as stored is visible)."""
+    hard = np.zeros((N, N + 2), bool)
+    hard[np.arange(N), np.arange(N)] = True
+    soft = np.abs(np.arange(N)[:, None] - np.arange(N + 2)[None]) <= 1
+    return {"GThard": hard, "GTsoft": soft}
+
+
 def build_mirror(www: Path, scratch: Path) -> None:
     """Every dataset source of the registry, at its URL's path under ``www``."""
     makers = {"gardenspoint": lambda r: make_gardenspoint(r, N), "sfu": lambda r: make_npz_dataset(r, "SFU", "dry", "jan", N),
@@ -54,6 +63,9 @@ def build_mirror(www: Path, scratch: Path) -> None:
         target = mirror_path(www, spec.url)
         target.parent.mkdir(parents=True, exist_ok=True)
         zip_tree(tree, target, tops.get(name, spec.folder))
+    gt = mirror_path(www, datasets.ESSEX3IN1_GT_URL)  # the paper's ESSEX3IN1 ground truth, at its raw-file URL's path
+    gt.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(gt, **essex_paper_gt())
     corridor = datasets.DATASETS["corridor"]
     for relative in corridor.source.registry():
         target = mirror_path(www, corridor.url + relative)
@@ -95,6 +107,32 @@ def test_every_dataset_downloads_through_the_mirror(mirror, tmp_path):
         assert folder == root / datasets.DATASETS[name].folder and ds.reference_paths[0].is_relative_to(root), name
     assert datasets.load("corridor", root=root).gt_hard.shape == (111, 111)
     assert not list(root.glob(".download-*"))  # no temporary folder left behind
+
+
+def test_essex3in1_reads_the_papers_ground_truth_as_stored_and_says_so_when_it_cannot(mirror, tmp_path, monkeypatch):
+    """Online: the paper's GT_original.npz is downloaded beside the images and read as its loader reads it (rows the
+    references, columns cut to the queries, GThard and GTsoft as stored). Offline: one line, VPR-Bench's identity
+    with +/-8 rows, and a note for the provenance box."""
+    import warnings
+
+    root = tmp_path / "data"
+    datasets.download("essex3in1", root=root)
+    ds = datasets.load("essex3in1", root=root)
+    stored = essex_paper_gt()
+    assert (root / "ESSEX3IN1" / "GT_original.npz").is_file() and ds.ground_truth_note == ""
+    np.testing.assert_array_equal(ds.gt_hard, stored["GThard"][:, :N])
+    np.testing.assert_array_equal(ds.gt_soft, stored["GTsoft"][:, :N])
+    (root / "ESSEX3IN1" / "GT_original.npz").unlink()
+    monkeypatch.setenv("NVSLIB_OFFLINE", "1")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        offline = [datasets.load("essex3in1", root=root) for _ in range(3)]
+    said = [str(w.message) for w in caught if "ground truth" in str(w.message)]
+    assert len(said) == 1 and "not the paper's ground truth" in said[0], said
+    assert offline[0].gt_soft.all() and "not the paper's ground truth" in offline[0].ground_truth_note  # +/-8 rows of 4
+    from nvslib import book
+
+    assert "not the paper&#x27;s ground truth" in book.what_made_this(offline[:1], {}, None, {}).data
 
 
 def test_a_mirror_folder_works_like_a_server(mirror, tmp_path, monkeypatch):
@@ -264,9 +302,11 @@ def test_first_online_run_from_the_wheel(wheel_venv, mirror, tmp_path):
     for name in names:
         out = run_installed(wheel_venv, "evaluate", "--dataset", name, "--descriptor", "sad", "--json", env=env)
         assert out.returncode == 0, (name, out.stderr)
+        assert "not the paper's ground truth" not in out.stderr, out.stderr  # ESSEX3IN1: the paper's file, downloaded
         result = json.loads(out.stdout.strip().splitlines()[-1])
         assert result["n_query"] == (111 if name == "corridor" else N)
         print(f"{name}: sad AUC {result['auc']:.4f} over {result['n_query']} queries")
+    assert (tmp_path / "data" / "ESSEX3IN1" / "GT_original.npz").read_bytes() == mirror_path(www, datasets.ESSEX3IN1_GT_URL).read_bytes()
 
 
 # ------------------------------------------------------------------ every learned descriptor, from the wheel

@@ -17,7 +17,7 @@ def test_pivot_shows_a_descriptor_registered_by_a_user(monkeypatch):
         def describe(self, images):
             return np.stack([np.asarray(i, np.float32).ravel()[:8] for i in images])
 
-    monkeypatch.setitem(descriptors.REGISTRY, "my-descriptor", Mine)
+    monkeypatch.setitem(descriptors.DESCRIPTORS.classes, "my-descriptor", Mine)
     results = pd.DataFrame([{"dataset": "corridor", "descriptor": "my-descriptor", "auc": 0.5},
                             {"dataset": "corridor", "descriptor": "sad", "auc": 0.29},
                             {"dataset": "corridor", "descriptor": "unregistered", "auc": 0.1}])

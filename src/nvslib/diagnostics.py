@@ -136,3 +136,15 @@ def fp_share(S: np.ndarray, dataset: Dataset, n_thresh: int = 100) -> pd.DataFra
         share = np.where(fp_all > 0, fp_new / fp_all, np.nan)
     return pd.DataFrame({"threshold": thresholds, "recall": tp_all / labels.sum(), "fp_all": fp_all, "fp_new": fp_new,
                          "tp_all": tp_all, "tp_new": tp_new, "fp_share_new": share})
+
+
+def threshold_range_text(S: np.ndarray, dataset: Dataset) -> str:
+    """One paragraph: the range of S the threshold sweep runs over, for the original and the new pairs, and when
+    the threshold effect vanishes."""
+    prepared, _ = metrics.prepared(S, dataset.gt_hard, dataset.gt_soft)  # S as the threshold sweep sees it
+    new = new_pair_mask(dataset)
+    return (f"The sweep runs from max(S) to min(S) of the injected matrix. Original pairs span "
+            f"[{prepared[~new].min():.4g}, {prepared[~new].max():.4g}], new pairs "
+            f"[{prepared[new].min():.4g}, {prepared[new].max():.4g}]. When the new pairs stay inside the original range "
+            "the sweep's ends do not move, and for a descriptor that scores each pair alone the original pairs "
+            "keep their thresholds: the threshold effect is then zero.")

@@ -6,7 +6,6 @@ import hashlib
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -16,7 +15,7 @@ from .progress import tqdm
 
 from . import metrics
 from .cache import ArrayCache, file_hash, stable_hash
-from .datasets import Dataset, load_image
+from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .errors import ConfigError
 from .determinism import fixed_threads
@@ -334,37 +333,6 @@ def check_grid(datasets, descriptors, synthesizer, spec: GridSpec, n_jobs, backe
         raise ConfigError(f"backend must be one of {', '.join(BACKENDS)} or None, got {backend!r}")
 
 
-def _run_cells_on_dask(cells, by_name, configured, synthesizers, spec, fingerprints, bases, cache_root, progress):
-    """The cells as tasks of the current ``dask.distributed`` client: datasets, descriptors, the
-    synthesizer and the base matrices are scattered once to every worker, not shipped with each task."""
-    try:
-        from distributed import get_client
-    except ImportError:
-        raise ConfigError("backend='dask' needs dask.distributed: pip install 'nvslib[dask]'") from None
-    try:
-        client = get_client()
-    except ValueError:
-        raise ConfigError("backend='dask' runs on the current dask client: create one first, e.g. "
-                          "distributed.Client(LocalCluster()) or Client('scheduler-address:8786')") from None
-    names = sorted(by_name)
-    dataset_futures = dict(zip(names, client.scatter([by_name[n] for n in names], broadcast=True)))
-    pairs = sorted(configured)
-    descriptor_futures = dict(zip(pairs, client.scatter([configured[p] for p in pairs], broadcast=True)))
-    base_pairs = sorted(bases)
-    base_futures = dict(zip(base_pairs, client.scatter([bases[p] for p in base_pairs], broadcast=True))) if bases else {}
-    synth_futures = dict(zip(names, client.scatter([synthesizers[n] for n in names], broadcast=True)))
-    futures = [client.submit(_run_cell_in, cache_root, c, dataset_futures[c.dataset], descriptor_futures[c.dataset, c.descriptor],
-                             synth_futures[c.dataset], spec, fingerprints[c.dataset], False, base_futures.get((c.dataset, c.descriptor)),
-                             pure=False)
-               for c in cells]
-    from distributed import as_completed
-
-    done = {}
-    for future in tqdm(as_completed(futures), total=len(futures), desc="grid", unit="cell", disable=not progress):
-        done[future.key] = future.result()
-    return [done[f.key] for f in futures]
-
-
 def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], synthesizer: Synthesizer,
              spec: GridSpec | None = None, *, n_jobs: int = 1, backend: str | None = None, progress: bool = True,
              **fields) -> pd.DataFrame:
@@ -427,7 +395,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     cells = spec.cells(datasets, descriptors)
     cache_root = str(cache_dir())
     if backend == "dask":
-        results = _run_cells_on_dask(cells, by_name, configured, synthesizers, spec, fingerprints, bases, cache_root, progress)
+        from .cluster import run_cells
+
+        results = run_cells(_run_cell_in, cells, by_name, configured, synthesizers, spec, fingerprints, bases, cache_root, progress)
     else:
         jobs = (delayed(_run_cell_in)(cache_root, c, by_name[c.dataset], configured[c.dataset, c.descriptor], synthesizers[c.dataset], spec,
                                       fingerprints[c.dataset], progress and n_jobs == 1, bases.get((c.dataset, c.descriptor)))

@@ -93,6 +93,52 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     return pd.DataFrame(rows)
 
 
+def ground_synthesizers() -> dict[str, tuple[Synthesizer, bool]]:
+    """The synthesizers the ground-plane study compares (``label: (synthesizer, given the true depth)``): each
+    renderer with the true depth, the ground prior (this scene's geometry) and Corridor's box prior (a wrong guess)."""
+    from . import synthesis
+
+    corridor_box = datasets.spec("corridor").scene
+    out = {}
+    for renderer in ("splat", "mesh"):
+        kw = {"renderer": renderer, "fovy_deg": 60.0, "inpaint": "none"}
+        out[f"{renderer}, true depth"] = (synthesis.get("warp", **kw), True)
+        out[f"{renderer}, ground prior"] = (synthesis.get("warp", depth="ground", **kw), False)
+        out[f"{renderer}, corridor box prior"] = (synthesis.get("warp", depth="box", depth_options=corridor_box.depth_options, **kw), False)
+    return out
+
+
+def street_synthesizers(learned: Sequence[str] = ()) -> dict[str, tuple[Synthesizer, bool]]:
+    """The synthesizers the rendered-street study compares: each renderer with the true depth, the street's box
+    prior, the ground prior and a plane at 10 m; the mesh renderer with each learned depth source present; and the
+    source itself (``identity``)."""
+    from . import synthesis
+
+    street_box = street_scene()
+    out = {}
+    for renderer in ("splat", "mesh"):
+        kw = {"renderer": renderer, "inpaint": "none"}
+        out[f"{renderer}, true depth"] = (synthesis.get("warp", **kw), True)
+        out[f"{renderer}, street box prior"] = (synthesis.get("warp", depth="box", depth_options=street_box.depth_options, **kw), False)
+        out[f"{renderer}, ground prior"] = (synthesis.get("warp", depth="ground", **kw), False)
+        out[f"{renderer}, plane 10 m"] = (synthesis.get("warp", depth="plane", depth_options={"distance": 10.0}, **kw), False)
+    for name in learned:
+        out[f"mesh, {name}"] = (synthesis.get("warp", depth=name, inpaint="none"), False)
+    out["identity (the source)"] = (synthesis.get("identity"), False)
+    return out
+
+
+def study_captions(scores: pd.DataFrame, n_positions: int) -> list[tuple[str, str, str]]:
+    """``(column, caption, format)`` for each table of :func:`rendered_study`: PSNR, SSIM, the warped share, and each
+    descriptor's similarity gain (one decimal for SAD's large negative scores, two for a cosine's)."""
+    captions = [("psnr", f"PSNR (dB), mean over {n_positions} camera positions", "{:.1f}"), ("ssim", "SSIM", "{:.3f}"),
+                ("valid", "share of the view that was warped (not a hole)", "{:.0%}")]
+    for name in [c.removeprefix("gain_") for c in scores.columns if c.startswith("gain_")]:
+        digits = 1 if scores[f"gain_{name}"].abs().max() >= 1 else 2
+        captions.append((f"gain_{name}", f"{name}: similarity gain, synthetic-to-true minus source-to-true", f"{{:+.{digits}f}}"))
+    return captions
+
+
 def street_scene() -> datasets.Scene:
     """The rendered street's own geometry as a scene prior (what the registry states for it)."""
     return datasets.DATASETS["rendered"].scene

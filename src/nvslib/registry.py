@@ -23,7 +23,14 @@ class Configurable:
     defaults: ClassVar[dict[str, Any]] = {}
     choices: ClassVar[dict[str, tuple]] = {}  # option -> its allowed values, checked on construction
     version: ClassVar[int] = 1  # bump when results change, to invalidate caches
+    plugin: ClassVar[str] = ""  # "<distribution> <version>" of the plugin that registered it (nvslib.plugins)
+    tags: ClassVar[tuple[str, ...]] = ()  # groups the book and the profiles select by (e.g. "paper", "quick")
     cache_irrelevant: ClassVar[tuple[str, ...]] = ()  # options that change speed or memory only
+
+    @classmethod
+    def all_tags(cls) -> tuple[str, ...]:
+        """The tags this component is selected by: its declared ``tags`` (subclasses add derived ones)."""
+        return tuple(cls.tags)
 
     def __init__(self, **options: Any):
         unknown = sorted(set(options) - set(self.defaults))
@@ -40,7 +47,10 @@ class Configurable:
     def config_hash(self) -> str:
         """Stable hash of name, version and the options that affect results."""
         cfg = {k: v for k, v in self.config.items() if k not in self.cache_irrelevant}
-        return stable_hash({"name": self.name, "version": self.version, "config": cfg})
+        fields = {"name": self.name, "version": self.version, "config": cfg}
+        if self.plugin:  # a plugin's results depend on its distribution's version
+            fields["plugin"] = self.plugin
+        return stable_hash(fields)
 
     def for_dataset(self, dataset) -> "Configurable":
         """This component configured for ``dataset`` (default: unchanged): a descriptor that learns from the data
@@ -81,27 +91,85 @@ T = TypeVar("T", bound=Configurable)
 
 
 class Registry(Generic[T]):
-    """A dict of component classes keyed by their (lower-case) ``name``."""
+    """A dict of component classes keyed by their (lower-case) ``name``; the plugins of the entry-point
+    ``group`` (:mod:`nvslib.plugins`) join it on first use."""
 
-    def __init__(self, kind: str):
+    def __init__(self, kind: str, base: type | None = None, group: str | None = None):
         self.kind = kind
-        self.classes: dict[str, type[T]] = {}
+        self.base = base
+        self.group = group
+        self._classes: dict[str, type[T]] = {}
+        self._plugins_loaded = group is None
+
+    @property
+    def classes(self) -> dict[str, type[T]]:
+        """Name -> class, the installed plugins included."""
+        if not self._plugins_loaded:
+            self._plugins_loaded = True
+            from .plugins import discover
+
+            discover(self.group, self._register_plugin)
+        return self._classes
 
     def register(self, cls: type[T]) -> type[T]:
-        if cls.name in self.classes:
+        if cls.name in self._classes:
             raise RuntimeError(f"{self.kind} {cls.name!r} registered twice")
         cls.kind = self.kind
-        self.classes[cls.name] = cls
+        self._classes[cls.name] = cls
         return cls
 
+    def _register_plugin(self, name: str, cls, origin: str) -> None:
+        if not (isinstance(cls, type) and self.base is not None and issubclass(cls, self.base)):
+            raise ConfigError(f"it is not a {self.base.__name__ if self.base else self.kind} subclass ({cls!r})")
+        if self._classes.get(cls.name) is cls:  # the plugin's module registered it on import
+            self._classes.pop(cls.name)
+        if cls.name in self._classes:
+            raise ConfigError(f"its name {cls.name!r} is already a registered {self.kind}")
+        cls.plugin = origin
+        self.register(cls)
+
     def get(self, name: str, **options: Any) -> T:
-        key = name.strip().lower().replace("_", "-")
-        if key not in self.classes:
-            raise ConfigError(f"unknown {self.kind} {name!r}; choose one of {', '.join(self.classes)}")
-        return self.classes[key](**options)
+        return self.classes[self.key(name)](**options)
 
     def available(self) -> list[str]:
         return list(self.classes)
+
+    def with_tags(self, tags) -> list[str]:
+        """The registered names carrying any of ``tags``, in registry order."""
+        wanted = {tags} if isinstance(tags, str) else set(tags)
+        unknown = wanted - self.known_tags()
+        if unknown:
+            raise ConfigError(f"unknown {self.kind} tag {', '.join(sorted(unknown))}; tags: {', '.join(sorted(self.known_tags()))}")
+        return [name for name, cls in self.classes.items() if wanted & set(cls.all_tags())]
+
+    def known_tags(self) -> set[str]:
+        return {t for cls in self.classes.values() for t in cls.all_tags()}
+
+    def select(self, selection) -> list[str]:
+        """Names from a selection as the book's chapter list writes it: a list of names (checked), ``{"tags": [...]}``
+        (every registered name with one of the tags), ``{"tags": [...], "names": [...]}`` (both, tags first), or
+        ``"all"``. Duplicates are dropped, order kept."""
+        if selection == "all":
+            return self.available()
+        if isinstance(selection, dict):
+            unknown = set(selection) - {"tags", "names"}
+            if unknown:
+                raise ConfigError(f"a {self.kind} selection takes 'tags' and 'names', got {', '.join(sorted(unknown))}")
+            names = self.with_tags(selection.get("tags", [])) + list(selection.get("names", []))
+        elif isinstance(selection, (list, tuple)):
+            names = list(selection)
+        else:
+            raise ConfigError(f"a {self.kind} selection is a list of names or {{'tags': [...]}}, got {selection!r}")
+        for name in names:
+            self.key(name)
+        return list(dict.fromkeys(self.key(n) for n in names))
+
+    def key(self, name: str) -> str:
+        """The registered name for ``name`` (case and ``_``/``-`` folded), or one clear error."""
+        key = str(name).strip().lower().replace("_", "-")
+        if key not in self.classes:
+            raise ConfigError(f"unknown {self.kind} {name!r}; choose one of {', '.join(self.classes)}")
+        return key
 
     def label(self, name: str) -> str:
         """The display label of a registered component (its ``label``, else its name); ``name`` when unregistered."""

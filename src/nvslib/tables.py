@@ -12,13 +12,11 @@ compared with the base case (Table I):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import resources
 
 import pandas as pd
 
-# The paper's column order (its Table I); every other registered descriptor follows in registry order, and any
-# other column (a descriptor of the user's that is not registered) after those. Labels come from the registries.
-PAPER_DESCRIPTORS = ("netvlad", "hdc-delf", "patchnetvlad", "cosplace", "eigenplaces", "alexnet", "sad")
 CSS = {
     "green": "color: #1a7f37",
     "black": "color: #000000",
@@ -71,12 +69,21 @@ def dataset_order(names) -> list[str]:
     return [d for d in DATASETS if d in names] + [d for d in names if d not in DATASETS]
 
 
+def paper_columns() -> list[str]:
+    """The descriptors of the paper's Table I in its column order, as its numbers are transcribed
+    (``data/paper_auc.csv``)."""
+    rows = paper_auc().query("table == 'I'")
+    return list(dict.fromkeys(rows.descriptor))
+
+
 def descriptor_order(names) -> list[str]:
-    """``names`` in the paper's order, then the other registered ones, then the rest as given."""
+    """``names`` in the paper's column order (its Table I), then the other registered ones in registry order, then
+    the rest (a descriptor that is not registered) as given. Labels come from the registries."""
     from .descriptors import DESCRIPTORS
 
     names = list(dict.fromkeys(names))
-    known = [*PAPER_DESCRIPTORS, *(d for d in DESCRIPTORS.available() if d not in PAPER_DESCRIPTORS)]
+    paper = paper_columns()
+    known = [*paper, *(d for d in DESCRIPTORS.available() if d not in paper)]
     return [d for d in known if d in names] + [d for d in names if d not in known]
 
 
@@ -169,7 +176,12 @@ def style(table: pd.DataFrame, base: pd.DataFrame | None = None, caption: str = 
 
 
 def paper_auc() -> pd.DataFrame:
-    """The paper's AUC values (Tables I, III, IV) as a tidy frame, with their LaTeX line."""
+    """The paper's AUC values (Tables I, III, IV and the supplementary tables) as a tidy frame, with their source line."""
+    return _paper_auc().copy()
+
+
+@lru_cache(maxsize=1)
+def _paper_auc() -> pd.DataFrame:
     with resources.files("nvslib").joinpath("data", "paper_auc.csv").open() as handle:
         return pd.read_csv(handle, comment="#")
 
@@ -192,6 +204,91 @@ def paper_reference_table(k: int, level: str) -> tuple[pd.DataFrame | None, str]
     return None, "the paper has no reference injection of this size"
 
 
+def paper_injection_table(target: str, k: int, level: str) -> tuple[pd.DataFrame | None, str]:
+    """The paper's table of ``k`` injected views into ``target`` at ``level``, and its name, or ``None`` and why not:
+    query injection is Table IV (and Table III for 10 views at the small level), reference injection the
+    supplementary tables (:func:`paper_reference_table`)."""
+    if target == "reference":
+        return paper_reference_table(k, level)
+    if k == 10 and level == "small":
+        return paper_table("III", "query", 10, "small"), "Table III, query injection"
+    table = paper_table("IV", "query", k, level)
+    if table.empty:
+        return None, f"the paper's Table IV has no column for {k} views at the {level} level"
+    return table, f"Table IV, {k} views, {level}"
+
+
+def paper_marks_agreement() -> tuple[pd.DataFrame, float, int]:
+    """How far the colour marks of the paper's supplementary tables follow its stated rule (against Table I):
+    the crosstab of mark against rule, the share of cells that agree, and the number of cells."""
+    supp = paper_auc().query("table == 'S'").copy()
+    base = paper_auc().query("table == 'I'").set_index(["dataset", "descriptor"]).auc
+    supp["rule"] = [change_class(v, base.get((d, m))) for v, d, m in zip(supp.auc, supp.dataset, supp.descriptor)]
+    supp["mark"] = supp["mark"].fillna("").replace("", "black")
+    supp["rule"] = supp["rule"].replace("unchanged", "black")
+    crosstab = pd.crosstab(supp["mark"], supp["rule"], rownames=["README mark"], colnames=["the paper's rule"])
+    return crosstab, float((supp["mark"] == supp["rule"]).mean()), len(supp)
+
+
+INTERVAL_FORMAT = {"mean": "{:+.4f}", "ci_low": "{:+.4f}", "ci_high": "{:+.4f}", "p": "{:.3f}"}
+
+
+def interval_table(cells: pd.DataFrame, index: list[str], columns: str, order: dict[str, list] | None = None,
+                   column_label=str) -> pd.DataFrame:
+    """Cells of :func:`nvslib.stats.summarize` as a compact table: each cell its mean in bold over its 95% interval
+    (HTML line break; show it through a Styler), ``index`` by ``columns``; ``order`` fixes the order of a level's
+    values (e.g. ``{"level": levels}``)."""
+    text = [f"<b>{m:+.3f}</b><br>[{lo:+.3f}, {hi:+.3f}]" for m, lo, hi in zip(cells["mean"], cells.ci_low, cells.ci_high)]
+    shown = cells.assign(interval=text, **{k: pd.Categorical(cells[k], v, ordered=True) for k, v in (order or {}).items()})
+    table = shown.pivot_table(index=index, columns=columns, values="interval", aggfunc="first", observed=True)
+    return table.rename(columns=column_label)
+
+
+def details(styler, summary: str):
+    """A Styler as a collapsed HTML table under ``summary`` (``IPython.display.HTML``), byte-stable: its CSS id
+    comes from the table's content, not pandas' random one."""
+    from IPython.display import HTML
+
+    from .cache import stable_hash
+
+    uuid = "d" + stable_hash([summary, styler.data.to_json(orient="split", default_handler=str)], length=10)
+    return HTML(f"<details><summary>{summary}</summary>{styler.set_uuid(uuid).to_html()}</details>")
+
+
+def interval_details(cells: pd.DataFrame, summary: str):
+    """Every cell of :func:`nvslib.stats.summarize` (mean, 95% interval, Wilcoxon p, count) as a collapsed HTML
+    table under ``summary`` (``IPython.display.HTML``)."""
+    return details(cells.style.format(INTERVAL_FORMAT, na_rep="n/a").hide(axis="index"), summary)
+
+
+def metrics_table(results: pd.DataFrame, keys=("auc", "recall@1", "recall@5", "recall@10", "r@100p"), rule: str = "paper"):
+    """Every metric per (dataset, descriptor), three decimals, the caption naming the recall rule."""
+    from .metrics import recall_rule_text
+
+    return (results.set_index(["dataset", "descriptor"])[list(keys)].style.format("{:.3f}")
+            .set_caption(f"AUC, recall@1/5/10 and R@100P ({recall_rule_text(rule)})"))
+
+
+DECOMPOSITION_LABELS = {"auc_base": "AUC base", "auc_original": "AUC original", "auc_new": "AUC new", "auc_all": "AUC all",
+                        "threshold_effect": "threshold effect", "new_pairs_effect": "new-pairs effect", "change": "change"}
+
+
+def decomposition_format(columns) -> dict[str, str]:
+    """Styler formats for the labelled columns of :func:`nvslib.diagnostics.decompose_auc` present in ``columns``:
+    AUCs to four decimals, effects with their sign."""
+    signed = ("threshold_effect", "new_pairs_effect", "change")
+    return {DECOMPOSITION_LABELS[c]: "{:+.4f}" if c in signed else "{:.4f}" for c in DECOMPOSITION_LABELS if c in columns}
+
+
+MATCH_CSS = {"true": "color: #1a7f37", "tolerated": "color: #9a6700", "false": "color: #cf222e"}
+
+
+def view_report_style(report: pd.DataFrame):
+    """:func:`nvslib.diagnostics.view_report` as a Styler: the best match coloured by its kind."""
+    formats = {"best_score": "{:.3f}", "radius": "{:.2f}", "azimuth": "{:g}", "elevation": "{:g}"}
+    return report.style.format(formats).map(lambda v: MATCH_CSS.get(v, ""), subset=["best_match"]).hide(axis="index")
+
+
 def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
     """Columns ``(descriptor, 'this build' | 'paper')``, one group per descriptor the paper reports.
 
@@ -202,7 +299,7 @@ def side_by_side(ours: pd.DataFrame, paper: pd.DataFrame) -> pd.DataFrame:
     Rows of datasets that are not in the paper (the rendered street) are left out.
     """
     ours = ours[[in_paper(d) or d in ("Avg", "Change") for d in ours.index]]
-    reported = [c for c in PAPER_DESCRIPTORS if c in paper.columns and paper[c].notna().any()]
+    reported = [c for c in paper_columns() if c in paper.columns and paper[c].notna().any()]
     computed = {c for c in ours.columns if ours[c].notna().any()}
     paper = paper.reindex(index=ours.index)
     columns = {}
@@ -262,6 +359,8 @@ def count_colours(table: pd.DataFrame, base: pd.DataFrame) -> dict[str, int]:
     return counts
 
 
-__all__ = ["CSS", "PAPER_DESCRIPTORS", "ReproductionCheck", "reproduction_check", "change_class", "count_colours", "dataset_label", "dataset_order", "descriptor_label",
-           "descriptor_order", "in_paper", "inclusion_percentages", "paper_auc", "paper_table", "pivot", "side_by_side",
-           "style", "with_summary"]
+__all__ = ["CSS", "INTERVAL_FORMAT", "ReproductionCheck", "change_class", "count_colours",
+           "DECOMPOSITION_LABELS", "dataset_label", "dataset_order", "decomposition_format", "descriptor_label", "descriptor_order", "details", "in_paper", "inclusion_percentages",
+           "interval_details", "interval_table", "metrics_table", "paper_auc", "paper_injection_table",
+           "paper_columns", "paper_marks_agreement", "paper_reference_table", "paper_table", "pivot", "reproduction_check", "side_by_side",
+           "style", "view_report_style", "with_summary"]

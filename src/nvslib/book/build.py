@@ -19,10 +19,12 @@ import time
 from pathlib import Path
 
 from .. import datasets as datasets_module
-from .. import descriptors as descriptors_module
 from ..errors import NvslibError
-from .chapter import UNAVAILABLE_ENV, load_datasets, load_descriptors
-from .profiles import PROFILE_ENV, PROFILE_ORDER, PROFILES, chapters_of, inputs_of
+from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
+from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
+from .inputs import choose_profile, fetch_inputs, not_counted, plan_lines, write_build_summary
+from .parameters import parse_overrides, with_overrides
+from .profiles import PROFILE_ENV, PROFILES, chapters_of, inputs_of
 
 ROOT_ENV = "NVSLIB_BOOK_ROOT"  # the book folder (``_toc.yml``, ``book/``, ``notebooks/``); chapters' kernels inherit it
 BUDGET_ENV = "NVSLIB_BUDGET_MIN"
@@ -37,43 +39,15 @@ def book_root() -> Path:
     return checkout if (checkout / "_toc.yml").is_file() else Path.cwd()
 
 
-def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str]:
-    """Fetch each missing dataset and checkpoint once, before chapters run side by side.
-
-    Prints one line per thing that could not be had and writes ``{what: why}`` to
-    ``record``, which the chapters read (:data:`UNAVAILABLE_ENV`) instead of trying again.
-    """
-    from ..descriptors.weights import fetch
-    from ..paths import offline
-
-    failed: dict[str, str] = {}
-    for name in dataset_names:
-        try:
-            datasets_module.load(name)
-        except NvslibError as exc:
-            failed[f"dataset:{name}"] = str(exc)
-            reason = str(exc).split(";")[0]
-            print(f"[book] dataset {name}: not available, its chapters say so ({reason[:137] + '...' if len(reason) > 140 else reason})",
-                  flush=True)
-    keys = dict.fromkeys(k for n in descriptor_names for k in descriptors_module.get(n).weights)
-    for key in keys:
-        try:
-            fetch(key)
-        except NvslibError as exc:
-            failed[f"weights:{key}"] = str(exc)
-    weights_missing = [k.split(":", 1)[1] for k in failed if k.startswith("weights:")]
-    if weights_missing:
-        why = "offline (NVSLIB_OFFLINE is set)" if offline() else "download failed; see the chapters' provenance boxes"
-        print(f"[book] weights not available ({why}): {', '.join(weights_missing)}; those descriptors are n/a", flush=True)
-    record.parent.mkdir(parents=True, exist_ok=True)
-    record.write_text(json.dumps(failed, indent=1, sort_keys=True))
-    return failed
-
-
-def _tag_cells(path: Path) -> None:
+def _tag_cells(path: Path, title: str | None = None) -> None:
     """Hide papermill's injected-parameters cell and all code (one click shows it);
-    drop the notebook's default-parameters cell (the injected cell says what ran)."""
+    drop the notebook's default-parameters cell (the injected cell says what ran); with ``title`` (the
+    chapter's ``title`` in ``book/chapters.yml``: one notebook serving two pages), make it the page's heading."""
     nb = json.loads(path.read_text())
+    if title:
+        first = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
+        lines = "".join(first["source"]).split("\n")
+        first["source"] = "\n".join([f"# {title}"] + (lines[1:] if lines[0].startswith("# ") else lines))
     for cell in nb["cells"]:
         tags = cell.setdefault("metadata", {}).setdefault("tags", [])
         if cell["cell_type"] == "code" and "hide-input" not in tags:
@@ -91,51 +65,6 @@ def _tag_cells(path: Path) -> None:
     path.write_text(json.dumps(nb, indent=1))
 
 
-def source_fingerprint() -> str:
-    """Hash of the library's code and package data: a chapter is re-run when nvslib changes."""
-    import hashlib
-
-    from .. import __version__
-
-    digest = hashlib.sha256(__version__.encode())
-    package = Path(__file__).resolve().parents[1]
-    for path in sorted(package.rglob("*")):
-        if path.is_file() and path.suffix in (".py", ".csv", ".txt", ".yml") and "__pycache__" not in path.parts:
-            digest.update(str(path.relative_to(package)).encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-def data_fingerprint(names) -> dict[str, str]:
-    """Per dataset: the listing (names, sizes, modification times) of its folder, or 'absent'."""
-    import hashlib
-
-    out = {}
-    for name in names:
-        spec = datasets_module.spec(name)
-        folder = spec.path()
-        if not spec.is_present():
-            out[spec.name] = "absent"
-            continue
-        digest = hashlib.sha256()
-        for path in sorted(folder.rglob("*")):
-            if path.is_file():
-                stat = path.stat()
-                digest.update(f"{path.relative_to(folder)} {stat.st_size} {stat.st_mtime_ns}".encode())
-        out[spec.name] = digest.hexdigest()
-    return out
-
-
-def chapter_fingerprint(chapter: dict, code: str, data: dict[str, str], weights: dict[str, bool]) -> str:
-    """What a chapter's output depends on: its notebook, parameters, the library, data and weights present."""
-    import hashlib
-
-    payload = {"notebook": hashlib.sha256((book_root() / chapter["notebook"]).read_bytes()).hexdigest(),
-               "parameters": chapter.get("parameters", {}), "code": code, "data": data, "weights": weights,
-               "env": {k: os.environ.get(k, "") for k in ("NVSLIB_GENWARP", "NVSLIB_OFFLINE")}}
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
-
-
 def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     """Execute one chapter with papermill (in a worker process); its log goes to a file."""
     import papermill
@@ -146,6 +75,7 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     log = Path(log_dir) / f"{chapter['name']}.log"
     log.write_text("")
     os.environ["NVSLIB_BUILD_LOG"] = str(log)
+    os.environ[OVERRIDES_ENV] = json.dumps(chapter.get("overrides", {}))  # the provenance box names them
     with open(log, "a") as stream:  # the kernel's own stderr chatter goes to the chapter's log, not the console
         os.dup2(stream.fileno(), 2)
     source, output = book_root() / chapter["notebook"], book_root() / chapter["output"]
@@ -158,7 +88,7 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     except papermill.PapermillExecutionError as exc:
         return {"chapter": chapter["name"], "ok": False, "seconds": time.perf_counter() - start,
                 "error": f"{exc.ename}: {exc.evalue} (cell {exc.exec_count})", "log": str(log)}
-    _tag_cells(tmp)
+    _tag_cells(tmp, chapter.get("title"))
     os.replace(tmp, output)
     return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
@@ -196,7 +126,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     weights = {k: is_present(k) for k in WEIGHTS}
     pending, done = [], []
     for chapter in chapters:
-        fingerprint = chapter_fingerprint(chapter, code, data, weights)
+        fingerprint = chapter_fingerprint(chapter, code, data, weights, book_root())
         previous = record.get(chapter["name"], {})
         if not force and previous.get("fingerprint") == fingerprint and (book_root() / chapter["output"]).is_file():
             print(f"[book] {chapter['name']}: unchanged, kept", flush=True)
@@ -239,80 +169,6 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     return done
 
 
-def plan_lines(chapters: list[dict]):
-    """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed;
-    nothing is downloaded (the rendered street is made, once, as the build would)."""
-    from .. import plan
-
-    names, used = inputs_of(chapters)
-    generated = [n for n, s in datasets_module.DATASETS.items() if s.generated]  # rendered here, not downloaded
-    loaded, _ = load_datasets([n for n in names if n not in generated], download=False)
-    if set(names) & set(generated) or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
-        loaded += load_datasets(generated)[0]
-    usable, _ = load_descriptors(used)
-    return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
-
-
-def not_counted(chapters: list[dict]) -> str:
-    """The plan's closing line with ``--plan`` (which downloads nothing): the datasets and descriptors it could not
-    count because their files are not on disk, which ``make book`` downloads before it plans."""
-    names, used = inputs_of(chapters)
-    datasets_missing = [n for n in names if not datasets_module.spec(n).generated and not datasets_module.spec(n).is_present()]
-    weights_missing = list(load_descriptors(used)[1])
-    if not datasets_missing and not weights_missing:
-        return "[plan] every dataset and weights file is on disk: nothing is left out"
-    parts = ([f"datasets {', '.join(datasets_missing)}"] if datasets_missing else []) + (
-        [f"descriptors {', '.join(weights_missing)} (weights not on disk)"] if weights_missing else [])
-    return (f"[plan] not counted: {'; '.join(parts)}. `make book` downloads them first (where the network allows) "
-            "and counts them in its plan before any chapter runs")
-
-
-def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: float) -> tuple[str, dict[str, float]]:
-    """The largest profile whose estimated chapter time (on ``jobs`` chapters at a time) fits ``budget_min``
-    minutes, and every profile's estimate; ``quick`` when none fits."""
-    from .. import plan
-
-    estimates = {}
-    for profile in PROFILE_ORDER:
-        lines = plan_lines(chapters_of(spec, only, profile))
-        estimates[profile] = plan.wall_minutes(lines, jobs)
-        if estimates[profile] <= budget_min:
-            return profile, estimates
-    return PROFILE_ORDER[-1], estimates
-
-
-def write_build_summary(chapters: list[dict], profile: str, out: Path) -> None:
-    """``book/results/build.md``, included by the first page: the profile, and which datasets and descriptors
-    this build computed."""
-    names, used = (set(x) for x in inputs_of(chapters))
-    rows = []
-    for name, ds in datasets_module.DATASETS.items():
-        if name not in names:
-            continue
-        if not ds.is_present():
-            where = "**not on this machine**: `n/a` in every table (downloaded on first use with network access)"
-        elif ds.is_bundled_copy():
-            where = "bundled with nvslib"
-        elif ds.generated:
-            where = f"rendered by nvslib ({ds.source.n} places), not in the paper"
-        else:
-            where = f"from `{ds.path()}`"
-        rows.append(f"| {ds.title} | {where} |")
-    order = [n for n in descriptors_module.available() if n in used]
-    computed = [n for n in order if descriptors_module.get(n).weights_present()]
-    absent = [n for n in order if n not in computed]
-    text = [f"Profile: **{profile}** ({PROFILES[profile]}); `make book BOOK_ARGS=\"--profile full\"` chooses another.", "",
-            "Datasets in this build:", "", "| dataset | this build |", "|---|---|", *rows, "",
-            f"Descriptors computed: {', '.join(f'`{n}`' for n in computed) or 'none'}."]
-    if absent:
-        text.append(f"Descriptors not computed (their published weights are not on this machine; `n/a` cells): "
-                    f"{', '.join(f'`{n}`' for n in absent)}.")
-    text += ["", "Whether Corridor with SAD reproduced the paper's 0.293 is stated at the top of "
-             "[Table I](results/01_baseline.ipynb)."]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(text) + "\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Execute the chapters and build the HTML book")
     parser.add_argument("--root", default=None, help="the book folder (default: this checkout, else the working directory)")
@@ -327,6 +183,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-html", action="store_true", help="execute the chapters but skip jupyter-book")
     parser.add_argument("--plan", action="store_true",
                         help="print what the build will describe and an estimated time on this machine, then stop")
+    parser.add_argument("--descriptor", action="append", default=[], metavar="NAME",
+                        help="add a registered or plugin descriptor to every chapter that compares descriptors (repeatable)")
+    parser.add_argument("--dataset", action="append", default=[], metavar="NAME_OR_FOLDER",
+                        help="add a dataset (a registered name or a dataset folder) to every chapter that runs datasets")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a parameter of the chapters being run (the value read as YAML, e.g. ks='[10, 50]')")
     args = parser.parse_args(argv)
     if args.root:
         os.environ[ROOT_ENV] = str(Path(args.root).expanduser().resolve())
@@ -343,14 +205,21 @@ def main(argv: list[str] | None = None) -> int:
 
         jobs = max(1, args.jobs or os.cpu_count() or 1)
         profile = args.profile
+        added = {"descriptors": args.descriptor, "datasets": args.dataset}
+        for name in args.dataset:
+            datasets_module.key_of(name)  # checked before any work
+        overrides = parse_overrides(args.param)
+        with_overrides(chapters_of(spec, args.only, "full" if profile == "auto" else profile, **added), overrides, book_root())
         if not args.plan:  # fetch first, so that the plan (and the auto profile) counts what will be computed
-            names, used = inputs_of(chapters_of(spec, args.only, "full" if profile == "auto" else profile))
+            names, used = inputs_of(chapters_of(spec, args.only, "full" if profile == "auto" else profile, **added))
             fetch_inputs(names, used, unavailable_record())
         if profile == "auto":
-            profile, estimates = choose_profile(spec, args.only, jobs, args.budget)
+            profile, estimates = choose_profile(spec, args.only, jobs, args.budget, **added)
             print("[plan] estimates: " + ", ".join(f"{p} {m:.0f} min" for p, m in estimates.items()) +
                   f"; budget {args.budget:g} min on {jobs} chapters at a time -> profile {profile}", flush=True)
-        chapters = chapters_of(spec, args.only, profile)
+        chapters = with_overrides(chapters_of(spec, args.only, profile, **added), overrides, book_root())
+        if overrides:
+            print(f"[book] parameters overridden: {', '.join(f'{k}={v!r}' for k, v in overrides.items())}", flush=True)
         print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
         lines = plan_lines(chapters)
         print(plan.format_plan(lines, min(jobs, len(chapters) or 1)), flush=True)

@@ -17,10 +17,12 @@ from typing import Sequence
 from .. import datasets as datasets_module
 from .. import descriptors as descriptors_module
 from ..errors import NvslibError
+from .parameters import read_back, read_back_namespace
 from .profiles import PROFILE_ENV, PROFILES
 
 UNAVAILABLE_ENV = "NVSLIB_BOOK_UNAVAILABLE"  # a JSON file: {dataset or checkpoint: why}, written once per book build
 OVERRIDES_ENV = "NVSLIB_BOOK_OVERRIDES"  # a JSON object: the parameters this chapter's build overrode (--param)
+_SET_UP = False  # setup_chapter has run in this kernel
 
 
 def reproducible_output() -> None:
@@ -55,11 +57,17 @@ def setup_chapter() -> None:
     byte-stable. In a book build (``$NVSLIB_BUILD_LOG`` set by ``make book``),
     Python warnings, library logs (pooch's download messages among them) and
     whatever C libraries write to stderr go to the chapter's log file, not the page.
+    Calling it again in the same kernel does nothing.
     """
     import logging
     import warnings
 
     import pandas as pd
+
+    global _SET_UP
+    if _SET_UP:
+        return
+    _SET_UP = True
 
     os.environ["TQDM_DISABLE"] = "1"  # tqdm >= 4.66 reads it for every new bar
     log_path = os.environ.get("NVSLIB_BUILD_LOG")
@@ -82,6 +90,11 @@ def setup_chapter() -> None:
             logger.propagate = logger is loggers[0]
     pd.set_option("display.precision", 3)
     reproducible_output()
+    from IPython import get_ipython
+
+    shell = get_ipython()
+    if shell is not None:  # papermill's -p strings that are lists (ks '[10, 50]') read back as lists
+        read_back_namespace(shell.user_ns)
 
 
 def unavailable() -> dict[str, str]:
@@ -229,6 +242,8 @@ def open_chapter(datasets: Sequence[str] = (), descriptors: Sequence[str] | None
     provenance box displayed."""
     setup_chapter()
     from ..synthesis import get as get_synthesizer
+
+    datasets, descriptors, synthesizer_options = (read_back(v) for v in (datasets, descriptors, synthesizer_options))
 
     synth = get_synthesizer(synthesizer, **(synthesizer_options or {})) if synthesizer else None
     if descriptors is not None:

@@ -23,8 +23,9 @@ from ..paths import data_root
 from .dataset import Dataset, Scene
 from .groundtruth import (SOFT_TOLERANCE_ROWS, GroundTruth, PublishedFile, dilate_rows, gt_identity, gt_npz, gt_npz_hard,
                           gt_vprbench)
-from .loading import download, load, verify_bundled
-from .registry import DATASETS, ESSEX3IN1_GT_URL, DatasetSpec, available, key_of, spec
+from .loading import download, inspect, load, verify_bundled
+from .folders import load_folder
+from .registry import DATASETS, ESSEX3IN1_GT_URL, DatasetSpec, available, is_folder, key_of, registered, spec
 from .sources import ArchiveSource, FileListSource, RenderedSource
 from .street import street_dataset, write_street_dataset
 from .vprbench import VPRBENCH_PRECOMPUTED, vprbench_matrix
@@ -33,6 +34,6 @@ __all__ = [
     "ArchiveSource", "DATASETS", "Dataset", "DatasetSpec", "ESSEX3IN1_GT_URL", "FileListSource", "GroundTruth",
     "IMAGE_SUFFIXES", "PublishedFile", "RenderedSource", "SOFT_TOLERANCE_ROWS", "Scene", "VPRBENCH_PRECOMPUTED",
     "available", "data_root", "dilate_rows", "download", "gt_identity", "gt_npz", "gt_npz_hard", "gt_vprbench",
-    "key_of", "list_images", "load", "load_image", "natural_key", "spec", "street_dataset", "verify_bundled",
+    "inspect", "is_folder", "key_of", "list_images", "load", "load_folder", "registered", "load_image", "natural_key", "spec", "street_dataset", "verify_bundled",
     "vprbench_matrix", "write_street_dataset",
 ]

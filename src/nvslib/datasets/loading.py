@@ -9,14 +9,14 @@ from typing import Sequence
 
 from PIL import Image, UnidentifiedImageError
 
-from ..errors import DatasetError
+from ..errors import ConfigError, DatasetError
 from ..images import list_images
 from ..paths import data_root, mirrored, offline
 from .dataset import Dataset
-from .registry import DATASETS, DatasetSpec, spec
+from .registry import DATASETS, DatasetSpec, is_folder, spec
 
 
-def _check_headers(paths: Sequence[Path]) -> None:
+def check_headers(paths: Sequence[Path]) -> None:
     """Open every image header (cheap) so a non-image file is reported at load time."""
     for path in paths:
         try:
@@ -26,19 +26,23 @@ def _check_headers(paths: Sequence[Path]) -> None:
             raise DatasetError(f"cannot read image {path}: {exc}. Replace or remove this file.") from None
 
 
-def load(name: str, root: str | os.PathLike | None = None, download: bool = True) -> Dataset:
-    """Load a registered dataset, downloading it first when missing.
+def load(name: str | os.PathLike, root: str | os.PathLike | None = None, download: bool = True, **options) -> Dataset:
+    """Load a registered dataset (downloading it first when missing) or a dataset folder.
 
     Parameters
     ----------
     name
         One of :data:`DATASETS` (case-insensitive): ``gardenspoint``, ``sfu``,
-        ``stlucia``, ``corridor``, ``essex3in1``.
+        ``stlucia``, ``corridor``, ``essex3in1``, ``rendered``, or a plugin's; or the path
+        of a folder in a layout of :mod:`nvslib.datasets.folders` (an ``nvslib.yml``, or
+        VPR-methods-evaluation's ``database/`` and ``queries/``).
     root
         Data root; defaults to ``$NVSLIB_DATA`` (see :mod:`nvslib.paths`).
     download
         Fetch the dataset from its official source when it is not present.
         ``$NVSLIB_OFFLINE=1`` turns downloads off globally.
+    options
+        For a folder: :func:`~nvslib.datasets.folders.load_folder`'s options (``positive_dist_threshold``, ...).
 
     Raises
     ------
@@ -48,7 +52,15 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
         Missing dataset that could not be downloaded, ground truth that does not
         match the images, or an unreadable image; the message says what to do.
     """
-    s = spec(name)
+    if is_folder(name):
+        from .folders import load_folder
+
+        return load_folder(name, **options)
+    if options:
+        raise ConfigError(f"options {', '.join(sorted(options))} are for dataset folders; {name!r} is a registered dataset")
+    s = spec(str(name))
+    if s.factory is not None:  # a plugin's dataset, made by its own code
+        return s.factory()
     folder = s.path(root)
     if not s.is_present(root):
         rendered = s.generated
@@ -69,7 +81,7 @@ def load(name: str, root: str | os.PathLike | None = None, download: bool = True
     for side, files in (("reference", reference), ("query", query)):
         if not files:
             raise DatasetError(f"no images in {folder / (s.reference_dir if side == 'reference' else s.query_dir)}")
-    _check_headers(reference + query)
+    check_headers(reference + query)
     fetch = getattr(s.ground_truth, "fetch", None)  # a ground-truth file published apart from the images
     if fetch is not None and download and not offline():
         fetch(folder)
@@ -130,3 +142,28 @@ def _download(s: DatasetSpec, folder: Path, root: str | os.PathLike | None) -> N
             f"could not download dataset {s.name!r} ({type(exc).__name__}: {exc}); "
             f"{s.manual_instructions(root)}"
         ) from None
+
+
+def inspect(dataset: Dataset) -> dict:
+    """What a dataset holds, for ``nvslib datasets --check``: counts, image sizes, ground-truth density, queries
+    without a hard match, and the problems found (every image is decoded; one that does not is named)."""
+    from collections import Counter
+
+    from ..images import load_image
+
+    sizes, problems = Counter(), []
+    for path in [*dataset.reference_paths, *dataset.query_paths]:
+        try:
+            h, w = load_image(path).shape[:2]
+            sizes[f"{w}x{h}"] += 1
+        except DatasetError as exc:
+            problems.append(str(exc))
+    per_query = dataset.gt_hard.sum(axis=0)
+    unmatched = int((per_query == 0).sum())
+    if unmatched:
+        problems.append(f"{unmatched} of {dataset.n_query} queries have no hard match (recall@K leaves them out; "
+                        "they count only as false positives in the PR curve)")
+    return {"name": dataset.name, "origin": dataset.origin, "references": dataset.n_reference, "queries": dataset.n_query,
+            "image sizes": dict(sizes.most_common()), "hard matches per query": float(per_query.mean()),
+            "tolerated matches per query": float(dataset.gt_soft.sum(axis=0).mean()), "queries without a match": unmatched,
+            "ground truth": dataset.ground_truth_note or "the dataset's own", "problems": problems}

@@ -4,7 +4,7 @@ rule and scene prior, declared once and read by the loaders, the CLI, the tables
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Callable
@@ -13,7 +13,7 @@ from ..errors import ConfigError
 from ..paths import cache_dir, data_root
 from .dataset import Scene
 from .groundtruth import GroundTruth, PublishedFile, gt_identity, gt_npz, gt_npz_hard, gt_vprbench
-from .sources import ArchiveSource, FileListSource, RenderedSource
+from .sources import ArchiveSource, FactorySource, FileListSource, RenderedSource
 
 PAPER_REPOSITORY = "https://raw.githubusercontent.com/zawadsadat/nvs-vpr-eval/692e87101fd6d065682bdba51743f5ef33d3a8ba/"
 ESSEX3IN1_GT_URL = PAPER_REPOSITORY + "images/ESSEX3IN1/GT_original.npz"  # the paper's base-set ground truth
@@ -29,7 +29,7 @@ class DatasetSpec:
     reference_dir: str
     query_dir: str
     ground_truth: Callable[[Path, int, int], GroundTruth]
-    source: ArchiveSource | FileListSource | RenderedSource
+    source: ArchiveSource | FileListSource | RenderedSource | FactorySource
     layout: str
     ground_truth_rule: str
     label: str
@@ -38,6 +38,9 @@ class DatasetSpec:
     in_paper: bool = True
     bundled: str | None = None  # folder under the package's data/ that ships a copy
     second_traverse: str | None = None  # a folder beside the reference: the same places from a lateral offset
+    extra_view_moves: dict = field(default_factory=dict)  # nvslib.augment.MotionSpec fields for this dataset's places
+    factory: Callable[[], "object"] | None = None  # a plugin's function that returns the Dataset (no files to find)
+    plugin: str = ""  # the distribution that registered it ("name version"), for a plugin's dataset
 
     def _holds(self, folder: Path) -> bool:
         return (folder / self.reference_dir).is_dir() and (folder / self.query_dir).is_dir()
@@ -59,7 +62,7 @@ class DatasetSpec:
         return folder
 
     def is_present(self, root: str | os.PathLike | None = None) -> bool:
-        return self._holds(self.path(root))
+        return self.factory is not None or self._holds(self.path(root))
 
     def is_bundled_copy(self, root: str | os.PathLike | None = None) -> bool:
         return self.bundled_path() is not None and self.path(root) == self.bundled_path()
@@ -101,6 +104,7 @@ DATASETS: dict[str, DatasetSpec] = {
             reference_dir="day_right",
             query_dir="night_right",
             second_traverse="day_left",
+            extra_view_moves={"lateral": (0.5, 2.0)},  # the walk's two sides are a few metres apart
             ground_truth=gt_identity,
             source=ArchiveSource("https://www.tu-chemnitz.de/etit/proaut/datasets/GardensPoint_Walking.zip"),
             layout="day_left/, day_right/ (reference), night_right/ (query), Image000.jpg ...",
@@ -160,6 +164,7 @@ DATASETS: dict[str, DatasetSpec] = {
                               "gt_soft = gt_hard dilated by +/-8 rows (the paper's evaluation code)",
             label="Corridor",
             bundled="corridor",
+            extra_view_moves={"lateral": (0.1, 0.5), "forward": 0.25},  # a 2 m wide corridor
             citation="Milford, Vision-based place recognition: how low can you go?, IJRR 2013",
             scene=Scene("box", {"width": 2.0, "height": 2.6, "camera_height": 1.2, "far": 25.0}, frame=True,
                         note="an office corridor about 2 m wide and 2.6 m high, seen through a fisheye lens (dark circular frame)"),
@@ -209,22 +214,79 @@ DATASETS: dict[str, DatasetSpec] = {
 }
 
 
-def spec(name: str) -> DatasetSpec:
-    """The registered :class:`DatasetSpec` for ``name`` (case-insensitive)."""
+_PLUGINS_LOADED = False
+
+
+def registered() -> dict[str, DatasetSpec]:
+    """:data:`DATASETS`, with the datasets of installed plugins (entry point group ``nvslib.datasets``) added on
+    first use."""
+    global _PLUGINS_LOADED
+    if not _PLUGINS_LOADED:
+        _PLUGINS_LOADED = True
+        from ..plugins import discover
+
+        discover("nvslib.datasets", _register_plugin)
+    return DATASETS
+
+
+def _register_plugin(name: str, found, origin: str) -> None:
+    from dataclasses import replace
+
+    if isinstance(found, DatasetSpec):
+        entry = replace(found, plugin=origin, in_paper=False)
+    elif callable(found):
+        entry = DatasetSpec(name=name, title=name, folder=name, reference_dir="", query_dir="", ground_truth=None,
+                            source=FactorySource(), layout="made by the plugin", ground_truth_rule="the plugin's own",
+                            label=name, in_paper=False, factory=found, plugin=origin, citation=f"plugin {origin}")
+    else:
+        raise ConfigError(f"it is neither a DatasetSpec nor a function returning a Dataset ({found!r})")
+    if entry.name in DATASETS:
+        raise ConfigError(f"its name {entry.name!r} is already a registered dataset")
+    DATASETS[entry.name] = entry
+
+
+def is_folder(name) -> bool:
+    """True when ``name`` is the path of a folder rather than a registered name (a registered name wins; a path
+    that names a folder that does not exist is a folder too, so that its error says so)."""
+    text = str(name)
+    if isinstance(name, os.PathLike) or any(c in text for c in "/\\") or text.startswith((".", "~")):
+        return True
+    return _registered_key(text) not in registered() and Path(text).is_dir()
+
+
+def _registered_key(name: str) -> str:
     key = name.strip().lower().replace("_", "").replace("-", "")
     aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1",
                "renderedstreet": "rendered", "renderedcanyon": "rendered", "renderedcorridor": "rendered"}
     key = aliases.get(key, key)
-    if key not in DATASETS:
-        raise ConfigError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}")
+    return next((n for n in DATASETS if n.replace("-", "").replace("_", "") == key), key)
+
+
+def spec(name: str) -> DatasetSpec:
+    """The registered :class:`DatasetSpec` for ``name`` (case-insensitive)."""
+    key = _registered_key(name)
+    if key not in registered():
+        raise ConfigError(f"unknown dataset {name!r}; choose one of {', '.join(DATASETS)}, or give the path of a "
+                          "dataset folder (an nvslib.yml, or database/ and queries/)")
     return DATASETS[key]
 
 
 def available(root: str | os.PathLike | None = None) -> dict[str, bool]:
     """Map each registered dataset name to whether it is present under the data root."""
-    return {name: s.is_present(root) for name, s in DATASETS.items()}
+    return {name: s.is_present(root) for name, s in registered().items()}
 
 
-def key_of(name: str) -> str:
-    """The canonical name of a registered dataset (checked: an unknown name is one clear error)."""
+def key_of(name) -> str:
+    """The canonical name of a registered dataset, or the resolved path of a dataset folder (checked: an unknown
+    name, or a folder in neither layout, is one clear error)."""
+    if is_folder(name):
+        from .folders import layout_of
+
+        path = Path(name).expanduser().resolve()
+        if not path.is_dir() or layout_of(path) is None:
+            from ..errors import DatasetError
+
+            raise DatasetError(f"{path} is not a dataset folder: it needs an nvslib.yml, or VPR-methods-evaluation's "
+                               "database/ and queries/ (see nvslib.datasets.folders)")
+        return str(path)
     return spec(name).name

@@ -12,7 +12,7 @@ from pathlib import Path
 from ..errors import DatasetError
 
 
-def move_into_place(folder: Path, target: Path, spec: "nvslib.datasets.DatasetSpec") -> None:
+def move_into_place(folder: Path, target: Path, spec) -> None:
     """Rename a finished dataset folder to ``target``; if another process got there first with a
     complete copy (parallel chapters fetching the same dataset), keep that one."""
     try:
@@ -35,7 +35,7 @@ class ArchiveSource:
         digest = "the archive's SHA-256" if self.sha256 else "no checksum is published; the archive unpacked"
         return f"{digest}, the reference and query folders found"
 
-    def fetch(self, target: Path, spec: "nvslib.datasets.DatasetSpec") -> None:
+    def fetch(self, target: Path, spec) -> None:
         from ..download import retrieve
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".download-") as tmp:
@@ -77,7 +77,7 @@ class FileListSource:
     def checks(self) -> str:
         return f"the SHA-256 of each of its {len(self.registry())} files"
 
-    def fetch(self, target: Path, spec: "nvslib.datasets.DatasetSpec") -> None:
+    def fetch(self, target: Path, spec) -> None:
         from ..download import retrieve
         from ..progress import tqdm
 
@@ -104,9 +104,20 @@ class RenderedSource:
     url: str = "rendered locally by nvslib.scenes (no download)"
     checks: str = "rendered here, nothing downloaded"
 
-    def fetch(self, target: Path, spec: "nvslib.datasets.DatasetSpec") -> None:
+    def fetch(self, target: Path, spec) -> None:
         from ..scenes import write_street_images
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
             write_street_images(Path(tmp) / "tree", n=self.n)
             move_into_place(Path(tmp) / "tree", target, spec)
+
+
+@dataclass(frozen=True)
+class FactorySource:
+    """No files: a plugin's function makes the dataset (``DatasetSpec.factory``)."""
+
+    url: str = "made by a plugin (nvslib.datasets entry point)"
+    checks: str = "made by the plugin's own code"
+
+    def fetch(self, target: Path, spec) -> None:
+        raise DatasetError(f"dataset {spec.name!r} is made by its plugin ({spec.plugin}); there is nothing to download")

@@ -14,6 +14,7 @@ today's ``megaloc``, ``boq``, ``salad``.
 
 from . import sad, hog, cohog, densevlad, hdc  # noqa: F401,I001  (registration order = listing order)
 from . import alexnet, cosplace, netvlad, delf, megaloc, boq, salad  # noqa: F401,I001  (one module per method)
-from .base import DESCRIPTORS, REGISTRY, Descriptor, available, get, l2_normalize, register
+from .base import DESCRIPTORS, GROUPS, Descriptor, available, get, l2_normalize, register, select, with_tags
 
-__all__ = ["DESCRIPTORS", "Descriptor", "REGISTRY", "available", "get", "l2_normalize", "register"]
+__all__ = ["DESCRIPTORS", "Descriptor", "GROUPS", "available", "get", "l2_normalize", "register", "select",
+           "with_tags"]

@@ -31,6 +31,7 @@ def gaussian_projection(in_dims: int, out_dims: int, seed: int = 0) -> np.ndarra
 class AlexNetConv3(TorchDescriptor):
     name = "alexnet"
     label = "Alex"
+    tags = ("paper",)
     summary = "ImageNet AlexNet conv3, 4096-D Gaussian random projection, cosine"
     reference = "Krizhevsky et al., NeurIPS 2012; conv3 place descriptor of Sunderhauf et al., IROS 2015"
     checkpoint = "alexnet"

@@ -13,11 +13,16 @@ import numpy as np
 
 from ..registry import Configurable, Registry
 
-DESCRIPTORS: Registry["Descriptor"] = Registry("descriptor")
-REGISTRY = DESCRIPTORS.classes
+DESCRIPTORS: Registry["Descriptor"] = Registry("descriptor", group="nvslib.descriptors")
 register = DESCRIPTORS.register
 get = DESCRIPTORS.get
 available = DESCRIPTORS.available
+select = DESCRIPTORS.select
+with_tags = DESCRIPTORS.with_tags
+
+GROUPS = {"paper": "the paper's", "vprbench": "VPR-Bench's baselines", "modern": "today's learned",
+          "stand-in": "nvslib's stand-in", "plugin": "plugins"}
+"""The tags that name a group of descriptors in the book's tables, with the group's title."""
 
 
 def l2_normalize(x: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -39,6 +44,11 @@ class Descriptor(Configurable):
     summary: ClassVar[str] = ""
     reference: ClassVar[str] = ""
     weights: ClassVar[tuple[str, ...]] = ()  # keys of nvslib.descriptors.weights.WEIGHTS
+
+    @classmethod
+    def all_tags(cls) -> tuple[str, ...]:
+        """The declared tags, and ``learned`` (published weights needed) or ``weight-free``."""
+        return (*cls.tags, "learned" if cls.weights else "weight-free")
 
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
         """Features of ``images`` (a sequence of ``(H, W, 3)`` uint8 arrays), stacked on axis 0."""
@@ -69,3 +79,6 @@ class Descriptor(Configurable):
         from .weights import is_present
 
         return all(is_present(key) for key in self.weights)
+
+
+DESCRIPTORS.base = Descriptor  # what a plugin of the group nvslib.descriptors must subclass

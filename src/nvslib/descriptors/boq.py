@@ -21,6 +21,7 @@ BOQ_BACKBONES = {"dinov2": ("boq-dinov2", 322), "resnet50": ("boq-resnet50", 384
 class BoQ(ReleaseDescriptor):
     name = "boq"
     label = "BoQ"
+    tags = ("modern",)
     summary = "Bag-of-Queries: learned queries cross-attending DINOv2 (12288-D) or ResNet-50 (16384-D) features, cosine"
     reference = "Ali-bey et al., BoQ: a place is worth a bag of learnable queries, CVPR 2024"
     defaults = {**TorchDescriptor.defaults, "backbone": "dinov2"}

@@ -75,6 +75,8 @@ def cohog_regions(image: np.ndarray, size: int = 512, cell: int = 16, bins: int 
 class CoHOG(Descriptor):
     name = "cohog"
     label = "CoHOG"
+    vprbench_method = "CoHOG"  # its folder in VPR-Bench's precomputed_matches
+    tags = ("vprbench",)
     summary = "CoHOG: entropy-selected HOG regions, best region-to-region matches (VPR-Bench), training-free"
     reference = "Zaffar et al., CoHOG, IEEE RA-L 2020; VPR-Bench CoHOG_Python"
     defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 16}

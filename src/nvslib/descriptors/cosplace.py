@@ -20,6 +20,7 @@ from .torch_base import TorchDescriptor
 class CosPlace(TorchDescriptor):
     name = "cosplace"
     label = "Cos"
+    tags = ("paper",)
     summary = "CosPlace ResNet-50 + GeM, 2048-D, cosine"
     reference = "Berton et al., Rethinking visual geo-localization for large-scale applications, CVPR 2022"
     checkpoint = "cosplace"

@@ -26,6 +26,7 @@ from .hdc import LocalFeatures, hdc_aggregate
 class HDCDELF(Descriptor):
     name = "hdc-delf"
     label = "HDC"
+    tags = ("paper",)
     summary = "DELF local features (<= 200) aggregated by HDC (4096-D), cosine"
     reference = "Neubert & Schubert, CVPR 2021 (HDC); Noh et al., DELF, ICCV 2017"
     weights = ("delf",)

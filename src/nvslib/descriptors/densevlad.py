@@ -122,6 +122,8 @@ def vlad(desc: np.ndarray, centroids: np.ndarray) -> np.ndarray:
 class DenseVLAD(Descriptor):
     name = "densevlad"
     label = "DenseVLAD"
+    vprbench_method = "denseVLAD"  # its folder in VPR-Bench's precomputed_matches
+    tags = ("vprbench",)
     summary = "dense multi-scale RootSIFT + VLAD (intra-normalised), vocabulary from the dataset's references, cosine"
     reference = "Torii et al., 24/7 place recognition by view synthesis, CVPR 2015; Arandjelovic & Zisserman, All about VLAD, CVPR 2013"
     defaults = {"n_words": 128, "step": 2, "max_side": 640, "seed": 0, "training_images": 50,

@@ -112,6 +112,7 @@ def sift_features(image: np.ndarray, max_features: int = 200) -> LocalFeatures:
 class HDCSIFT(Descriptor):
     name = "hdc-sift"
     label = "HDC-SIFT"
+    tags = ("stand-in", "quick")
     summary = "HDC aggregation (4096-D, 5x7 poses) of at most 200 SIFT features, cosine"
     reference = "Neubert & Schubert, CVPR 2021 (HDC); Lowe, IJCV 2004 (SIFT)"
     defaults = {"max_features": 200, "n_dims": 4096, "n_x": 5, "n_y": 7}

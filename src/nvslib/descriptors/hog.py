@@ -30,6 +30,8 @@ from .base import Descriptor, l2_normalize, register
 class HOG(Descriptor):
     name = "hog"
     label = "HOG"
+    vprbench_method = "HOG"  # its folder in VPR-Bench's precomputed_matches
+    tags = ("vprbench", "quick")
     summary = "whole-image HOG of the colour image resized to 512x512 (VPR-Bench's HOG_VPR), cosine"
     reference = "Dalal & Triggs, CVPR 2005; VPR-Bench HOG_VPR (Zaffar et al., IJCV 2021)"
     version = 2  # 2: VPR-Bench's parameters and image handling

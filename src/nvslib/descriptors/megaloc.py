@@ -19,6 +19,7 @@ from .torch_base import IMAGENET_MEAN, IMAGENET_STD, ReleaseDescriptor
 class MegaLoc(ReleaseDescriptor):
     name = "megaloc"
     label = "MegaLoc"
+    tags = ("modern",)
     summary = "MegaLoc: DINOv2 ViT-B/14 + optimal-transport aggregation, 8448-D, cosine"
     reference = "Berton & Masone, MegaLoc: one retrieval to place them all, CVPRW 2025"
     checkpoint = "megaloc"

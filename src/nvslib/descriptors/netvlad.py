@@ -79,6 +79,7 @@ class _PatchNetVLADBase(TorchDescriptor):
 class NetVLAD(_PatchNetVLADBase):
     name = "netvlad"
     label = "Net"
+    tags = ("paper",)
     summary = "NetVLAD (VGG-16, clusters as in the checkpoint) + whitening PCA, Patch-NetVLAD release, cosine"
 
     def forward(self, x):
@@ -90,6 +91,7 @@ class NetVLAD(_PatchNetVLADBase):
 class PatchNetVLAD(_PatchNetVLADBase):
     name = "patchnetvlad"
     label = "Patch"
+    tags = ("paper",)
     summary = "Patch-NetVLAD patch descriptors (size 5, stride 1), rapid spatial scoring"
     defaults = {**_PatchNetVLADBase.defaults, "batch_size": 1, "reference_chunk": 32}
     cache_irrelevant = (*TorchDescriptor.cache_irrelevant, "reference_chunk")

@@ -51,6 +51,7 @@ def patch_normalize(img: np.ndarray, patch: int = 8) -> np.ndarray:
 class SAD(Descriptor):
     name = "sad"
     label = "SAD"
+    tags = ("paper", "quick")
     summary = "patch-normalised 2048-pixel greyscale thumbnails, sum of absolute differences"
     reference = "Milford & Wyeth, SeqSLAM, ICRA 2012; VPR_Tutorial implementation (Schubert et al. 2023)"
     defaults = {"n_pixels": 2048, "patch": 8, "chunk_elements": 16_000_000}

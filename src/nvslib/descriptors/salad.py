@@ -18,6 +18,7 @@ from .torch_base import IMAGENET_MEAN, IMAGENET_STD, ReleaseDescriptor
 class SALAD(ReleaseDescriptor):
     name = "salad"
     label = "SALAD"
+    tags = ("modern",)
     summary = "SALAD: DINOv2 ViT-B/14 + Sinkhorn-assigned local aggregation, 8448-D, cosine"
     reference = "Izquierdo & Civera, Optimal transport aggregation for visual place recognition, CVPR 2024"
     checkpoint = "salad"

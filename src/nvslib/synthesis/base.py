@@ -14,7 +14,7 @@ from ..errors import ConfigError
 from ..registry import Configurable, Registry
 from .camera import Viewpoint
 
-SYNTHESIZERS: Registry["Synthesizer"] = Registry("synthesizer")
+SYNTHESIZERS: Registry["Synthesizer"] = Registry("synthesizer", group="nvslib.synthesizers")
 
 
 @dataclass
@@ -101,6 +101,9 @@ class Synthesizer(Configurable):
     def frame_mask(self) -> np.ndarray | None:
         """The picture area of the camera this synthesizer is configured for (None: no frame)."""
         return getattr(self, "_frame_mask", None)
+
+
+SYNTHESIZERS.base = Synthesizer  # what a plugin of the group nvslib.synthesizers must subclass
 
 
 def dataset_frame_mask(dataset) -> np.ndarray | None:

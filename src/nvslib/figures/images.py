@@ -1,4 +1,4 @@
-"""Figures for the book: example novel views (the paper's Fig. 3) and PR curves."""
+"""Figures made of images: novel views, matches, the similarity matrix, the stereo pair, the street."""
 
 from __future__ import annotations
 
@@ -7,9 +7,29 @@ from typing import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import metrics
-from .datasets import Dataset
-from .synthesis import Synthesizer, Viewpoint, sample_viewpoints
+from ..datasets import Dataset
+from ..synthesis import Synthesizer, Viewpoint, sample_viewpoints
+
+
+MATCH_COLOURS = {"true": (119, 172, 48), "tolerated": (230, 159, 0), "false": (162, 20, 47)}  # VPR_Tutorial's green and red
+
+
+def framed(image: np.ndarray, colour, width: int | None = None) -> np.ndarray:
+    """``image`` inside a coloured frame (about 3% of its width)."""
+    w = width or max(2, round(0.03 * image.shape[1]))
+    out = np.empty((image.shape[0] + 2 * w, image.shape[1] + 2 * w, 3), np.uint8)
+    out[:] = colour
+    out[w:-w, w:-w] = image
+    return out
+
+
+def _side_by_side(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.shape != b.shape:
+        import cv2
+
+        b = cv2.resize(b, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_AREA)
+    gap = np.full((a.shape[0], max(2, a.shape[1] // 40), 3), 255, np.uint8)
+    return np.concatenate([a, gap, b], axis=1)
 
 
 def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: int = 0, seed: int = 0,
@@ -62,49 +82,13 @@ def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: in
     return fig
 
 
-def pr_curves(curves: dict[str, tuple[np.ndarray, Dataset]], title: str = "", ax=None):
-    """Precision-recall curves, one line per label: ``{label: (S, dataset)}`` -> axis."""
-    if ax is None:
-        _, ax = plt.subplots(figsize=(4.5, 4.0), constrained_layout=True)
-    for label, (S, dataset) in curves.items():
-        precision, recall = metrics.pr_curve(S, dataset.gt_hard, dataset.gt_soft)
-        ax.plot(recall, precision, label=f"{label} (AUC {np.trapezoid(precision, recall):.3f})")
-    ax.set(xlim=(0, 1), ylim=(0, 1.02), xlabel="recall", ylabel="precision", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return ax
-
-
-# ------------------------------------------------------------------ seeing why AUC moves
-
-MATCH_COLOURS = {"true": (119, 172, 48), "tolerated": (230, 159, 0), "false": (162, 20, 47)}  # VPR_Tutorial's green and red
-
-
-def framed(image: np.ndarray, colour, width: int | None = None) -> np.ndarray:
-    """``image`` inside a coloured frame (about 3% of its width)."""
-    w = width or max(2, round(0.03 * image.shape[1]))
-    out = np.empty((image.shape[0] + 2 * w, image.shape[1] + 2 * w, 3), np.uint8)
-    out[:] = colour
-    out[w:-w, w:-w] = image
-    return out
-
-
-def _side_by_side(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    if a.shape != b.shape:
-        import cv2
-
-        b = cv2.resize(b, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_AREA)
-    gap = np.full((a.shape[0], max(2, a.shape[1] // 40), 3), 255, np.uint8)
-    return np.concatenate([a, gap, b], axis=1)
-
-
 def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, threshold: float | None = None, title: str = ""):
     """True (green) and false (red) positives of ``S >= threshold`` (VPR_Tutorial's automatic
     threshold by default), ``n`` of each drawn with ``seed``: reference left, query right.
 
     Returns ``None`` (and draws nothing) when no pair reaches the threshold.
     """
-    from .diagnostics import auto_threshold, true_and_false_positives
+    from ..diagnostics import auto_threshold, true_and_false_positives
 
     t = auto_threshold(S) if threshold is None else threshold
     tp, fp = true_and_false_positives(S, dataset, t)
@@ -167,26 +151,6 @@ def similarity_image(S: np.ndarray, dataset: Dataset, ax=None, title: str = ""):
     return ax
 
 
-def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, title: str = "", axes=None,
-                rule: str = metrics.DEFAULT_RECALL_RULE):
-    """recall@N and precision@N, N = 1..n_max, one line per label: ``{label: (S, dataset)}``, under the recall
-    ``rule`` (:data:`nvslib.metrics.RECALL_RULES`; default the paper's, hard ground truth only), named on the axes."""
-    if axes is None:
-        _, axes = plt.subplots(1, 2, figsize=(8.4, 3.4), constrained_layout=True)
-    n = np.arange(1, n_max + 1)
-    for label, (S, dataset) in curves.items():
-        tolerated = metrics.tolerated_for(rule, dataset.gt_soft)
-        axes[0].plot(n, metrics.recall_at_n(S, dataset.gt_hard, n_max, tolerated=tolerated), marker=".", label=label)
-        axes[1].plot(n, metrics.precision_at_n(S, dataset.gt_hard, n_max, tolerated=tolerated), marker=".", label=label)
-    which = "hard GT, the paper's rule" if rule == "paper" else "tolerant rule"
-    axes[0].set(xlabel="N", ylabel=f"recall@N ({which})", ylim=(0, 1.02), title=f"{title} recall@N".strip())
-    axes[1].set(xlabel="N", ylabel=f"precision@N ({which})", ylim=(0, 1.02), title=f"{title} precision@N".strip())
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    return axes
-
-
 def image_grid(panels: Sequence[tuple[np.ndarray, str]], columns: int = 3, width: float = 7.5):
     """Images with titles in a grid of ``columns``; returns the figure."""
     rows = -(-len(panels) // columns)
@@ -205,7 +169,7 @@ def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float
     """A stereo pair's left image, the right view synthesised with ``depth``, the real right image and the
     error map (grey-level difference where both views see; black where the synthesis left a hole), then
     views at ``fractions`` of the baseline."""
-    from .fidelity import stereo_view
+    from ..fidelity import stereo_view
 
     view, mask = stereo_view(pair, depth)
     error = np.clip(np.abs(view.astype(float) - pair.right).mean(axis=2), 0, 64)
@@ -222,7 +186,7 @@ def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float
 def edge_rule_figure(pair, rules: dict[str, int] | None = None, rows: slice = slice(150, 450), cols: slice = slice(330, None)):
     """The right view synthesised from the true depth under each depth-edge rule, beside the real right
     image, cropped to ``rows``/``cols`` (the front wheel and fork of the motorcycle pair); black: not drawn."""
-    from .fidelity import EDGE_RULES, stereo_view
+    from ..fidelity import EDGE_RULES, stereo_view
 
     rules = EDGE_RULES if rules is None else rules
     panels = [(stereo_view(pair, pair.depth, ramp=ramp)[0][rows, cols], label) for label, ramp in rules.items()]
@@ -230,48 +194,12 @@ def edge_rule_figure(pair, rules: dict[str, int] | None = None, rows: slice = sl
     return image_grid(panels, columns=len(panels), width=10)
 
 
-ARM_COLOURS = {"base": "#57606a", "oracle": "#1a7f37", "synthetic": "#0969da", "duplicates": "#bf8700", "far": "#cf222e"}
-
-
-def _arm_colour(arm: str) -> str:
-    return next((c for prefix, c in ARM_COLOURS.items() if arm.startswith(prefix)), "#8250df")
-
-
-def augmentation_curves(change, title: str = ""):
-    """Recall@1 against the query traverse's lateral offset, per arm (one panel per descriptor), from
-    :func:`nvslib.augment.changes`: the base as a grey line, each arm with its 95% interval over queries."""
-    from .tables import descriptor_label
-
-    names = list(dict.fromkeys(change.descriptor))
-    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.3), constrained_layout=True, squeeze=False,
-                             sharey=True)
-    synthetic_styles = iter(["-", "--", "-.", ":"] * 3)
-    styles = {arm: next(synthetic_styles) if arm.startswith("synthetic") else "-" for arm in dict.fromkeys(change.arm)}
-    for ax, name in zip(axes[0], names):
-        part = change[change.descriptor == name].sort_values("query_lateral")
-        base = part.drop_duplicates("query_lateral")
-        ax.plot(base.query_lateral, base.base, color=ARM_COLOURS["base"], lw=3, marker="s", ms=5, zorder=4,
-                label="base (no views; duplicates lie on it)")
-        for arm, line in part.groupby("arm", sort=False):
-            colour = _arm_colour(arm)
-            ax.plot(line.query_lateral, line["with views"], color=colour, ls=styles[arm], marker="o", ms=3.5, label=arm)
-            ax.fill_between(line.query_lateral, line.base + line.ci_low, line.base + line.ci_high, color=colour, alpha=0.12)
-        ax.set(title=descriptor_label(name), xlabel="query traverse offset (m)", ylim=(0, 1.02))
-        ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("recall@1 over places")
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=4, fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return fig
-
-
 def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, rule: str = "max", n: int = 3):
     """Queries an arm turned right and turned wrong (first seed): the query, the base's answer and the
     arm's answer (the place recall@1 takes, shown by its reference image), framed green when it is the
     true place, red when not. Query indices are those of queries with a true match (all, on the datasets
     of the chapter)."""
-    from .augment import query_changes
+    from ..augment import query_changes
 
     seed = results.seed.min()
     part = results[(results.descriptor == descriptor) & (results.seed == seed)]
@@ -290,3 +218,19 @@ def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, 
             ax.set_title(title, fontsize=8)
             ax.axis("off")
     return fig
+
+
+def street_view_panel(synthesizers: dict, position: float, viewpoint, labels: Sequence[str], shape=(120, 160)):
+    """The rendered street from ``position``: the source, the true view from ``viewpoint`` and the view of each of
+    ``labels`` (keys of ``synthesizers``: ``(synthesizer, given the true depth)``)."""
+    from .. import scenes
+    from ..synthesis import intrinsics, relative_pose
+
+    K = intrinsics(shape[1], shape[0])
+    src, depth = scenes.render(scenes.traverse_pose(position), K, shape)
+    truth, _ = scenes.render(relative_pose(viewpoint, float(depth.mean())) @ scenes.traverse_pose(position), K, shape)
+    panels = [(src, "source"), (truth, f"true view, elevation {viewpoint.elevation:g}°")]
+    for label in labels:
+        s, with_depth = synthesizers[label]
+        panels.append((s.synthesize(src, viewpoint, depth=depth if with_depth else None).image, label))
+    return image_grid(panels, columns=3)

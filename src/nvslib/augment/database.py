@@ -1,0 +1,136 @@
+"""The augmented database: a dataset's references plus their views, scored over places (a place scores a query
+by the best of its images, ``max``, or the mean of its best two, ``top2``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .. import metrics
+from ..datasets import Dataset
+from ..descriptors.base import Descriptor
+from ..determinism import fixed_threads
+from ..errors import ConfigError
+from ..features import describe_paths
+from ..synthesis import Motion
+from .arms import ViewSource
+
+POOLING = ("max", "top2")
+
+
+# ---------------------------------------------------------------------- the augmented database
+
+
+@dataclass(frozen=True)
+class Augmented:
+    """A dataset's references plus views: ``view_paths[j]`` is a view of reference place ``view_places[j]``."""
+
+    dataset: Dataset
+    view_paths: tuple[Path, ...] = ()
+    view_places: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    motions: tuple[Motion, ...] = ()
+
+
+def augment(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Motion]], seed: int = 0,
+            n_jobs: int = 1, progress: bool = False) -> Augmented:
+    """Every reference place's views from ``source`` (bound to ``dataset`` here; ``motions[i]``: those of place
+    ``i``), the missing ones made in ``n_jobs`` processes (joblib)."""
+    from joblib import Parallel, delayed
+
+    from ..progress import tqdm
+
+    if len(motions) != dataset.n_reference:
+        raise ConfigError(f"motions are given for {len(motions)} places, {dataset.name} has {dataset.n_reference}")
+    source = source.bind(dataset)
+    jobs = [(i, m) for i, place in enumerate(motions) for m in place]
+    todo = [(i, m) for i, m in jobs if not source.view_file(dataset, i, m, seed, make=False).is_file()]
+    if todo:
+        runs = tqdm(todo, desc=f"views: {source.label}", disable=not progress)
+        if n_jobs == 1:
+            for i, m in runs:
+                source.view_file(dataset, i, m, seed)
+        else:
+            Parallel(n_jobs=n_jobs)(delayed(source.view_file)(dataset, i, m, seed) for i, m in runs)
+    paths = [source.view_file(dataset, i, m, seed, make=False) for i, m in jobs]
+    return Augmented(dataset, tuple(paths), np.array([i for i, _ in jobs], dtype=int), tuple(m for _, m in jobs))
+
+
+def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rule: str = "max") -> np.ndarray:
+    """Place-by-query scores: each place's own score ``S_places`` and its views' rows of ``S_views`` pooled
+    by ``rule``: ``max`` (the best image of the place) or ``top2`` (the mean of its best two images)."""
+    if rule not in POOLING:
+        raise ConfigError(f"pooling must be one of {', '.join(POOLING)}, got {rule!r}")
+    n_places, n_query = S_places.shape
+    counts = np.bincount(view_places, minlength=n_places)
+    if len(np.unique(counts)) > 1:
+        raise ConfigError("every place needs the same number of views")
+    per_place = int(counts[0]) if n_places else 0
+    order = np.argsort(view_places, kind="stable")
+    stacked = np.concatenate([S_places[:, None, :], S_views[order].reshape(n_places, per_place, n_query)], axis=1)
+    if rule == "max":
+        return stacked.max(axis=1)
+    best_two = -np.partition(-stacked, 1, axis=1)[:, :2] if stacked.shape[1] > 1 else stacked
+    return best_two.mean(axis=1)
+
+
+def pairwise_parts(augmented: Augmented, descriptor: Descriptor,
+                   progress: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+    """The descriptor's pairwise scores of the references and of the views against the queries
+    (``None`` without views); ``descriptor`` bound to the dataset (checked).
+
+    Scored one image against all queries at a time: a matrix product's last bits depend on where a
+    row falls in the BLAS kernel's tiles, so scoring the views as one block would give a view with
+    a reference's features a score a rounding away from the reference's own."""
+    dataset = augmented.dataset
+    descriptor.check_bound(dataset, "nvslib.augment")
+    ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference")
+    qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
+    with fixed_threads():
+        S = rowwise_similarity(descriptor, ref, qry)
+        if not augmented.view_paths:
+            return S, None
+        views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views")
+        return S, rowwise_similarity(descriptor, views, qry)
+
+
+def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
+    """``descriptor.pairwise_similarity`` of each image's features against all queries, one image at a time
+    (float64): an image's row is the same bits whichever other images are scored with it."""
+    return np.concatenate([np.asarray(descriptor.pairwise_similarity(f[None], query_features), dtype=np.float64)
+                           for f in features])
+
+
+def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple[np.ndarray, np.ndarray | None],
+                      rule: str = "max") -> np.ndarray:
+    """:func:`place_similarity` from :func:`pairwise_parts` (one scoring serves every pooling rule)."""
+    S, S_views = parts
+    if S_views is not None:
+        S = pool(S_views, augmented.view_places, S, rule)
+    return np.asarray(descriptor.finalize_similarity(S), dtype=np.float64)
+
+
+def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "max",
+                     progress: bool = False) -> np.ndarray:
+    """``(n_places, n_query)`` similarity of the augmented database (``Augmented(dataset)``: no views).
+
+    Pairwise scores are pooled per place first and the descriptor's whole-matrix
+    step (Patch-NetVLAD's per-query z-score) is applied to the pooled matrix, so
+    duplicate views leave every score as it was.
+    """
+    d = descriptor.bind(augmented.dataset)
+    return pooled_similarity(augmented, d, pairwise_parts(augmented, d, progress), rule)
+
+
+def top1_correct(S: np.ndarray, dataset: Dataset) -> np.ndarray:
+    """Per query with a true match: is its answer a true match (the paper's recall@1: hard ground truth only)?"""
+    return metrics.hits_at_k(S, dataset.gt_hard, 1)
+
+
+def top1(S: np.ndarray, dataset: Dataset) -> np.ndarray:
+    """Per query, the place recall@1 takes as its answer."""
+    return metrics.best_match(S, dataset.gt_hard)
+
+
