@@ -4,7 +4,10 @@ descriptor, as a ratio to SAD, all measured in this one run (cold: no feature ca
 For DenseVLAD the time includes learning its vocabulary from the 111 references. CoHOG's region
 matching is batched over references (no Python loop over region pairs).
 
-Run: NVSLIB_DATA=../shared/data .venv/bin/python benchmarks/descriptors.py
+Then CoHOG's matching in pairs per second before and after matching only a query's good regions (both measured
+here: the "before" is nvslib 0.1's loop, kept in this file), and where DenseVLAD's time per image goes.
+
+Run: .venv/bin/python benchmarks/descriptors.py
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ def main():
     ds = datasets.load("corridor", download=False)
     images = [ds.reference_image(i) for i in range(ds.n_reference)] + [ds.query_image(i) for i in range(ds.n_query)]
     rows = []
-    for name in ("sad", "hog", "hdc-sift", "cohog", "densevlad"):
+    for name in ["sad", *(n for n in descriptors.with_tags("weight-free") if n != "sad")]:  # SAD first: the unit
         start = time.perf_counter()
         d = descriptors.get(name).bind(ds)
         feats = d.describe(images)
@@ -37,5 +40,78 @@ def main():
               f"{t_m / sad_match:7.1f}x SAD | AUC {auc:.4f}")
 
 
+def cohog_every_region(d, reference_features, query_features):
+    """CoHOG's scores as nvslib 0.1 computed them (the "before" of ``cohog_pairs``): every region of a query matched,
+    the zero-weight ones too, one product per chunk of references."""
+    import numpy as np
+
+    ref, _ = d._split(reference_features)
+    qry, goodness = d._split(query_features)
+    S = np.empty((len(ref), len(qry)))
+    chunk = d.config["reference_chunk"]
+    with fixed_threads():
+        for j in range(len(qry)):
+            weights = goodness[j] if goodness[j].any() else np.ones_like(goodness[j])
+            for start in range(0, len(ref), chunk):
+                block = ref[start:start + chunk]
+                best = (qry[j] @ block.reshape(-1, block.shape[-1]).T).reshape(len(qry[j]), len(block), -1).max(axis=2)
+                S[start:start + chunk, j] = (weights @ best) / weights.sum()
+    return S.astype(np.float32).astype(np.float64)
+
+
+def cohog_pairs(ds, images) -> None:
+    """CoHOG's matching in pairs per second, before (every region) and after (a query's good regions only), and how
+    far apart their scores are."""
+    import numpy as np
+
+    d = descriptors.get("cohog").bind(ds)
+    feats = d.describe(images)
+    ref, qry = feats[: ds.n_reference], feats[ds.n_reference:]
+    timings = {}
+    for label, match in (("before (every region)", lambda: cohog_every_region(d, ref, qry)),
+                         ("after (good regions)", lambda: d.pairwise_similarity(ref, qry))):
+        match()  # warm-up
+        start = time.perf_counter()
+        S = match()
+        timings[label] = (time.perf_counter() - start, S)
+    pairs = len(ref) * len(qry)
+    (t0, S0), (t1, S1) = timings.values()
+    print(f"CoHOG matching, {pairs} pairs: " + "; ".join(f"{k} {pairs / t:,.0f} pairs/s" for k, (t, _) in timings.items())
+          + f"; {t0 / t1:.2f}x; largest score difference {np.abs(S0 - S1).max():.1e}")
+
+
+def densevlad_split(ds, images) -> None:
+    """Where DenseVLAD's time per image goes: dense SIFT (OpenCV, four scales), the assignment to words, the
+    aggregation."""
+    import numpy as np
+
+    from nvslib.descriptors.densevlad import _sum_by_word, dense_rootsift
+    from nvslib.descriptors.base import l2_normalize
+
+    d = descriptors.get("densevlad").bind(ds)
+    centroids = d._centroids
+    c = d.config
+    sift = assign = aggregate = 0.0
+    for img in images[:40]:
+        t0 = time.perf_counter()
+        desc = dense_rootsift(img, c["step"], max_side=c["max_side"])
+        t1 = time.perf_counter()
+        with fixed_threads():
+            words = ((centroids**2).sum(1)[None] - 2 * desc @ centroids.T).argmin(axis=1)
+        t2 = time.perf_counter()
+        residuals = _sum_by_word(desc, words, len(centroids)) - np.bincount(words, minlength=len(centroids))[:, None] * centroids
+        l2_normalize(l2_normalize(residuals.astype(np.float32), axis=1).ravel())
+        t3 = time.perf_counter()
+        sift, assign, aggregate = sift + t1 - t0, assign + t2 - t1, aggregate + t3 - t2
+    n = min(40, len(images))
+    total = (sift + assign + aggregate) / n
+    print(f"DenseVLAD {total:.3f} s/image ({len(desc):,} local features an image): dense SIFT {sift / n:.3f} s "
+          f"({sift / n / total:.0%}), assignment {assign / n:.3f} s, aggregation {aggregate / n:.3f} s")
+
+
 if __name__ == "__main__":
     main()
+    ds = datasets.load("corridor", download=False)
+    images = [ds.reference_image(i) for i in range(ds.n_reference)] + [ds.query_image(i) for i in range(ds.n_query)]
+    cohog_pairs(ds, images)
+    densevlad_split(ds, images)

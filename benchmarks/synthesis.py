@@ -19,7 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from nvslib import scenes, synthesis
+from nvslib import street, synthesis
 from nvslib.synthesis import Viewpoint, intrinsics, relative_pose
 from nvslib.synthesis.warp import forward_warp
 
@@ -39,7 +39,7 @@ def best_of(fn, repeats=7):
 
 def main():
     h, w = 480, 640
-    image, depth = scenes.render(scenes.traverse_pose(3.0), intrinsics(w, h), (h, w), supersample=1)
+    image, depth = street.render(street.place_pose(3), intrinsics(w, h), (h, w), supersample=1)
     mx, my = np.meshgrid(np.arange(w, dtype=np.float32) + 0.3, np.arange(h, dtype=np.float32) + 0.2)
     remaps = []
 

@@ -143,7 +143,7 @@ chapters:
     output: book/results/11_fidelity.ipynb
     parameters:
       descriptors_used: {tags: [quick], names: [alexnet, netvlad, cosplace, eigenplaces]}
-      positions: [0.0, 3.0, 6.0, 9.0, 12.0]
+      positions: [0.0, 12.0, 15.0, 18.0, 24.0]   # metres from the town's first place: orbits to 20 deg stay in the open
       angles: [5, 10, 20, 30, 45]
       datasets: [gardenspoint]
   - name: why_auc_moves

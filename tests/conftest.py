@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -115,9 +117,77 @@ def zip_tree(folder: Path, archive: Path, top: str) -> Path:
     return archive
 
 
+@pytest.fixture(scope="session")
+def rendered_town(tmp_path_factory) -> Path:
+    """The registered rendered town (its 200 places, both traverses and the held-out places), rendered once per
+    test session into a folder of its own."""
+    from nvslib import datasets
+
+    root = tmp_path_factory.mktemp("town-cache")
+    saved = os.environ.get("NVSLIB_CACHE")
+    os.environ["NVSLIB_CACHE"] = str(root)
+    try:
+        return datasets.load("rendered").reference_paths[0].parent.parent
+    finally:
+        if saved is None:
+            os.environ.pop("NVSLIB_CACHE")
+        else:
+            os.environ["NVSLIB_CACHE"] = saved
+
+
+@pytest.fixture
+def town(rendered_town):
+    """The registered rendered town as ``datasets.load("rendered")`` gives it, from the session's rendering (linked
+    into this test's cache)."""
+    from nvslib import datasets
+    from nvslib.paths import cache_dir
+
+    link = cache_dir() / "datasets" / rendered_town.name
+    link.parent.mkdir(parents=True, exist_ok=True)
+    if not link.exists():
+        link.symlink_to(rendered_town, target_is_directory=True)
+    return datasets.load("rendered")
+
+
 @pytest.fixture
 def corridor():
     """The real Corridor dataset, as the library finds it: ``$NVSLIB_DATA``'s copy, else the one bundled with nvslib."""
     from nvslib import datasets
 
     return datasets.load("corridor", download=False)
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def build_wheel_venv(work: Path) -> dict:
+    """A fresh virtual environment holding nvslib from ``pip wheel .``; its dependencies come from the test
+    environment's site-packages (a path file), but not the editable nvslib, and it runs outside the source tree."""
+    import sysconfig
+    import zipfile
+
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(work), str(REPO)],
+                   check=True, capture_output=True, timeout=600)
+    wheel = next(work.glob("nvslib-*.whl"))
+    names = zipfile.ZipFile(wheel).namelist()
+    venv = work / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    python = venv / "bin" / "python"
+    purelib = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                                  capture_output=True, text=True, check=True).stdout.strip())
+    (purelib / "_test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index", str(wheel)],
+                   check=True, capture_output=True, timeout=300)
+    return {"python": python, "bin": venv / "bin", "names": names, "cwd": work}
+
+
+def run_installed(wheel_venv, *args, env=None, program=None, timeout=600):
+    """``program`` (default: the wheel's ``nvslib`` command) with ``args``, outside the source tree, with none of
+    this environment's ``NVSLIB_*`` variables or ``PYTHONPATH``, and ``env`` added."""
+    environment = {k: v for k, v in os.environ.items() if not k.startswith("NVSLIB_") and k != "PYTHONPATH"}
+    environment.update(env or {})
+    command = program or [str(wheel_venv["bin"] / "nvslib")]
+    return subprocess.run([*command, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=wheel_venv["cwd"], env=environment)
+
+

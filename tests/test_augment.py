@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nvslib import augment, datasets, descriptors, experiment, fidelity, scenes, synthesis
+from nvslib import augment, datasets, descriptors, experiment, fidelity, street, synthesis
 from nvslib.errors import ConfigError
 from nvslib.synthesis import Motion
 
@@ -60,14 +60,19 @@ def test_duplicate_views_change_nothing_under_max_pooling(corridor, name):
         assert experiment.scores(S, corridor) == experiment.scores(base, corridor)
 
 
-def test_far_places_are_real_images_of_other_places(corridor):
-    motions = augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=2), 0)
+def test_far_places_are_images_of_held_out_places_in_no_database(corridor):
+    """The far-place arm's views are distractors, not another place's own image: images of the held-out half of
+    the route, disjoint from the database and from every query's true matches."""
+    held = augment.hold_out(corridor)
+    assert held.n_reference == 56 and len(held.held_out_paths) == 55
+    assert not set(held.held_out_paths) & set(held.reference_paths)
+    motions = augment.draw_motions(held.n_reference, augment.MotionSpec(per_place=2), 0)
     _, far_places = augment.controls()
-    views = augment.augment(corridor, far_places, motions)
-    refs = {corridor.reference_image(i).tobytes(): i for i in range(corridor.n_reference)}
-    for path, place in zip(views.view_paths, views.view_places):
-        other = refs[datasets.load_image(path).tobytes()]
-        assert abs(other - place) > 8  # outside the place's ground-truth tolerance
+    views = augment.augment(held, far_places, motions)
+    assert set(views.view_paths) <= set(held.held_out_paths) and len(set(views.view_paths)) > 20
+    assert held.gt_hard.any(axis=0).all()  # every kept query has its true place in the database
+    with pytest.raises(ConfigError, match="held-out"):
+        augment.augment(corridor, far_places, augment.draw_motions(corridor.n_reference, augment.MotionSpec(per_place=1), 0))
 
 
 def test_views_are_made_once(corridor, monkeypatch):
@@ -83,13 +88,13 @@ def test_the_street_oracle_and_true_depth(tmp_path):
     """On the rendered street a true-depth view of a lateral move is close to the exact view from there."""
     ds = datasets.write_street_dataset(tmp_path, n=3)
     motion = Motion(right=0.5, yaw=2.0)
-    exact = scenes.exact_view(1, motion)
-    true = augment.Synthesized(synthesis.get("warp", inpaint="none"), depth=scenes.true_depth, depth_label="true")
-    view = synthesis.get("warp", inpaint="none").synthesize(ds.reference_image(1), motion, depth=scenes.true_depth(ds.reference_paths[1]))
+    exact = street.exact_view(1, motion)
+    true = augment.Synthesized(synthesis.get("warp", inpaint="none"), depth=street.true_depth, depth_label="true")
+    view = synthesis.get("warp", inpaint="none").synthesize(ds.reference_image(1), motion, depth=street.true_depth(ds.reference_paths[1]))
     psnr, _ = fidelity.masked_psnr_ssim(view.image, exact, view.mask)
     assert psnr > 25 and view.mask.mean() > 0.85  # the turn right uncovers a strip at the right border
     np.testing.assert_array_equal(datasets.load_image(true.bind(ds).view_file(ds, 1, motion, 0)), view.image)
-    exact_file = augment.Exact(lambda i, m: scenes.exact_view(i, m)).view_file(ds, 1, motion, 0)
+    exact_file = augment.Exact(lambda i, m: street.exact_view(i, m)).view_file(ds, 1, motion, 0)
     np.testing.assert_array_equal(datasets.load_image(exact_file), exact)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nvslib import datasets, descriptors, experiment, fidelity, metrics, scenes, stats, synthesis
+from nvslib import datasets, descriptors, experiment, fidelity, metrics, stats, street, synthesis
 from nvslib.errors import ConfigError
 
 
@@ -77,23 +77,27 @@ def test_fixed_viewpoint_sweep(essex):
 def test_rendered_scene_is_consistent_with_the_camera_model():
     """Warping the rendered source with its true depth reproduces the rendered target closely."""
     K = synthesis.intrinsics(160, 120)
-    src, depth = scenes.render(np.eye(4), K, (120, 160))
+    pose = street.place_pose(0)
+    src, depth = street.render(pose, K, (120, 160))
     assert np.isfinite(depth).all() and depth.min() > 0
     vp = synthesis.Viewpoint(0, 5, 0.1)
-    truth, _ = scenes.render(synthesis.relative_pose(vp, float(depth.mean())), K, (120, 160))
+    truth, _ = street.render(synthesis.relative_pose(vp, float(depth.mean())) @ pose, K, (120, 160))
     view = synthesis.get("warp", inpaint="none").synthesize(src, vp, depth=depth)
     psnr, ssim = fidelity.masked_psnr_ssim(view.image, truth, view.mask)
-    assert psnr > 25 and ssim > 0.75  # photographic textures: resampling softens their finest detail
+    assert psnr > 25 and ssim > 0.65  # photographic textures: resampling softens their finest detail (27.2 dB, 0.71)
     wrong = synthesis.get("warp", depth="plane", inpaint="none").synthesize(src, vp)
     assert fidelity.masked_psnr_ssim(wrong.image, truth, wrong.mask)[0] < psnr
 
 
 def test_rendered_street_dataset(tmp_path):
-    ds = datasets.write_street_dataset(tmp_path, n=6)
-    assert ds.n_reference == ds.n_query == 6
+    """Places 3 m apart, the query traverse a metre to the right towards dusk: by the paper's recall rule, SAD finds
+    a short stretch's places well above chance (3 of 8 here, chance 1 in 8; the whole town's calibration is
+    tests/test_street.py), and the held-out places beyond the traverses are other places."""
+    ds = datasets.write_street_dataset(tmp_path, n=8, held_out=2)
+    assert ds.n_reference == ds.n_query == 8 and len(ds.held_out_paths) == 2
+    assert ds.gt_soft[:, 0].sum() == 1 + 7  # places within 24 m of place 0
     S = experiment.similarity_matrix(ds, descriptors.get("sad"), progress=False)
-    # places 0.3 m apart: the offset traverse is recognisable only within the tolerance (the tolerant rule)
-    assert metrics.summary(S, ds.gt_hard, ds.gt_soft, recall_rule="tolerant")["recall@1"] >= 0.5
+    assert metrics.summary(S, ds.gt_hard, ds.gt_soft)["recall@1"] >= 2 / ds.n_reference
 
 
 def test_fidelity_study_rows():
@@ -108,11 +112,11 @@ def test_rendered_dataset_needs_no_download(tmp_path, monkeypatch):
     import dataclasses
 
     monkeypatch.setenv("NVSLIB_OFFLINE", "1")  # rendering is not a download
-    spec = dataclasses.replace(datasets.DATASETS["rendered"], source=datasets.RenderedSource(n=5))
+    spec = dataclasses.replace(datasets.DATASETS["rendered"], source=datasets.RenderedSource(n=5, held_out=2))
     monkeypatch.setitem(datasets.DATASETS, "rendered", spec)
     assert not datasets.available()["rendered"]
     ds = datasets.load("rendered")
-    assert ds.n_query == 5 and ds.reference_paths[0].suffix == ".png"
+    assert ds.n_query == 5 and len(ds.held_out_paths) == 2 and ds.reference_paths[0].suffix == ".png"
     assert str(ds.reference_paths[0]).startswith(str(tmp_path.parent))  # under the (test) cache, not the data root
     assert datasets.available()["rendered"]
 

@@ -131,13 +131,20 @@ def test_a_chapter_run_twice_gives_identical_outputs(tmp_path, corridor, monkeyp
     assert "corridor (111x111)" in json.dumps(outputs[0])  # it ran on the data, not on an empty root
 
 
-def test_first_page_states_every_dataset_scene_prior():
-    """The assumptions table on the book's first page is the registry's, word for word."""
-    from nvslib import datasets
+def test_first_page_tables_are_the_registries():
+    """The first page includes the tables the build writes from the registries: every dataset's scene prior and
+    ground-truth rule, every descriptor with its group and tags, word for word."""
+    from nvslib import datasets, descriptors
+    from nvslib.book.inputs import registry_tables
 
-    intro = (REPO / "book" / "intro.md").read_text()
+    assert "```{include} results/registry.md" in (REPO / "book" / "intro.md").read_text()
+    text = registry_tables()
     for spec in datasets.DATASETS.values():
-        assert f"| {spec.title} | {spec.scene.describe()} | {spec.scene.note} |" in intro, spec.name
+        assert f"| {spec.title} | {spec.scene.describe()} | {spec.scene.note} |" in text, spec.name
+        assert f"| {spec.title} | {spec.ground_truth_rule} |" in text, spec.name
+    for name in descriptors.available():
+        assert f"| `{name}` |" in text, name
+    assert "| `megaloc` | today's learned | modern |" in text
 
 
 def tiny_spec(tmp_path, name="inclusion", notebook="02_inclusion", parameters=None):
@@ -159,7 +166,7 @@ def test_book_pages_carry_no_logs_warnings_or_progress(tmp_path, monkeypatch):
     text = json.dumps(nb)
     assert "Downloading" not in text and "Warning" not in text and "it/s]" not in text
     log = (REPO / "_build" / "logs" / "inclusion.log").read_text()
-    assert "IProgress" in log or log == ""  # tqdm's notebook warning, when it fires, lands in the log
+    assert not [line for line in log.splitlines() if line.strip() and line in text]  # what the log holds is not on the page
 
 
 def test_an_unchanged_chapter_is_not_re_executed(tmp_path, monkeypatch):
@@ -216,3 +223,57 @@ def test_make_book_fetches_before_it_plans_and_plan_alone_says_what_it_left_out(
 
     assert re.search(r"\[plan\] not counted: descriptors [a-z, -]*cosplace[a-z, -]* \(weights not on disk\)",
                      capsys.readouterr().out)
+
+
+def _fake_chapter_run(chapter, log_dir, threads):
+    """Stands in for papermill in the build's pool (which forks, so the children see the patched function):
+    notes the chapter's start, "takes" a fixed time."""
+    import os
+
+    with open(os.environ["STARTED_LOG"], "a") as stream:
+        stream.write(chapter["name"] + "\n")
+    seconds = {"a": 1.0, "b": 5.0, "c": 9.0, "wide": 2.0}[chapter["name"]]
+    return {"chapter": chapter["name"], "ok": True, "seconds": seconds, "log": os.environ["STARTED_LOG"]}
+
+
+def test_a_first_build_starts_the_plans_longest_chapter_first_and_a_later_build_the_measured(tmp_path, monkeypatch):
+    """No record of a previous build: chapters start in the plan's longest-first order, a chapter with its own
+    worker processes (``n_jobs``) first of all (it holds that many slots); once timed, by the measured seconds."""
+    started = tmp_path / "started.txt"
+    monkeypatch.setenv("STARTED_LOG", str(started))
+    monkeypatch.setenv(build.ROOT_ENV, str(tmp_path))
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "notebooks" / "02_inclusion.ipynb").write_bytes((REPO / "notebooks" / "02_inclusion.ipynb").read_bytes())
+    monkeypatch.setattr(build, "_run_one", _fake_chapter_run)
+    monkeypatch.setattr(build, "fetch_inputs", lambda *a, **k: {})
+    spec = tmp_path / "chapters.yml"
+    entries = [{"name": n, "notebook": "notebooks/02_inclusion.ipynb", "output": f"results/{n}.ipynb",
+                "parameters": {"datasets": []} | ({"n_jobs": 2} if n == "wide" else {})} for n in ["a", "b", "c", "wide"]]
+    spec.write_text(yaml.safe_dump({"chapters": entries}))
+    estimates = {"a": 300.0, "b": 20.0, "c": 100.0, "wide": 50.0}
+    build.run_chapters(build.chapters_of(spec), jobs=1, estimates=estimates)  # one slot: "wide" holds one too
+    assert started.read_text().split() == ["a", "c", "wide", "b"]
+    started.unlink()
+    build.run_chapters(build.chapters_of(spec), jobs=1, force=True, estimates=estimates)
+    assert started.read_text().split() == ["c", "b", "wide", "a"]  # the recorded seconds: c 9, b 5, wide 2, a 1
+    slots = {c["name"]: build.slots_of(c, 2) for c in build.chapters_of(spec)}
+    assert slots == {"a": 1, "b": 1, "c": 1, "wide": 2}
+    assert build.launch_order(slots, {}, estimates) == ["wide", "a", "c", "b"]  # two slots: "wide" while both are free
+    assert build.launch_order({"x": 1, "y": 1}, {}, {}) == ["x", "y"]  # ties keep the spec's order
+
+
+def test_a_newly_registered_descriptor_tagged_paper_is_in_the_paper_profiles_tables(monkeypatch):
+    """The chapter specs read the registry: a descriptor registered with the ``paper`` tag (and no weights) joins
+    every paper chapter that compares descriptors under the paper profile, with no file edited; untagged, it does not
+    (both have weights: a weight-free descriptor is in the paper profile whatever its tags)."""
+    from nvslib import descriptors
+    from nvslib.book.profiles import chapters_of
+    from nvslib.descriptors.sad import SAD
+
+    spec = REPO / "book" / "chapters.yml"
+    for tags, expected in ((("paper",), True), ((), False)):
+        cls = type("MyPaperDescriptor", (SAD,), {"name": "my-paper-descriptor", "tags": tags, "weights": ("alexnet",)})
+        monkeypatch.setitem(descriptors.DESCRIPTORS.classes, cls.name, cls)
+        chapters = [c for c in chapters_of(spec, None, "paper") if c.get("part") == "paper"]
+        comparing = [c for c in chapters if "descriptors_used" in c["parameters"]]
+        assert comparing and all((cls.name in c["parameters"]["descriptors_used"]) == expected for c in comparing), tags

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from nvslib import datasets, descriptors, experiment, metrics
-from nvslib.errors import ConfigError, DatasetError
+from nvslib.errors import DatasetError
 
 
 def nvslib(*args, env=None):

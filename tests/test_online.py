@@ -16,10 +16,8 @@ import functools
 import http.server
 import io
 import json
-import os
 import shutil
 import subprocess
-import sys
 import tarfile
 import threading
 from pathlib import Path
@@ -28,7 +26,7 @@ from urllib.parse import urlsplit
 import numpy as np
 import pytest
 
-from conftest import make_essex, make_gardenspoint, make_npz_dataset, zip_tree
+from conftest import build_wheel_venv, make_essex, make_gardenspoint, make_npz_dataset, run_installed, zip_tree
 from nvslib import datasets
 from nvslib.descriptors.weights import WEIGHTS
 from nvslib.errors import DatasetError, WeightsError
@@ -239,35 +237,7 @@ def test_delf_downloads_as_tf_hubs_compressed_saved_model(mirror, tmp_path, monk
 
 @pytest.fixture(scope="module")
 def wheel_venv(tmp_path_factory):
-    """A fresh virtual environment holding nvslib from ``pip wheel .``; its dependencies come from the test
-    environment's site-packages (a path file), but not the editable nvslib, and it runs outside the source tree."""
-    import sysconfig
-    import zipfile
-
-    work = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(work), str(REPO)],
-                   check=True, capture_output=True, timeout=600)
-    wheel = next(work.glob("nvslib-*.whl"))
-    names = zipfile.ZipFile(wheel).namelist()
-    venv = work / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
-    python = venv / "bin" / "python"
-    purelib = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                                  capture_output=True, text=True, check=True).stdout.strip())
-    (purelib / "_test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index", str(wheel)],
-                   check=True, capture_output=True, timeout=300)
-    return {"python": python, "bin": venv / "bin", "names": names, "cwd": work}
-
-
-def run_installed(wheel_venv, *args, env=None, program=None, timeout=600):
-    """``program`` (default: the wheel's ``nvslib`` command) with ``args``, outside the source tree, with none of
-    this environment's ``NVSLIB_*`` variables or ``PYTHONPATH``, and ``env`` added."""
-    environment = {k: v for k, v in os.environ.items() if not k.startswith("NVSLIB_") and k != "PYTHONPATH"}
-    environment.update(env or {})
-    command = program or [str(wheel_venv["bin"] / "nvslib")]
-    return subprocess.run([*command, *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=wheel_venv["cwd"], env=environment)
+    return build_wheel_venv(tmp_path_factory.mktemp("wheel"))
 
 
 def test_the_wheel_carries_every_data_file_the_package_reads(wheel_venv):

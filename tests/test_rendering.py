@@ -7,13 +7,18 @@ import itertools
 import numpy as np
 import pytest
 
+from pathlib import Path
+
 from nvslib import datasets, scenes, synthesis
+from nvslib import street as town
 from nvslib.errors import ConfigError
 from nvslib.synthesis import Viewpoint, intrinsics, raster, relative_pose
 from nvslib.synthesis.camera import LEVELS
 from nvslib.synthesis.depth import box_depth, estimate
 from nvslib.synthesis.frame import detect_frame
 from nvslib.synthesis.warp import forward_warp, splat_warp
+
+REPO = Path(__file__).resolve().parents[1]
 
 GROUND_SHAPE, GROUND_FOV = (240, 320), 60.0
 ACCEPTANCE_VIEWS = [Viewpoint(0, 5, 0.1), Viewpoint(10, 10, 0.2), Viewpoint(0, 20, 0.3), Viewpoint(20, 0, 0.3),
@@ -134,7 +139,7 @@ def reference_scenes():
     image, depth, _ = scenes.ground_scene((90, 120), 60.0)
     yield "ground", image, depth, intrinsics(120, 90, 60.0), None
     K = intrinsics(160, 120)
-    street, street_depth = scenes.render(scenes.traverse_pose(3.0), K, (120, 160), supersample=1)
+    street, street_depth = town.render(town.place_pose(1), K, (120, 160), supersample=1)
     yield "street", street, street_depth, K, None
     noisy = (street_depth[:60, :80] * np.exp(rng.normal(0, 0.3, (60, 80)))).astype(np.float32)
     yield "noisy", street[:60, :80], noisy, intrinsics(80, 60), None
@@ -276,41 +281,92 @@ def test_new_view_keeps_the_frame_and_never_warps_it():
     assert plain.image[frame].max(axis=1).min() < 30  # without the frame it is warped as if it were scene
 
 
-# ---------------------------------------------------------------------- the rendered street
+# ---------------------------------------------------------------------- the rendered town
+
+FIDELITY_POSITIONS = (0.0, 12.0, 15.0, 18.0, 24.0)  # book/chapters.yml's fidelity positions, metres from the first place
 
 
-@pytest.mark.parametrize("lateral, yaw", [(0.0, 0.0), (0.25, 2.0)], ids=["reference", "query"])
-def test_no_viewpoint_of_the_three_levels_leaves_the_street(lateral, yaw):
-    """Every extreme viewpoint of the small, medium and large levels (azimuth to either side, elevation up,
-    radius at both ends), orbiting the pivot of the true depth or of the dataset's box prior, keeps the
-    camera inside the street, and the path to it crosses no façade."""
-    street, K = scenes.STREET, intrinsics(160, 120)
-    scene = datasets.spec("rendered").scene
-    for place in (0, 99, 199):
-        source = scenes.traverse_pose(place * 0.3, lateral, yaw)
-        image, depth = scenes.render(source, K, (120, 160), supersample=1)
-        prior = estimate(scene.depth, image, K, **scene.depth_options)
-        start = -source[:3, :3].T @ source[:3, 3]
-        for pivot in (float(depth.mean()), float(prior.mean())):
-            for name, level in LEVELS.items():
-                for azimuth, elevation, radius in itertools.product((-level.angle[1], 0, level.angle[1]),
-                                                                     level.angle, level.radius):
-                    pose = relative_pose(Viewpoint(azimuth, elevation, radius), pivot) @ source
-                    end = -pose[:3, :3].T @ pose[:3, 3]
-                    for f in np.linspace(0, 1, 11):
-                        assert street.contains(start + f * (end - start)), (name, place, pivot, azimuth, elevation, radius)
+def orbit_stays_in_the_open(source, viewpoint, pivot, steps=21) -> bool:
+    start = -source[:3, :3].T @ source[:3, 3]
+    pose = relative_pose(viewpoint, pivot) @ source
+    end = -pose[:3, :3].T @ pose[:3, 3]
+    return all(town.contains(start + f * (end - start)) for f in np.linspace(0, 1, steps))
 
 
-def test_the_street_is_a_place_not_a_pattern():
-    """Places along the street differ (façades of irregular width), views 3 m apart are not alike, and the
-    image is the street's, not noise: sky on top, road below."""
+def test_the_fidelity_chapters_orbits_keep_the_camera_in_the_open():
+    """At the fidelity chapter's positions, every orbit of its sweeps up to 20 degrees (elevation up, azimuth to the
+    right, radius 0.1), about the true depth's pivot and the street box prior's, keeps the camera in the open and
+    its path crosses no object: the exact view there is a real view of the town."""
+    import yaml
+
+    spec = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
+    fidelity_spec = next(c for c in spec["chapters"] if c["name"] == "fidelity")["parameters"]
+    assert tuple(fidelity_spec["positions"]) == FIDELITY_POSITIONS
     K = intrinsics(160, 120)
-    a, depth = scenes.render(scenes.traverse_pose(0.0), K, (120, 160))
-    b, _ = scenes.render(scenes.traverse_pose(3.0), K, (120, 160))
+    scene = datasets.spec("rendered").scene
+    for z in FIDELITY_POSITIONS:
+        source = town.traverse_pose(town.along(0) + z)
+        image, depth = town.render(source, K, (120, 160), supersample=1)
+        prior = estimate(scene.depth, image, K, **scene.depth_options)
+        for pivot in (float(depth.mean()), float(prior.mean())):
+            for a in (5, 10, 20):
+                for vp in (Viewpoint(0, a, 0.1), Viewpoint(a, 0, 0.1)):
+                    assert orbit_stays_in_the_open(source, vp, pivot), (z, pivot, vp)
+
+
+def test_most_orbits_of_the_three_levels_stay_in_the_street():
+    """Over the traverses, the extreme viewpoints of the small level keep the camera in the open everywhere and the
+    medium level's almost everywhere; the large level's sideways swing (a third of the pivot distance, some 6 m)
+    meets a parked car, a tree or a building's corner now and then, as it would in a real street (measured at the
+    town's eight sampled places: 1.0, 0.875 and 0.69)."""
+    K = intrinsics(160, 120)
+    share = {}
+    for name, level in LEVELS.items():
+        checks = []
+        for place in range(0, 200, 25):
+            source = town.place_pose(place)
+            _, depth = town.render(source, K, (120, 160), supersample=1)
+            for azimuth, elevation, radius in itertools.product((-level.angle[1], level.angle[1]), level.angle[1:], level.radius):
+                checks.append(orbit_stays_in_the_open(source, Viewpoint(azimuth, elevation, radius), float(depth.mean()), 11))
+        share[name] = np.mean(checks)
+    assert share["small"] >= 0.95 and share["medium"] >= 0.85 and share["large"] >= 0.6, share
+
+
+def test_the_town_is_a_place_not_a_pattern():
+    """Places along the town differ, views 3 m apart are not alike, and an image is a street's, not noise: sky on
+    top, road below; the query traverse's light differs from the reference's (darker, warmer) at the same place."""
+    K = intrinsics(160, 120)
+    a, depth = town.render(town.place_pose(10), K, (120, 160))
+    b, _ = town.render(town.place_pose(11), K, (120, 160))
     assert np.abs(a.astype(int) - b).mean() > 10
-    assert (depth[0] == scenes.STREET.sky_depth).any() and (depth[-1] < 5).all()
-    sky, road = a[depth == scenes.STREET.sky_depth].mean(0), a[-5:, 40:120].reshape(-1, 3).mean(0)
-    assert sky[2] > sky[0] + 20 and abs(road[2] - road[0]) < 15  # a bluish sky, a grey road
+    assert (depth[0] == town.SKY_DEPTH).any() and (depth[-1] < 5).all()
+    sky, road = a[depth == town.SKY_DEPTH].mean(0), a[-5:, 40:120].reshape(-1, 3).mean(0)
+    assert sky[2] > sky[0] + 20 and abs(road[2] - road[0]) < 20  # a bluish sky, a grey road
+    dusk, _ = town.render(town.place_pose(10), K, (120, 160), town.condition(1.0))
+    assert dusk.mean() < a.mean() - 15 and dusk[..., 0].mean() - dusk[..., 2].mean() > a[..., 0].mean() - a[..., 2].mean()
+
+
+def test_sunlit_ground_is_brighter_than_shadowed_ground_and_shadows_follow_the_sun():
+    """Cast shadows come from the scene's exact geometry: the ground the sun cannot see is darker than the ground it
+    lights, by about what the light predicts (sky light alone against sky light and sun: some 0.41 of the lit
+    brightness by day, 0.74 at dusk, when the sun is 9 degrees high), under both conditions."""
+    from nvslib.street import raycast, renderer
+    from nvslib.street.shading import condition
+
+    t0, scene = renderer.scene_of()
+    K = intrinsics(160, 120)
+    pose = town.place_pose(20)
+    centre, dirs, _ = renderer.camera_rays(pose, K, (120, 160))
+    t, prim, face = raycast.trace(scene, np.broadcast_to(centre, dirs.shape), dirs)
+    ground = np.flatnonzero(prim == raycast.GROUND)
+    points = centre + t[ground, None] * dirs[ground]
+    for light in (condition(0.0), condition(1.0)):
+        blocked = raycast.trace(scene, points + 0.01 * np.array([0, -1.0, 0]), np.broadcast_to(light.sun_direction, points.shape),
+                                any_hit=True, t_limit=250.0)[1] != raycast.SKY
+        shade = renderer.shade(t0, scene, centre, dirs[ground], t[ground], prim[ground], face[ground], light)
+        assert 0 < blocked.mean() < 1, light.name  # some ground in shadow, some lit
+        sky_only = np.mean(light.ambient) / np.mean(np.add(light.ambient, np.multiply(light.sun, -light.sun_direction[1])))
+        assert shade[blocked].mean() < (1 + sky_only) / 2 * shade[~blocked].mean(), (light.name, sky_only)
 
 
 def test_the_compiled_push_step_equals_numpys_arithmetic():

@@ -31,9 +31,9 @@ def test_rows_not_in_the_paper_stay_out_of_avg_and_the_paper_comparison():
     table = pd.DataFrame({"sad": [0.2, 0.4, 0.9]}, index=["corridor", "sfu", "rendered"])
     summary = tables.with_summary(table, base=table)
     assert summary.loc["Avg", "sad"] == pytest.approx(0.3) and summary.loc["Change", "sad"] == 0.0
-    assert "Rendered street (not in the paper)" in tables.style(summary).to_html()
+    assert "Rendered town (not in the paper)" in tables.style(summary).to_html()
     joined = tables.side_by_side(table, tables.paper_table("I"))
-    assert "Rendered street (not in the paper)" not in joined.index and "Corridor" in joined.index
+    assert "Rendered town (not in the paper)" not in joined.index and "Corridor" in joined.index
     only_rendered = tables.with_summary(table.loc[["rendered"]])
     assert "Avg" not in only_rendered.index
 
@@ -98,3 +98,29 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views  # hog is not usable here
     arms = 2 + 1 + 2  # two synthetic, the oracle, duplicates and far places
     assert described.pairs == 3 * 50 * (arms * 2 * 50 + 5 * views)
+
+
+def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own(monkeypatch, corridor, town):
+    """No chapter is left out of the plan (one that describes nothing shows its start), the fidelity chapter counts
+    its exact renders, views and descriptors, and the HTML build is a line of its own."""
+    from nvslib import plan
+    from nvslib.book import build
+    from nvslib.book.inputs import plan_lines
+    from nvslib.book.profiles import chapters_of
+
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair"):
+        monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
+    monkeypatch.setattr(plan, "seconds_per_exact_view", lambda: 2.0)
+    spec = build.book_root() / "book" / "chapters.yml"
+    for profile in ("quick", "paper"):
+        chapters = chapters_of(spec, None, profile)
+        lines = plan_lines(chapters)
+        assert {c["name"] for c in chapters} == {line.chapter for line in lines}, profile
+    fidelity = [line for line in lines if line.chapter == "fidelity"]
+    p = next(c for c in chapters if c["name"] == "fidelity")["parameters"]
+    viewpoints = 2 * len(p["angles"])
+    assert fidelity[0].descriptor == "(views: exact)" and fidelity[0].images == len(p["positions"]) * (1 + viewpoints * plan.FIDELITY_PIVOTS)
+    assert fidelity[1].descriptor == "(views: warp)" and fidelity[1].images % (len(p["positions"]) * viewpoints) == 0
+    assert [line.descriptor for line in fidelity[2:]] == p["descriptors_used"]
+    assert plan.toc_pages(build.book_root() / "_toc.yml") == 1 + len({c["output"] for c in build.chapters_of(spec)}) + 1
+    assert "Jupyter Book's build included" in plan.format_plan([*lines, plan.html_line(3)], 2)

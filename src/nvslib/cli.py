@@ -219,6 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .errors import one_line_warnings
+
+    one_line_warnings()
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)

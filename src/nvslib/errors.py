@@ -27,3 +27,20 @@ class CacheError(NvslibError):
 
 class DownloadError(NvslibError):
     """A download failed or delivered something other than the published file."""
+
+
+def one_line_warnings() -> None:
+    """Show nvslib's own warnings (their text starts with ``nvslib:``) as one line on stderr, not Python's two
+    (file and line, then the source line); the command line and the book build call it."""
+    import sys
+    import warnings
+
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if str(message).startswith("nvslib:"):
+            print(str(message), file=file or sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show

@@ -27,6 +27,23 @@ from .views import synthesize_cached
 METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
 
 
+def pairwise_scores(descriptor: Descriptor, reference_paths, reference_features, query_paths, query_features,
+                    use_cache: bool = True) -> np.ndarray:
+    """``descriptor.pairwise_similarity`` of two feature sets (float64), cached by the descriptor's configuration and
+    the images' contents: a block scored once (the base matrix, the new columns of one injection) is read back by
+    every chapter and grid cell that needs it, bit for bit."""
+    key = stable_hash({"descriptor": descriptor.config_hash, "reference": [file_hash(p) for p in reference_paths],
+                       "query": [file_hash(p) for p in query_paths]})
+    store = ArrayCache("scores")
+    S = store.get(key) if use_cache else None
+    if S is None:
+        with fixed_threads():
+            S = np.asarray(descriptor.pairwise_similarity(reference_features, query_features), dtype=np.float64)
+        if use_cache:
+            store.put(key, S)
+    return S
+
+
 def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
                     progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(S_pairwise, reference_features, query_features)`` of a descriptor bound to ``dataset``
@@ -34,15 +51,19 @@ def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = 
     descriptor.check_bound(dataset, "base_similarity")
     ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
     qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
-    with fixed_threads():
-        S = np.asarray(descriptor.pairwise_similarity(ref, qry), dtype=np.float64)
+    S = pairwise_scores(descriptor, dataset.reference_paths, ref, dataset.query_paths, qry, use_cache)
     return S, ref, qry
 
 
 def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:
-    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor`` (bound to it here)."""
+    """``S`` of shape ``(n_reference, n_query)`` for ``dataset`` under ``descriptor`` (bound to it here). An injected
+    dataset is scored as the grid scores it: its base matrix and the new rows or columns."""
     descriptor = descriptor.bind(dataset)
-    raw = base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
+    if dataset.injected_target:
+        S_base, ref, qry = base_similarity(dataset.base(), descriptor, use_cache=use_cache, progress=progress)
+        raw = _extend_similarity(S_base, (ref, qry), dataset, descriptor, progress, use_cache)
+    else:
+        raw = base_similarity(dataset, descriptor, use_cache=use_cache, progress=progress)[0]
     return np.asarray(descriptor.finalize_similarity(raw), dtype=np.float64)
 
 
@@ -168,20 +189,25 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
 # ------------------------------------------------------------------ the grid
 
 
-def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Descriptor, progress: bool) -> np.ndarray:
-    """Pairwise S of an injected dataset: the base matrix plus only the new rows or columns."""
+def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Descriptor, progress: bool,
+                       use_cache: bool = True) -> np.ndarray:
+    """Pairwise S of an injected dataset: the base matrix plus only the new rows or columns (scored as one block,
+    cached: :func:`pairwise_scores`)."""
     descriptor.check_bound(injected, "the grid")
     ref_features, qry_features = base_features
     n = len(injected.injected_sources)
     if n == 0:
         return S_base
+    base = injected.base()
     if injected.injected_target == "query":
-        new = describe_paths(descriptor, injected.query_paths[-n:], progress=progress, label="injected")
-        with fixed_threads():
-            return np.concatenate([S_base, descriptor.pairwise_similarity(ref_features, new)], axis=1)
-    new = describe_paths(descriptor, injected.reference_paths[-n:], progress=progress, label="injected")
-    with fixed_threads():
-        return np.concatenate([S_base, descriptor.pairwise_similarity(new, qry_features)], axis=0)
+        paths = injected.query_paths[-n:]
+        new = describe_paths(descriptor, paths, use_cache=use_cache, progress=progress, label="injected")
+        block = pairwise_scores(descriptor, base.reference_paths, ref_features, paths, new, use_cache)
+        return np.concatenate([S_base, block], axis=1)
+    paths = injected.reference_paths[-n:]
+    new = describe_paths(descriptor, paths, use_cache=use_cache, progress=progress, label="injected")
+    block = pairwise_scores(descriptor, paths, new, base.query_paths, qry_features, use_cache)
+    return np.concatenate([S_base, block], axis=0)
 
 
 def dataset_fingerprint(dataset: Dataset) -> str:
@@ -374,6 +400,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
         spec = GridSpec(**fields)
     elif fields:
         raise ConfigError(f"give run_grid either a GridSpec or its fields ({sorted(fields)}), not both")
+    from .cluster import default_backend
+
+    backend = backend or default_backend()  # $NVSLIB_SCHEDULER: the cells run on that cluster
     check_grid(datasets, descriptors, synthesizer, spec, n_jobs, backend)
     base_rows, bases = [], {}
     fingerprints = {ds.name: dataset_fingerprint(ds) for ds in datasets}

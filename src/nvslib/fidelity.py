@@ -3,7 +3,7 @@
 Three scenes have exact novel views. A real one: Middlebury's "motorcycle"
 stereo pair with its true disparity, bundled by scikit-image
 (:func:`motorcycle`, :func:`stereo_study`): the right image is a real view from
-a camera 19 cm to the right. Two of :mod:`nvslib.scenes`. On the rendered
+a camera 19 cm to the right. The ground plane is :mod:`nvslib.scenes`, the town :mod:`nvslib.street`. On the rendered
 street every pose has its true image (:func:`rendered_study`); on the
 ground plane the true view of the ground is a homography of the source
 (:func:`ground_study`). A synthesised view is scored against the truth by PSNR
@@ -24,7 +24,7 @@ import pandas as pd
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 from .progress import tqdm
 
-from . import datasets, scenes
+from . import datasets, scenes, street
 from .descriptors.base import Descriptor
 from .synthesis import Synthesizer, Viewpoint, intrinsics, relative_pose
 from .synthesis.raster import RAMP
@@ -71,24 +71,30 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     descriptors = configured(descriptors, lambda: datasets.load("rendered"))  # the street's references
     rows = []
     jobs = [(z, vp) for z in positions for vp in viewpoints]
+    sources = {}  # position -> (pose, image, depth): rendered once per position
     for z, vp in tqdm(jobs, desc="fidelity", disable=not progress):
-        source_pose = scenes.traverse_pose(z)
-        source, depth = scenes.render(source_pose, K, shape)
+        if z not in sources:
+            pose = street.traverse_pose(street.along(0) + z)
+            sources[z] = (pose, *street.render(pose, K, shape))
+        source_pose, source, depth = sources[z]
         truths: dict[float, np.ndarray] = {}
+        baseline: dict[tuple[float, str], float] = {}  # (pivot, descriptor) -> the source's similarity to that truth
         for label, (synth, true_depth) in synthesizers.items():
             view = synth.synthesize(source, vp, depth=depth if true_depth else None)
             if not view.mask.any():
                 continue
             pivot = float((view.depth if view.depth is not None else depth).mean())
             if pivot not in truths:
-                truths[pivot] = scenes.render(relative_pose(vp, pivot) @ source_pose, K, shape)[0]
+                truths[pivot] = street.render(relative_pose(vp, pivot) @ source_pose, K, shape)[0]
             truth = truths[pivot]
             psnr, ssim = masked_psnr_ssim(view.image, truth, view.mask)
             row = {"synthesizer": label, "position": z, "azimuth": vp.azimuth, "elevation": vp.elevation,
                    "radius": vp.radius, "valid": float(view.mask.mean()), "psnr": psnr, "ssim": ssim}
             for d in descriptors:
+                if (pivot, d.name) not in baseline:
+                    baseline[pivot, d.name] = pair_similarity(d, source, truth)
                 row[f"sim_{d.name}"] = pair_similarity(d, view.image, truth)
-                row[f"gain_{d.name}"] = row[f"sim_{d.name}"] - pair_similarity(d, source, truth)
+                row[f"gain_{d.name}"] = row[f"sim_{d.name}"] - baseline[pivot, d.name]
             rows.append(row)
     return pd.DataFrame(rows)
 

@@ -46,3 +46,13 @@ def load_image(path: str | os.PathLike, hint: str = "Re-download the dataset or 
         raise DatasetError(f"image file not found: {path}") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         raise DatasetError(f"cannot read image {path}: {exc}. {hint}".rstrip()) from None
+
+
+def check_headers(paths) -> None:
+    """Open every image header (cheap) so a non-image file is reported at load time."""
+    for path in paths:
+        try:
+            with Image.open(path):
+                pass
+        except (UnidentifiedImageError, OSError) as exc:
+            raise DatasetError(f"cannot read image {path}: {exc}. Replace or remove this file.") from None

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,13 +63,51 @@ def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
     return seeds * variants * INJECTED_SETS.get(chapter, 1) * k
 
 
+def where_measured() -> str:
+    """The machine a calibration describes: this host, and whether it runs as a dask worker (a cluster's plan
+    calibrates on a worker, :func:`nvslib.book.inputs.cluster_plan_line`)."""
+    import socket
+
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return f"{socket.gethostname()} (dask worker)"
+    except (ImportError, ValueError):
+        return socket.gethostname()
+
+
+_chapter_threads: list[int] = []  # set by chapter_threads(): the thread count the chapters will run with
+
+
+@contextmanager
+def chapter_threads(threads: int):
+    """Calibrate as the chapters will run: ``threads`` threads for BLAS/OpenMP, OpenCV and torch (the book runs
+    ``jobs`` chapters side by side, each with cores / jobs threads). The calibration cache is keyed by it."""
+    from threadpoolctl import threadpool_limits
+
+    import cv2
+
+    before = cv2.getNumThreads()
+    _chapter_threads.append(threads)
+    try:
+        cv2.setNumThreads(threads)
+        with threadpool_limits(limits=threads):
+            yield
+    finally:
+        _chapter_threads.pop()
+        cv2.setNumThreads(before)
+
+
 def _calibrated(stem: str, fields: dict, quantity: str, measure) -> float:
-    """``measure()`` once per (``fields``, thread count), cached in ``<cache>/calibration/<stem>-<key>.json``."""
+    """``measure()`` once per (``fields``, thread count, :func:`where_measured`), cached in
+    ``<cache>/calibration/<stem>-<key>.json``."""
     from .cache import atomic_write, stable_hash
     from .paths import cache_dir
 
-    threads = os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
-    path = cache_dir() / "calibration" / f"{stem}-{stable_hash({**fields, 'threads': threads})}.json"
+    threads = str(_chapter_threads[-1]) if _chapter_threads else os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
+    key = stable_hash({**fields, "threads": threads, "where": where_measured()})
+    path = cache_dir() / "calibration" / f"{stem}-{key}.json"
     if path.is_file():
         return json.loads(path.read_text())[quantity]
     value = measure()
@@ -132,17 +171,17 @@ def seconds_per_view(synthesizer, dataset) -> float:
 def seconds_per_exact_view() -> float:
     """Seconds to ray-cast one exact view of the rendered street from a moved camera (the extra-views
     chapter's oracle), measured once and cached."""
-    from . import scenes
+    from . import street
     from .synthesis import Motion
 
     def measure() -> float:
-        scenes.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up: compilation, textures
+        street.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up: compilation, textures
         start = time.perf_counter()
         for i in range(CALIBRATION_IMAGES):
-            scenes.exact_view(i + 1, Motion(0.2 + 0.1 * i, 0.0, 2.0))
+            street.exact_view(i + 1, Motion(0.2 + 0.1 * i, 0.0, 2.0))
         return (time.perf_counter() - start) / CALIBRATION_IMAGES
 
-    return _calibrated("view-exact", {"shape": list(scenes.SHAPE)}, "seconds_per_view", measure)
+    return _calibrated("view-exact", {"shape": list(street.SHAPE), "street": street.VERSION}, "seconds_per_view", measure)
 
 
 STREET_ARMS_RENDERED = 2  # the extra-views chapter's street arms that synthesise: prior depth, true depth
@@ -177,6 +216,32 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     return lines
 
 
+FIDELITY_PIVOTS = 4  # the street study's distinct true views per viewpoint: one per depth its synthesizers orbit about
+FIDELITY_SHAPE = (120, 160)  # nvslib.fidelity.rendered_study's image size
+
+
+def fidelity_lines(chapter: str, parameters: dict, usable: dict) -> list[Line]:
+    """The fidelity chapter's street study (:func:`nvslib.fidelity.rendered_study`): per position one source render;
+    per position and viewpoint (each angle in azimuth and in elevation) every synthesizer's view and a true render
+    per orbit pivot; each descriptor describes every (view, truth) pair and each (source, truth) once."""
+    from . import fidelity, synthesis
+    from .datasets import load
+    from .synthesis import depth as depth_sources
+
+    positions, viewpoints = len(parameters.get("positions", [])), 2 * len(parameters.get("angles", []))
+    learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
+    views = positions * viewpoints * len(fidelity.street_synthesizers(learned))
+    truths = positions * (1 + viewpoints * FIDELITY_PIVOTS)
+    town = load("rendered")
+    lines = [Line(chapter, "rendered street", "(views: exact)", truths, 0, seconds_per_exact_view()),
+             Line(chapter, "rendered street", "(views: warp)", views, 0, seconds_per_view(synthesis.get("warp"), town))]
+    for name in parameters.get("descriptors_used", []):
+        if name in usable:
+            described = 2 * views + 2 * positions * viewpoints * FIDELITY_PIVOTS
+            lines.append(Line(chapter, "rendered street", name, described, 0, seconds_per_image(usable[name].bind(town), FIDELITY_SHAPE)))
+    return lines
+
+
 def cached_count(descriptor, paths) -> int:
     """How many of ``paths`` the feature cache already holds for ``descriptor``."""
     from .cache import file_hash
@@ -195,6 +260,8 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
         p = chapter.get("parameters", {})
         if "query_offsets" in p and "rendered" in loaded:
             lines += street_lines(chapter["name"], p, loaded["rendered"], usable)
+        if "positions" in p and "angles" in p:
+            lines += fidelity_lines(chapter["name"], p, usable)
         names = p.get("datasets") or ([p["dataset"]] if "dataset" in p else [])
         used = p.get("descriptors_used") or ([p["descriptor_name"]] if "descriptor_name" in p else [])
         for name in names:
@@ -216,7 +283,34 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
                 pairs = ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query)
                 lines.append(Line(chapter["name"], name, d, len(base) + views, cached_count(descriptor, base),
                                   seconds_per_image(descriptor, shape), pairs, seconds_per_pair(descriptor, shape)))
+        if "query_index" in p and "synthesizer_name" in p:  # the novel-views chapter: one view per level and dataset
+            from . import synthesis
+
+            synth = synthesis.get(p["synthesizer_name"], **p.get("synthesizer_options", {}))
+            for name in (n for n in names if n in loaded):
+                lines.append(Line(chapter["name"], name, f"(views: {synth.name})", len(p.get("levels", [])), 0,
+                                  seconds_per_view(synth, loaded[name])))
+        if not any(line.chapter == chapter["name"] for line in lines):  # nothing to describe: its start only
+            lines.append(Line(chapter["name"], "-", "(chapter start)", 0, 0, 0.0))
     return lines
+
+
+JUPYTER_BOOK_S_PER_PAGE = 1.0  # jupyter-book build of the executed book: 14 s for its 15 chapters and 5 pages here
+
+
+def html_line(pages: int) -> Line:
+    """Jupyter Book's own build of ``pages`` pages, after the chapters (its own line in the plan)."""
+    return Line("(jupyter-book)", "-", "(html)", pages, 0, JUPYTER_BOOK_S_PER_PAGE)
+
+
+def toc_pages(toc) -> int:
+    """The pages of a Jupyter Book table of contents (``_toc.yml``): its root and every ``file`` entry."""
+    import yaml
+
+    text = yaml.safe_load(open(toc).read()) if os.path.isfile(toc) else {}
+    count = lambda node: (1 if isinstance(node, dict) and "file" in node else 0) + sum(
+        count(v) for v in (node.values() if isinstance(node, dict) else node if isinstance(node, list) else []))
+    return (1 if text.get("root") else 0) + count(text)
 
 
 def total_seconds(lines: list[Line]) -> float:
@@ -268,5 +362,6 @@ def format_plan(lines: list[Line], jobs: int) -> str:
             .to_string(float_format=lambda v: f"{v:.3f}"), "",
             f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached) and "
             f"{frame['pairs'].sum():,} pairs to score: about {total:.0f} min of chapter time, {total / max(jobs, 1):.0f} min "
-            f"on {jobs} chapters at a time (statistics and Jupyter Book come on top)"]
+            f"on {jobs} chapters at a time" + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines)
+                                                else "")]
     return "\n".join(text)

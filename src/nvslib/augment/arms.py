@@ -80,7 +80,7 @@ class Synthesized:
     """Views from a registered synthesizer, bound to the dataset (its prior and frame): a novel view synthesizer,
     or one of the controls, ``identity`` (the reference image itself: duplicates) and ``far-place`` (a real image
     of another place: distractors). ``depth`` gives the source image's depth from its path (the rendered street's
-    true depth, :func:`nvslib.scenes.true_depth`); ``None``: the synthesizer's own depth source."""
+    true depth, :func:`nvslib.street.true_depth`); ``None``: the synthesizer's own depth source."""
 
     synthesizer: Synthesizer
     label: str = ""
@@ -122,22 +122,24 @@ class Exact:
 
 
 def street_sources(learned_depth: Sequence[str] = (), genwarp: bool = False) -> list[ViewSource]:
-    """The arms on the rendered street: synthetic views with the street's prior and with its true depth
-    (and each learned depth source, GenWarp), the oracle, duplicates and far places."""
-    from .. import scenes, synthesis
+    """The arms on the rendered town: synthetic views with the street's prior and with its true depth
+    (and each learned depth source, GenWarp), the oracle, duplicates and far places (the town's held-out places)."""
+    from .. import street, synthesis
 
     sources: list[ViewSource] = [Synthesized(synthesis.get("warp"), "synthetic, prior depth"),
-                                 Synthesized(synthesis.get("warp"), "synthetic, true depth", depth=scenes.true_depth,
+                                 Synthesized(synthesis.get("warp"), "synthetic, true depth", depth=street.true_depth,
                                              depth_label="true")]
     sources += [Synthesized(synthesis.get("warp", depth=name), f"synthetic, {name}") for name in learned_depth]
     if genwarp:
         sources.append(Synthesized(synthesis.get("genwarp"), "synthetic, GenWarp"))
-    return [*sources, Exact(scenes.exact_view), *controls()]
+    return [*sources, Exact(street.exact_view), *controls()]
 
 
-def controls() -> list[ViewSource]:
+def controls(pool: str = "held-out") -> list[ViewSource]:
     """The two controls, as registered synthesizers: ``identity`` (duplicates: the reference image itself, what
-    pooling alone does) and ``far-place`` (distractors: real images of other places)."""
+    pooling alone does) and ``far-place`` (distractors: real images of places in no database, ``pool="held-out"``;
+    ``"dataset"``: other references of the same database, which puts every query's own true image under a wrong
+    place as well: a trap, kept only to show it)."""
     from .. import synthesis
 
-    return [Synthesized(synthesis.get("identity"), "duplicates"), Synthesized(synthesis.get("far-place"), "far places")]
+    return [Synthesized(synthesis.get("identity"), "duplicates"), Synthesized(synthesis.get("far-place", pool=pool), "far places")]

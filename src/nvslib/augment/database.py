@@ -47,7 +47,12 @@ def augment(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Mot
     source = source.bind(dataset)
     jobs = [(i, m) for i, place in enumerate(motions) for m in place]
     todo = [(i, m) for i, m in jobs if not source.view_file(dataset, i, m, seed, make=False).is_file()]
-    if todo:
+    from ..cluster import map_in_cache, scheduler_address
+    from ..paths import cache_dir
+
+    if todo and scheduler_address():  # on the cluster: one task per view, written into this process's cache folder
+        map_in_cache(source.view_file, [(dataset, i, m, seed) for i, m in todo], str(cache_dir()), f"views: {source.label}", progress)
+    elif todo:
         runs = tqdm(todo, desc=f"views: {source.label}", disable=not progress)
         if n_jobs == 1:
             for i, m in runs:

@@ -108,11 +108,12 @@ class StreetStudy:
 
 def street_study(query_offsets: Sequence[float], places: int, descriptors: Sequence[Descriptor], spec: MotionSpec,
                  seeds: Sequence[int], learned_depth: Sequence[str] = (), genwarp: bool = False, n_jobs: int = 1) -> StreetStudy:
-    """:func:`sweep` over the rendered street's query traverses at ``query_offsets`` (the first ``places`` places),
+    """:func:`sweep` over the rendered town's query traverses at ``query_offsets`` (the first ``places`` places; each
+    traverse rendered once into the cache),
     with every arm of :func:`street_sources`, and the paired recall@1 changes (:func:`changes`)."""
     from ..datasets import street_dataset
 
-    street = {offset: street_dataset(offset).subset(range(places), range(places)) for offset in query_offsets}
+    street = {offset: street_dataset(offset, n=places).subset(range(places), range(places)) for offset in query_offsets}
     sources = street_sources(learned_depth, genwarp=genwarp)
     results = sweep(street, descriptors, sources, spec, seeds, n_jobs=n_jobs)
     return StreetStudy(street, sources, results, changes(results))
@@ -124,10 +125,25 @@ def by_arm(results: pd.DataFrame, value: str = "recall@1", rules=("none", "max")
     return part.groupby(["query_lateral", "arm", *columns], sort=False)[value].mean().unstack(list(columns))
 
 
+def hold_out(dataset: Dataset, fraction: float = 0.5) -> Dataset:
+    """``dataset`` without the last ``fraction`` of its places (references and the queries that match them), whose
+    reference images become its ``held_out_paths``: images of the same kind in no database, for the far-place
+    control. A dataset that already has held-out images (the rendered town) is returned as it is."""
+    if dataset.held_out_paths:
+        return dataset
+    keep = int(round(dataset.n_reference * (1 - fraction)))
+    queries = np.flatnonzero(dataset.gt_hard[:keep].any(axis=0) & ~dataset.gt_hard[keep:].any(axis=0))
+    kept = dataset.subset(range(keep), queries)
+    from dataclasses import replace
+
+    return replace(kept, held_out_paths=dataset.reference_paths[keep:])
+
+
 def real_dataset_changes(loaded: Sequence[Dataset], descriptors: Sequence[Descriptor], learned_depth: Sequence[str],
                          per_place: int, seeds: Sequence[int], n_jobs: int = 1) -> dict[str, pd.DataFrame]:
     """The extra-views study on real datasets (no oracle): per dataset its second traverse as the queries where its
-    registry entry declares one (GardensPoint's ``day_left`` against ``day_right``), else the dataset itself; the
+    registry entry declares one (GardensPoint's ``day_left`` against ``day_right``), else the dataset itself, with the
+    second half of its places held out (:func:`hold_out`: the far-place control's distractors, in no database); the
     moves its registry entry declares (``extra_view_moves``); the warp synthesizer with the dataset's prior and each
     learned depth source, and the controls. Returns the recall@1 changes (:func:`changes`) by dataset name."""
     from .. import fidelity, synthesis
@@ -141,6 +157,7 @@ def real_dataset_changes(loaded: Sequence[Dataset], descriptors: Sequence[Descri
         pair = fidelity.offset_traverse(ds) if spec is not None and spec.second_traverse else ds
         if pair is None:
             continue
+        pair = hold_out(pair)
         moves = MotionSpec(per_place=per_place, **(spec.extra_view_moves if spec is not None else {}))
         out[ds.name] = changes(run_arms(pair, descriptors, arms, moves, seeds, n_jobs=n_jobs))
     return out

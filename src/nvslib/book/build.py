@@ -6,6 +6,8 @@ parameters into ``book/results/``, hides the injected-parameters cell, and
 builds the HTML with ``jupyter-book build .`` (``execute_notebooks: "off"``).
 Before the chapters run it fetches what is missing once and prints the plan
 (:mod:`nvslib.plan`); the chapters themselves call :mod:`nvslib.book.chapter`.
+With ``--scheduler ADDRESS`` the chapters' heavy work runs as tasks of that
+``dask.distributed`` cluster (:mod:`nvslib.cluster`), checked before any work.
 """
 
 from __future__ import annotations
@@ -18,11 +20,14 @@ import sys
 import time
 from pathlib import Path
 
+from .. import __version__
 from .. import datasets as datasets_module
+from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
 from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
-from .inputs import choose_profile, fetch_inputs, not_counted, plan_lines, write_build_summary
+from .inputs import (check_cluster, choose_profile, cluster_plan_line, fetch_inputs, not_counted, plan_lines,
+                     write_build_summary, write_registry_tables, write_town_strip)
 from .parameters import parse_overrides, with_overrides
 from .profiles import PROFILE_ENV, PROFILES, chapters_of, inputs_of
 
@@ -93,6 +98,25 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
 
+def slots_of(chapter: dict, jobs: int) -> int:
+    """How many of the build's ``jobs`` slots a chapter holds: its own worker processes (``n_jobs``), else one."""
+    return max(1, min(jobs, int(chapter.get("parameters", {}).get("n_jobs", 1) or 1)))
+
+
+def launch_order(slots: dict[str, int], measured: dict[str, float], estimates: dict[str, float]) -> list[str]:
+    """The order chapters start in (``slots``: each chapter's, :func:`slots_of`, in ``chapters.yml`` order).
+
+    The chapters that hold several slots first (they start while every slot is free, so no core waits for
+    one), then longest first: by the last build's measured seconds where a chapter has them, else by the plan's
+    estimate (a first build). Ties keep ``chapters.yml`` order. The build starts each chapter in this order as
+    soon as its slots are free, so with ``jobs`` slots the wall time approaches max(longest, total / jobs).
+    """
+    def seconds(name: str) -> float:
+        return measured.get(name, estimates.get(name, 0.0))
+
+    return sorted(slots, key=lambda name: (-slots[name], -seconds(name)))
+
+
 def unavailable_record() -> Path:
     """Where :func:`fetch_inputs` writes what could not be had (read by the chapters' kernels)."""
     return book_root() / "_build" / "logs" / "unavailable.json"
@@ -111,7 +135,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before planning).
     """
     from .. import plan
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     from ..descriptors.weights import WEIGHTS, is_present
 
@@ -133,8 +157,10 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
             done.append({"chapter": chapter["name"], "ok": True, "seconds": 0.0, "skipped": True})
         else:
             pending.append((chapter, fingerprint))
-    pending.sort(key=lambda cf: -record.get(cf[0]["name"], {}).get("seconds", 0.0))
+    measured = {name: entry["seconds"] for name, entry in record.items() if "seconds" in entry}
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(pending) or 1))
+    order = launch_order({c["name"]: slots_of(c, jobs) for c, _ in pending}, measured, estimates or {})
+    pending.sort(key=lambda cf: order.index(cf[0]["name"]))
     threads = max(1, (os.cpu_count() or 1) // jobs)
     log_dir = book_root() / "_build" / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -144,10 +170,19 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
         # a chapter the plan has no line for (nothing to describe: inclusion, novel views, fidelity) counts its start
         planned = {c["name"]: estimates.get(c["name"], plan.CHAPTER_OVERHEAD_S) for c, _ in pending} if estimates else {}
         finished: dict[str, float] = {}
+        queue, running = list(pending), {}
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(_run_one, chapter, str(log_dir), threads): (chapter, fp) for chapter, fp in pending}
-            for future in as_completed(futures):
-                chapter, fingerprint = futures[future]
+            while queue or running:
+                free = jobs - sum(slots_of(c, jobs) for c, _ in running.values())
+                for item in list(queue):  # in launch order, each that fits the free slots
+                    need = slots_of(item[0], jobs)
+                    if need <= free or not running:
+                        running[pool.submit(_run_one, item[0], str(log_dir), threads)] = item
+                        free -= need
+                        queue.remove(item)
+                finished_now, _ = wait(running, return_when=FIRST_COMPLETED)
+                future = next(iter(finished_now))
+                chapter, fingerprint = running.pop(future)
                 result = future.result()
                 done.append(result)
                 if result["ok"]:
@@ -189,7 +224,13 @@ def main(argv: list[str] | None = None) -> int:
                         help="add a dataset (a registered name or a dataset folder) to every chapter that runs datasets")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="override a parameter of the chapters being run (the value read as YAML, e.g. ks='[10, 50]')")
+    parser.add_argument("--scheduler", default=os.environ.get(SCHEDULER_ENV) or None, metavar="ADDRESS",
+                        help="run the chapters' heavy work (grid cells, views) as tasks of this dask.distributed scheduler, "
+                             f"e.g. tcp://host:8786 (default ${SCHEDULER_ENV}); the chapters stay on this machine")
     args = parser.parse_args(argv)
+    from ..errors import one_line_warnings
+
+    one_line_warnings()
     if args.root:
         os.environ[ROOT_ENV] = str(Path(args.root).expanduser().resolve())
     spec = Path(args.spec) if args.spec else book_root() / "book" / "chapters.yml"
@@ -210,19 +251,33 @@ def main(argv: list[str] | None = None) -> int:
             datasets_module.key_of(name)  # checked before any work
         overrides = parse_overrides(args.param)
         with_overrides(chapters_of(spec, args.only, "full" if profile == "auto" else profile, **added), overrides, book_root())
+        if args.scheduler:  # the workers' version and folders, before any work
+            os.environ[SCHEDULER_ENV] = args.scheduler  # the chapters' kernels inherit it: their runners send tasks there
+            facts = check_cluster(args.scheduler)
         if not args.plan:  # fetch first, so that the plan (and the auto profile) counts what will be computed
             names, used = inputs_of(chapters_of(spec, args.only, "full" if profile == "auto" else profile, **added))
             fetch_inputs(names, used, unavailable_record())
-        if profile == "auto":
-            profile, estimates = choose_profile(spec, args.only, jobs, args.budget, **added)
+        if profile == "auto":  # on a cluster the work spreads over its worker threads
+            slots = max(jobs, facts["threads"]) if args.scheduler else jobs
+            profile, estimates = choose_profile(spec, args.only, slots, args.budget, **added)
             print("[plan] estimates: " + ", ".join(f"{p} {m:.0f} min" for p, m in estimates.items()) +
-                  f"; budget {args.budget:g} min on {jobs} chapters at a time -> profile {profile}", flush=True)
+                  f"; budget {args.budget:g} min on {slots} {'worker threads' if args.scheduler else 'chapters at a time'}"
+                  f" -> profile {profile}", flush=True)
         chapters = with_overrides(chapters_of(spec, args.only, profile, **added), overrides, book_root())
         if overrides:
             print(f"[book] parameters overridden: {', '.join(f'{k}={v!r}' for k, v in overrides.items())}", flush=True)
         print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
-        lines = plan_lines(chapters)
+        if args.scheduler:  # and what the chapters need on every worker (weights, GenWarp), once fetched
+            facts = check_cluster(args.scheduler, chapters)
+            print(f"[cluster] scheduler {args.scheduler}: {facts['workers']} workers, {facts['threads']} threads, "
+                  f"{facts['gpus']} GPUs; each has nvslib {__version__}, this machine's data and cache folders and what the "
+                  "chapters need", flush=True)
+        lines = plan_lines(chapters, min(jobs, len(chapters) or 1))
+        if not args.no_html:
+            lines.append(plan.html_line(plan.toc_pages(book_root() / "_toc.yml")))
         print(plan.format_plan(lines, min(jobs, len(chapters) or 1)), flush=True)
+        if args.scheduler:
+            print(cluster_plan_line(args.scheduler, chapters, facts, lines, min(jobs, len(chapters) or 1)), flush=True)
         if args.plan:
             print(not_counted(chapters), flush=True)
     except NvslibError as exc:
@@ -231,6 +286,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.plan:
         return 0
     os.environ[PROFILE_ENV] = profile  # the chapters' provenance boxes name it
+    if args.scheduler:
+        from ..cluster import disconnect
+
+        disconnect()  # the chapters' kernels connect themselves; no live client across the fork
     start = time.perf_counter()
     try:
         timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False)
@@ -244,7 +303,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[book] {len(executed)} chapters executed: {total:.1f} s of chapter time in {chapters_time:.1f} s "
               f"({total / max(chapters_time, 1e-9):.2f}x)")
     write_build_summary(chapters, profile, book_root() / "book" / "results" / "build.md")
-    if not args.no_html:
+    if not args.no_html:  # the first page's generated parts: the registries' tables, the rendered town's strip
+        write_registry_tables(book_root() / "book" / "results" / "registry.md")
+        write_town_strip(book_root() / "book" / "results" / "town.png")
         jb = Path(sys.executable).parent / "jupyter-book"
         t0 = time.perf_counter()
         subprocess.run([str(jb), "build", str(book_root()), "--quiet"], check=True)

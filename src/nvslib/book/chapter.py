@@ -16,6 +16,7 @@ from typing import Sequence
 
 from .. import datasets as datasets_module
 from .. import descriptors as descriptors_module
+from ..cluster import CLUSTER_ENV
 from ..errors import NvslibError
 from .parameters import read_back, read_back_namespace
 from .profiles import PROFILE_ENV, PROFILES
@@ -198,6 +199,11 @@ def what_made_this(loaded, missing_datasets, used_descriptors, missing_descripto
         body += (" <b>Parameters overridden for this build</b> (<code>--param</code>): "
                  + ", ".join(f"<code>{escape(k)} = {escape(json.dumps(v))}</code>" for k, v in overrides.items())
                  + "; the book's own values are in <code>book/chapters.yml</code>.")
+    cluster = json.loads(os.environ.get(CLUSTER_ENV) or "{}")
+    if cluster:  # python -m nvslib.book --scheduler: the heavy work ran as that cluster's tasks
+        body += (f" <b>Cluster:</b> the grid cells and views ran as tasks of the dask scheduler "
+                 f"<code>{escape(cluster['scheduler'])}</code> ({cluster['workers']} workers, {cluster['threads']} threads, "
+                 f"{cluster['gpus']} GPUs); the tables do not depend on where a task ran.")
     profile = os.environ.get(PROFILE_ENV)
     if profile in PROFILES:
         body += f" <b>Profile:</b> <code>{escape(profile)}</code>"

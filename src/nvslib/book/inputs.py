@@ -4,6 +4,7 @@ the chapters will compute (and the profile that fits the budget), and the summar
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from .. import datasets as datasets_module
@@ -46,9 +47,24 @@ def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str
     return failed
 
 
-def plan_lines(chapters: list[dict]):
-    """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed;
-    nothing is downloaded (the rendered street is made, once, as the build would)."""
+def chapter_thread_count(jobs: int) -> int:
+    """The threads each chapter runs with when ``jobs`` run side by side (what the build gives them)."""
+    return max(1, (os.cpu_count() or 1) // max(1, jobs))
+
+
+def plan_lines(chapters: list[dict], jobs: int | None = None):
+    """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed
+    with the threads each chapter will have when ``jobs`` run side by side (:func:`chapter_thread_count`; ``None``:
+    this process's); nothing is downloaded (the rendered street is made, once, as the build would)."""
+    from contextlib import nullcontext
+
+    from .. import plan
+
+    with plan.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
+        return _plan_lines(chapters)
+
+
+def _plan_lines(chapters: list[dict]):
     from .. import plan
 
     names, used = inputs_of(chapters)
@@ -58,6 +74,43 @@ def plan_lines(chapters: list[dict]):
         loaded += load_datasets(generated)[0]
     usable, _ = load_descriptors(used)
     return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
+
+
+def cluster_needs(chapters: list[dict]) -> dict:
+    """What every worker of a cluster must have for ``chapters``: the checkpoints of the descriptors that will run
+    (those present here) and GenWarp's checkout when a chapter synthesises with it."""
+    _, used = inputs_of(chapters)
+    usable, _ = load_descriptors(used)
+    genwarp = any(c.get("parameters", {}).get("synthesizer_name") == "genwarp" or c.get("parameters", {}).get("genwarp")
+                  for c in chapters)
+    return {"weights": sorted({k for d in usable for k in d.weights}), "genwarp": bool(genwarp)}
+
+
+def check_cluster(address: str, chapters: list[dict] | None = None) -> dict:
+    """Connect to the scheduler at ``address`` and check its workers (:func:`nvslib.cluster.check_workers`: version,
+    shared data and cache folders, and with ``chapters`` what they need); returns the cluster's facts with its
+    address, which every chapter's provenance box names (``$NVSLIB_CLUSTER``)."""
+    from ..cluster import CLUSTER_ENV, check_workers, connect
+
+    facts = {"scheduler": address, **check_workers(connect(address), cluster_needs(chapters) if chapters else {})}
+    os.environ[CLUSTER_ENV] = json.dumps(facts)
+    return facts
+
+
+def cluster_plan_line(address: str, chapters: list[dict], facts: dict, local_lines, jobs: int) -> str:
+    """The plan on the cluster beside the local one: the same lines calibrated on a worker (there, once, cached in
+    the shared cache), spread over the workers' threads (a task per thread), against this machine's ``jobs``
+    chapters at a time."""
+    from .. import plan
+    from ..cluster import connect
+
+    client = connect(address)
+    remote = client.submit(plan_lines, chapters, pure=False).result()
+    cluster_min = plan.total_seconds(remote) / 60 / max(1, facts["threads"])
+    local_min = plan.total_seconds(local_lines) / 60 / max(1, jobs)
+    return (f"[plan] on the cluster {address} ({facts['workers']} workers, {facts['threads']} threads, {facts['gpus']} GPUs): "
+            f"about {cluster_min:.0f} min ({plan.total_seconds(remote) / 60:.0f} min of work calibrated on a worker, over its "
+            f"{facts['threads']} threads); on this machine alone: about {local_min:.0f} min on {jobs} chapters at a time")
 
 
 def not_counted(chapters: list[dict]) -> str:
@@ -83,7 +136,7 @@ def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: fl
 
     estimates = {}
     for profile in PROFILE_ORDER:
-        lines = plan_lines(chapters_of(spec, only, profile, descriptors, datasets))
+        lines = plan_lines(chapters_of(spec, only, profile, descriptors, datasets), jobs)
         estimates[profile] = plan.wall_minutes(lines, jobs)
         if estimates[profile] <= budget_min:
             return profile, estimates
@@ -123,3 +176,42 @@ def write_build_summary(chapters: list[dict], profile: str, out: Path) -> None:
              "[Table I](results/01_baseline.ipynb)."]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(text) + "\n")
+
+
+def registry_tables() -> str:
+    """The first page's tables, from the registries (plugins included): each dataset's scene prior and ground-truth
+    rule, and each descriptor's group, tags and weights."""
+    from ..descriptors.catalog import group_of
+
+    specs = list(datasets_module.registered().values())
+    lines = ["| dataset | scene prior of the `warp` synthesizer | what the images show |", "|---|---|---|"]
+    lines += [f"| {s.title} | {s.scene.describe()} | {s.scene.note} |" for s in specs]
+    lines += ["", "| dataset | ground truth | source |", "|---|---|---|"]
+    lines += [f"| {s.title} | {s.ground_truth_rule} | {s.url} |" for s in specs]
+    lines += ["", "| descriptor | group | tags | weights | what it is |", "|---|---|---|---|---|"]
+    for name in descriptors_module.available():
+        d = descriptors_module.get(name)
+        tags = ", ".join(t for t in type(d).all_tags() if t not in ("learned", "weight-free"))
+        weights = "published weights" if d.weights else "none"
+        lines.append(f"| `{name}` | {group_of(name) or '-'} | {tags or '-'} | {weights} | {d.summary}"
+                     + (f" (plugin {d.plugin})" if d.plugin else "") + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_registry_tables(out: Path) -> None:
+    """``book/results/registry.md``, included by the first page (:func:`registry_tables`)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(registry_tables())
+
+
+def write_town_strip(out: Path, places=(0, 40, 80, 120, 160, 199)) -> None:
+    """``book/results/town.png``, shown on the first page: the rendered town's reference (top) and query (bottom)
+    images at six places, side by side (the registered dataset's own files)."""
+    import numpy as np
+    from PIL import Image
+
+    town = datasets_module.load("rendered")
+    columns = [np.concatenate([np.asarray(Image.open(town.reference_paths[i])), np.asarray(Image.open(town.query_paths[i]))])
+               for i in places if i < town.n_reference]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.concatenate(columns, axis=1)).save(out)

@@ -21,7 +21,7 @@ PROFILES = {
 PROFILE_ORDER = ("full", "paper", "quick")  # largest first: the default is the first whose estimate fits the budget
 QUICK_TAG = "quick"  # the descriptors of the quick profile carry this tag in their registry entry
 QUICK_LIMITS = {"seeds": 2, "positions": 2, "query_offsets": 2}  # list parameters cut to their first values
-QUICK_VALUES = {"places": 60, "per_place": 2}
+QUICK_VALUES = {"places": 60, "per_place": 2}  # sizes cut to at most these
 DESCRIPTOR_LISTS = ("descriptors_used",)  # chapter parameters that hold a descriptor selection
 DATASET_LISTS = ("datasets",)  # chapter parameters that hold a list of datasets (names or folders)
 
@@ -77,7 +77,7 @@ def apply_profile(chapters: list[dict], profile: str, descriptors: list[str] = (
             for key, n in QUICK_LIMITS.items():
                 if isinstance(p.get(key), list):
                     p[key] = p[key][:n]
-            p.update({k: v for k, v in QUICK_VALUES.items() if k in p})
+            p.update({k: min(p[k], v) for k, v in QUICK_VALUES.items() if k in p})  # at most these sizes
     return out
 
 

@@ -71,6 +71,9 @@ class Dataset:
         instead and why (shown in every chapter's provenance box).
     origin
         Where the dataset came from, in words (the registry's title, or the folder it was read from).
+    held_out_paths
+        Images of places that are in neither set (the rendered town's places beyond its traverses): distractors
+        that are in no database.
     """
 
     name: str
@@ -84,10 +87,12 @@ class Dataset:
     scene: Scene | None = None
     ground_truth_note: str = ""
     origin: str = ""
+    held_out_paths: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.reference_paths = [Path(p) for p in self.reference_paths]
         self.query_paths = [Path(p) for p in self.query_paths]
+        self.held_out_paths = [Path(p) for p in self.held_out_paths]
         self.gt_hard = np.asarray(self.gt_hard).astype(bool)
         self.gt_soft = np.asarray(self.gt_soft).astype(bool)
         expected = (len(self.reference_paths), len(self.query_paths))
@@ -120,6 +125,17 @@ class Dataset:
         """What a component bound to this dataset depends on: its name and its own (not injected) references.
         An injected dataset has the identity of the dataset it extends."""
         return stable_hash({"name": self.name, "references": [str(p) for p in self.base_references]})
+
+    def base(self) -> "Dataset":
+        """The dataset an injected one extends (its own images and ground truth); the dataset itself otherwise."""
+        n = len(self.injected_sources)
+        if not self.injected_target or n == 0:
+            return self
+        ref, qry = self.n_reference - (n if self.injected_target == "reference" else 0), self.n_query - (
+            n if self.injected_target == "query" else 0)
+        return replace(self, reference_paths=self.reference_paths[:ref], query_paths=self.query_paths[:qry],
+                       gt_hard=self.gt_hard[:ref, :qry], gt_soft=self.gt_soft[:ref, :qry], injected_target=None,
+                       injected_sources=(), injected_viewpoints=())
 
     def paths(self, side: str) -> list[Path]:
         """``reference_paths`` or ``query_paths`` by name."""

@@ -37,7 +37,7 @@ import numpy as np
 import yaml
 
 from ..errors import DatasetError
-from ..images import IMAGE_SUFFIXES, natural_key
+from ..images import IMAGE_SUFFIXES, check_headers, natural_key
 from .dataset import Dataset, Scene
 from .groundtruth import dilate_rows, vprbench_matches
 
@@ -245,8 +245,6 @@ def load_folder(path, positive_dist_threshold: float = POSITIVE_DIST_THRESHOLD,
     path = Path(path).expanduser().resolve()
     if not path.is_dir():
         raise DatasetError(f"{path} is not a folder")
-    from .loading import check_headers
-
     layout = layout_of(path)
     if layout is not None:
         dataset = FolderSpec.read(path).load() if layout == SPEC_FILE else load_vpr_methods(path, positive_dist_threshold,

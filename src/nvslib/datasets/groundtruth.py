@@ -52,6 +52,11 @@ def gt_identity(folder: Path, n_reference: int, n_query: int) -> GroundTruth:
     return frame_for_frame(n_reference, n_query, str(folder))
 
 
+def rendered_truth(folder: Path, n_reference: int, n_query: int) -> GroundTruth:
+    """The rendered town's: the same place is the true match, the places within 24 m (+/-8, 3 m apart) tolerated."""
+    return frame_for_frame(n_reference, n_query, str(folder), rows=8)
+
+
 def read_npz(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """``GThard`` and ``GTsoft`` of a VPR_Tutorial ``GT.npz`` (plain arrays: never unpickled)."""
     if not path.is_file():

@@ -5,25 +5,12 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Sequence
-
-from PIL import Image, UnidentifiedImageError
 
 from ..errors import ConfigError, DatasetError
-from ..images import list_images
+from ..images import check_headers, list_images
 from ..paths import data_root, mirrored, offline
 from .dataset import Dataset
 from .registry import DATASETS, DatasetSpec, is_folder, spec
-
-
-def check_headers(paths: Sequence[Path]) -> None:
-    """Open every image header (cheap) so a non-image file is reported at load time."""
-    for path in paths:
-        try:
-            with Image.open(path):
-                pass
-        except (UnidentifiedImageError, OSError) as exc:
-            raise DatasetError(f"cannot read image {path}: {exc}. Replace or remove this file.") from None
 
 
 def load(name: str | os.PathLike, root: str | os.PathLike | None = None, download: bool = True, **options) -> Dataset:
@@ -86,8 +73,9 @@ def load(name: str | os.PathLike, root: str | os.PathLike | None = None, downloa
     if fetch is not None and download and not offline():
         fetch(folder)
     truth = s.ground_truth(folder, len(reference), len(query))
+    held_out = list_images(folder / s.held_out_dir) if s.held_out_dir and (folder / s.held_out_dir).is_dir() else []
     return Dataset(s.name, reference, query, truth.hard, truth.soft, scene=s.scene, ground_truth_note=truth.note,
-                   origin=s.title)
+                   origin=s.title, held_out_paths=held_out)
 
 
 _FAILED_DOWNLOADS: dict[tuple[str, str, str], str] = {}

@@ -12,7 +12,7 @@ from typing import Callable
 from ..errors import ConfigError
 from ..paths import cache_dir, data_root
 from .dataset import Scene
-from .groundtruth import GroundTruth, PublishedFile, gt_identity, gt_npz, gt_npz_hard, gt_vprbench
+from .groundtruth import GroundTruth, PublishedFile, gt_identity, gt_npz, gt_npz_hard, gt_vprbench, rendered_truth
 from .sources import ArchiveSource, FactorySource, FileListSource, RenderedSource
 
 PAPER_REPOSITORY = "https://raw.githubusercontent.com/zawadsadat/nvs-vpr-eval/692e87101fd6d065682bdba51743f5ef33d3a8ba/"
@@ -39,6 +39,7 @@ class DatasetSpec:
     bundled: str | None = None  # folder under the package's data/ that ships a copy
     second_traverse: str | None = None  # a folder beside the reference: the same places from a lateral offset
     extra_view_moves: dict = field(default_factory=dict)  # nvslib.augment.MotionSpec fields for this dataset's places
+    held_out_dir: str | None = None  # a folder of images of places in neither set (distractors)
     factory: Callable[[], "object"] | None = None  # a plugin's function that returns the Dataset (no files to find)
     plugin: str = ""  # the distribution that registered it ("name version"), for a plugin's dataset
 
@@ -192,23 +193,26 @@ DATASETS: dict[str, DatasetSpec] = {
         ),
         DatasetSpec(
             name="rendered",
-            title="Rendered street (nvslib)",
-            folder="RenderedStreet",
+            title="Rendered town (nvslib)",
+            folder="RenderedTown",
             reference_dir="reference",
             query_dir="query",
-            ground_truth=gt_identity,
+            held_out_dir="held_out",
+            ground_truth=rendered_truth,
             source=RenderedSource(),
-            layout="reference/0000.png.., query/0000.png.. (frame-for-frame, rendered by nvslib.scenes)",
-            ground_truth_rule="frame-for-frame by construction (query i is taken at reference i's position along the "
-                              "street): gt_hard = eye, gt_soft = gt_hard dilated by +/-8 rows",
-            label="Rendered street (not in the paper)",
+            layout="reference/0000.png.., query/0000.png.., held_out/0000.png.. (rendered by nvslib.street)",
+            ground_truth_rule="by construction: query i is taken at reference i's place (places 3 m apart); gt_hard = the "
+                              "same place, gt_soft = the places within 24 m (+/-8 places: the paper's +/-8 rows at this "
+                              "spacing, about the 25 m of VPR benchmarks)",
+            label="Rendered town (not in the paper)",
             in_paper=False,
-            citation="rendered by nvslib.scenes: a curved street with exact geometry, façades textured with "
-                     "scikit-image's brick and gravel photographs; reference on the centre line, query 0.25 m right, "
-                     "turned 2 deg",
-            scene=Scene("box", {"width": 12.0, "height": None, "camera_height": 1.6, "far": 22.7, "wall_height": 13.6},
-                        note="the rendered street's own geometry, straightened: façades 12 m apart and 13.6 m high, "
-                             "the bend closing the view about 23 m ahead"),
+            citation="rendered by nvslib.street: a town of streets with bends both ways and side streets, buildings of "
+                     "varied height and setback, trees, posts, signs and parked cars, textured with scikit-image's "
+                     "photographs; references on the centre line by day, queries 1 m to the right towards dusk, "
+                     "with a yaw jitter",
+            scene=Scene("box", {"width": 15.5, "height": None, "camera_height": 1.6, "far": 40.0, "wall_height": 13.5},
+                        note="the town's streets straightened: façades about 15.5 m apart (road, sidewalks, setbacks) and "
+                             "13.5 m high on average, the view closed some 40 m ahead by bends and side streets' ends"),
         ),
     ]
 }
@@ -257,7 +261,7 @@ def is_folder(name) -> bool:
 def _registered_key(name: str) -> str:
     key = name.strip().lower().replace("_", "").replace("-", "")
     aliases = {"gardenspointwalking": "gardenspoint", "stluciasmall": "stlucia", "essex": "essex3in1",
-               "renderedstreet": "rendered", "renderedcanyon": "rendered", "renderedcorridor": "rendered"}
+               "renderedstreet": "rendered", "renderedtown": "rendered", "town": "rendered"}
     key = aliases.get(key, key)
     return next((n for n in DATASETS if n.replace("-", "").replace("_", "") == key), key)
 

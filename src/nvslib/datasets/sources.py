@@ -92,23 +92,25 @@ class FileListSource:
 
 @dataclass(frozen=True)
 class RenderedSource:
-    """No download: the dataset is rendered by :mod:`nvslib.scenes` (deterministic), once, into the cache.
+    """No download: the dataset is rendered by :mod:`nvslib.street` (deterministic), once, into the cache.
 
     ``n = 200`` places, as GardensPoint and StLucia have, so that k = 10/50/100
     injected views are 5/25/50% of a set, as on the paper's datasets (Corridor's
-    111 would make k = 100 nearly the whole set).
+    111 would make k = 100 nearly the whole set); ``held_out`` more places beyond
+    them, in no database (distractors).
     """
 
     n: int = 200
-    version: int = 3  # bump when the rendered images change: a new cache folder is rendered
-    url: str = "rendered locally by nvslib.scenes (no download)"
+    held_out: int = 100
+    version: int = 5  # nvslib.street.VERSION: bump when the rendered images change (a new cache folder is rendered)
+    url: str = "rendered locally by nvslib.street (no download)"
     checks: str = "rendered here, nothing downloaded"
 
     def fetch(self, target: Path, spec) -> None:
-        from ..scenes import write_street_images
+        from ..street import write_images
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
-            write_street_images(Path(tmp) / "tree", n=self.n)
+            write_images(Path(tmp) / "tree", n=self.n, held_out=self.held_out)
             move_into_place(Path(tmp) / "tree", target, spec)
 
 

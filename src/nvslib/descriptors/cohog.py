@@ -81,6 +81,7 @@ class CoHOG(Descriptor):
     reference = "Zaffar et al., CoHOG, IEEE RA-L 2020; VPR-Bench CoHOG_Python"
     defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 16}
     cache_irrelevant = ("reference_chunk",)
+    version = 2  # 2: only the good regions matched (scores within a float32 rounding of version 1's)
 
     @property
     def n_regions(self) -> int:
@@ -102,17 +103,28 @@ class CoHOG(Descriptor):
         return features[:, : k * 4 * self.config["bins"]].reshape(len(features), k, -1), features[:, k * 4 * self.config["bins"]:]
 
     def pairwise_similarity(self, reference_features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
-        """CoHOG scores, ``(n_reference, n_query)``: region matching batched over references."""
+        """CoHOG scores, ``(n_reference, n_query)``: per query, each of its good regions (the others weigh 0 in its
+        score) takes its best dot product with any region of the reference; the score is their mean.
+
+        Only the good regions are matched: one matrix product of a query's good regions with a chunk of references'
+        regions (transposed once for all queries), the best of each region per reference, then the weighted mean
+        over all the query's regions as before (the zero-weight rows at 0). Scores within a float32 rounding of
+        matching every region (the product's blocking differs)."""
         ref, _ = self._split(reference_features)
         qry, goodness = self._split(query_features)
-        S = np.empty((len(ref), len(qry)))
+        n_ref, k, dim = ref.shape
+        columns = np.ascontiguousarray(ref.reshape(-1, dim).T)  # (32, n_ref * regions)
+        S = np.empty((n_ref, len(qry)))
         chunk = self.config["reference_chunk"]
         with fixed_threads():
             for j in range(len(qry)):
                 weights = goodness[j] if goodness[j].any() else np.ones_like(goodness[j])
-                for start in range(0, len(ref), chunk):
-                    block = ref[start:start + chunk]  # (B, regions, 32)
-                    dots = qry[j] @ block.reshape(-1, block.shape[-1]).T  # (regions_q, B * regions_r)
-                    best = dots.reshape(len(qry[j]), len(block), -1).max(axis=2)  # (regions_q, B)
-                    S[start:start + chunk, j] = (weights @ best) / weights.sum()
+                good = weights > 0
+                rows = np.ascontiguousarray(qry[j][good])
+                best = np.zeros((len(weights), chunk), np.float32)
+                for start in range(0, n_ref, chunk):
+                    stop = min(start + chunk, n_ref)
+                    dots = rows @ columns[:, start * k:stop * k]  # (good regions, B * regions)
+                    best[good, :stop - start] = dots.reshape(len(rows), stop - start, k).max(axis=2)
+                    S[start:stop, j] = (weights @ best[:, :stop - start]) / weights.sum()
         return S.astype(np.float32).astype(np.float64)  # VPR-Bench keeps the scores as float32

@@ -223,12 +223,13 @@ def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, 
 def street_view_panel(synthesizers: dict, position: float, viewpoint, labels: Sequence[str], shape=(120, 160)):
     """The rendered street from ``position``: the source, the true view from ``viewpoint`` and the view of each of
     ``labels`` (keys of ``synthesizers``: ``(synthesizer, given the true depth)``)."""
-    from .. import scenes
+    from .. import street
     from ..synthesis import intrinsics, relative_pose
 
     K = intrinsics(shape[1], shape[0])
-    src, depth = scenes.render(scenes.traverse_pose(position), K, shape)
-    truth, _ = scenes.render(relative_pose(viewpoint, float(depth.mean())) @ scenes.traverse_pose(position), K, shape)
+    pose = street.traverse_pose(street.along(0) + position)
+    src, depth = street.render(pose, K, shape)
+    truth, _ = street.render(relative_pose(viewpoint, float(depth.mean())) @ pose, K, shape)
     panels = [(src, "source"), (truth, f"true view, elevation {viewpoint.elevation:g}°")]
     for label in labels:
         s, with_depth = synthesizers[label]

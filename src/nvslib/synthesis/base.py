@@ -142,21 +142,43 @@ class Identity(Synthesizer):
 
 @SYNTHESIZERS.register
 class FarPlace(Synthesizer):
-    """Control: instead of a view of the source, inject a real image of a *different*
-    place (the one half the route away, index ``(i + n // 2) % n``), labelled with
-    the source's ground truth (:meth:`real_view`). It needs the dataset's other
-    images, so it works through :func:`nvslib.experiment.inject` only."""
+    """Control: instead of a view of the source, a real image of a *different* place, labelled with the source's
+    ground truth (:meth:`real_view`). It needs the dataset's images, so it works through the runners only
+    (:func:`nvslib.experiment.inject`, :mod:`nvslib.augment`).
+
+    ``pool``: ``"dataset"`` (default) takes another image of the set the view joins, half the route away
+    (``(i + n // 2) % n``; the paper-protocol floor of the controls chapter: a mislabelled image); ``"held-out"``
+    takes an image of a place in no database (the dataset's ``held_out_paths``: the rendered town's places beyond
+    its traverses, or a real dataset's held-out half, :func:`nvslib.augment.hold_out`), so that as extra views of a
+    place they are distractors, never another place's own image."""
 
     name = "far-place"
-    summary = "control: a real image half the route away, given the source's ground truth"
+    summary = "control: a real image of another place (half the route away, or held out), given the source's ground truth"
+    defaults = {"pool": "dataset"}
+    choices = {"pool": ("dataset", "held-out")}
 
     @staticmethod
     def pick(n_images: int, source: int, slot: int = 0) -> int:
         """Half the route away from ``source``, shifted by ``slot`` (a place's several views: different places)."""
         return (source + n_images // 2 + slot) % n_images
 
+    def for_dataset(self, dataset) -> "FarPlace":
+        if self.config["pool"] == "dataset":
+            return self
+        if not dataset.held_out_paths:
+            raise ConfigError(f"far-place with pool='held-out' needs images of places in no database, and {dataset.name!r} "
+                              "has none; hold some out first (nvslib.augment.hold_out) or use pool='dataset'")
+        bound = type(self)(**self.config)
+        bound._pool = list(dataset.held_out_paths)
+        return bound
+
     def real_view(self, paths, source, slot=0):
-        return paths[self.pick(len(paths), source, slot)]
+        if self.config["pool"] == "dataset":
+            return paths[self.pick(len(paths), source, slot)]
+        pool = getattr(self, "_pool", None)
+        if not pool:
+            raise ConfigError("far-place with pool='held-out' is not bound to a dataset; the runners bind it")
+        return pool[(source * len(pool) // max(len(paths), 1) + slot) % len(pool)]
 
     def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
         raise ConfigError("'far-place' picks another image of the dataset; use it through nvslib.experiment.inject")

@@ -1,0 +1,215 @@
+"""Exact ray casting of the town's primitives (:mod:`nvslib.street.layout`), compiled with numba.
+
+A uniform grid over the ground plane lists the primitives overlapping each cell; a ray walks the cells it crosses
+(Amanatides and Woo's traversal) and tests only their primitives, keeping the nearest hit, and stops as soon as
+the nearest hit lies before the cell it is in: the result is the same as testing every primitive. Prisms (convex
+quadrilateral footprints extruded vertically: buildings, cars, signs) are clipped against their six planes
+(Cyrus-Beck), vertical cylinders (trunks, posts) and spheres (tree crowns) are solved exactly; the ground is the
+plane ``y = GROUND_Y``. Single-threaded, no fast-math: the same images on every machine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .layout import CYLINDER, GROUND_Y, PRISM, Primitives
+
+SKY, GROUND = -1, -2  # the "primitive" of a ray that hits nothing, and of one that hits the ground
+MAX_DISTANCE = 300.0
+CELL = 4.0  # metres
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The primitives in the form the kernels read: per prism its four side planes, the grid's cells."""
+
+    kind: np.ndarray
+    planes: np.ndarray  # (n, 4, 3): nx, nz, d with n . (x, z) <= d inside
+    centre: np.ndarray
+    radius: np.ndarray
+    y_top: np.ndarray
+    y_bottom: np.ndarray
+    origin: np.ndarray  # the grid's (x, z) corner
+    shape: tuple[int, int]
+    cell_start: np.ndarray
+    cell_items: np.ndarray
+    cell_top: np.ndarray  # per cell, the top (smallest y) of its tallest primitive: a ray above it skips the cell
+
+
+def _planes(corners: np.ndarray) -> np.ndarray:
+    """Outward side planes of convex footprints ``(n, 4, 2)`` whatever their winding: n . p <= d inside."""
+    a, b = corners, np.roll(corners, -1, axis=1)
+    edge = b - a
+    normal = np.stack([edge[..., 1], -edge[..., 0]], -1)
+    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
+    d = (normal * a).sum(-1)
+    centroid = corners.mean(axis=1, keepdims=True)
+    flip = ((normal * centroid).sum(-1) > d)[..., None]  # the centroid must be inside
+    normal = np.where(flip, -normal, normal)
+    d = (normal * a).sum(-1)
+    return np.concatenate([normal, d[..., None]], -1)
+
+
+def build_scene(p: Primitives) -> Scene:
+    """The kernels' arrays and the grid (cells of :data:`CELL` metres) of ``p``."""
+    lo = np.where((p.kind == PRISM)[:, None], p.corners.min(axis=1), p.centre[:, [0, 2]] - p.radius[:, None])
+    hi = np.where((p.kind == PRISM)[:, None], p.corners.max(axis=1), p.centre[:, [0, 2]] + p.radius[:, None])
+    origin = lo.min(axis=0) - CELL
+    shape = tuple((np.ceil((hi.max(axis=0) + CELL - origin) / CELL)).astype(int))
+    first, last = np.floor((lo - origin) / CELL).astype(int), np.floor((hi - origin) / CELL).astype(int)
+    cells = [[] for _ in range(shape[0] * shape[1])]
+    for i in range(len(p.kind)):
+        for cx in range(first[i, 0], last[i, 0] + 1):
+            for cz in range(first[i, 1], last[i, 1] + 1):
+                cells[cx * shape[1] + cz].append(i)
+    start = np.concatenate([[0], np.cumsum([len(c) for c in cells])]).astype(np.int64)
+    items = np.array([i for c in cells for i in c], dtype=np.int64)
+    top = np.array([min((p.y_top[i] for i in c), default=np.inf) for c in cells])
+    return Scene(p.kind.astype(np.int64), _planes(p.corners), p.centre.astype(float), p.radius.astype(float),
+                 p.y_top.astype(float), p.y_bottom.astype(float), origin.astype(float), (int(shape[0]), int(shape[1])),
+                 start, items, top)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _hit(i, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, dz, t_min):
+    """Distance along the ray to primitive ``i`` (``inf`` for a miss) and the face hit (prism: 0-3 sides, 4 top,
+    5 bottom; cylinder: 0 side, 4 top cap; sphere: 0)."""
+    inf = np.inf
+    if kind[i] == PRISM:
+        t0, t1, face = t_min, inf, -1
+        for k in range(6):
+            if k < 4:
+                nx, nz, d = planes[i, k, 0], planes[i, k, 1], planes[i, k, 2]
+                denom = nx * dx + nz * dz
+                num = d - (nx * ox + nz * oz)
+            elif k == 4:  # the top: y >= y_top
+                denom = -dy
+                num = -y_top[i] + oy
+            else:  # the bottom: y <= y_bottom
+                denom = dy
+                num = y_bottom[i] - oy
+            if abs(denom) < 1e-12:
+                if num < 0:
+                    return inf, -1
+                continue
+            t = num / denom
+            if denom < 0:
+                if t > t0:
+                    t0, face = t, k
+            elif t < t1:
+                t1 = t
+            if t0 > t1:
+                return inf, -1
+        return (t0, face) if face >= 0 else (inf, -1)
+    if kind[i] == CYLINDER:
+        cx, cz, r = centre[i, 0], centre[i, 2], radius[i]
+        best, face = inf, -1
+        if abs(dy) > 1e-12:  # the top cap
+            t = (y_top[i] - oy) / dy
+            if t > t_min and (ox + t * dx - cx) ** 2 + (oz + t * dz - cz) ** 2 <= r * r:
+                best, face = t, 4
+        a = dx * dx + dz * dz
+        if a > 1e-18:
+            fx, fz = ox - cx, oz - cz
+            b = 2 * (fx * dx + fz * dz)
+            c = fx * fx + fz * fz - r * r
+            disc = b * b - 4 * a * c
+            if disc >= 0:
+                root = np.sqrt(disc)
+                for t in ((-b - root) / (2 * a), (-b + root) / (2 * a)):
+                    if t > t_min and t < best:
+                        y = oy + t * dy
+                        if y_top[i] <= y <= y_bottom[i]:
+                            best, face = t, 0
+                            break
+        return best, face
+    # a sphere
+    fx, fy, fz = ox - centre[i, 0], oy - centre[i, 1], oz - centre[i, 2]
+    b = fx * dx + fy * dy + fz * dz
+    c = fx * fx + fy * fy + fz * fz - radius[i] * radius[i]
+    disc = b * b - c * (dx * dx + dy * dy + dz * dz)
+    if disc < 0:
+        return inf, -1
+    a = dx * dx + dy * dy + dz * dz
+    root = np.sqrt(disc)
+    for t in ((-b - root) / a, (-b + root) / a):
+        if t > t_min:
+            return t, 0
+    return inf, -1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top, top,
+          mailbox, ray, any_hit, t_limit, t_min):
+    """The nearest hit along one ray (``any_hit``: the first one found before ``t_limit``): (t, primitive, face)."""
+    ox, oy, oz, dx, dy, dz = o[0], o[1], o[2], d[0], d[1], d[2]
+    if dy < -1e-12:  # rising: above the tallest primitive nothing is left to hit
+        t_limit = min(t_limit, (top - oy) / dy)
+    best, prim, face = t_limit, SKY, -1
+    if not any_hit and dy > 1e-12:
+        t = (GROUND_Y - oy) / dy
+        if t > t_min and t < best:
+            best, prim, face = t, GROUND, 0
+    gx, gz = (ox - origin[0]) / CELL, (oz - origin[1]) / CELL
+    cx, cz = int(np.floor(gx)), int(np.floor(gz))
+    step_x = 1 if dx > 0 else -1
+    step_z = 1 if dz > 0 else -1
+    inf = np.inf
+    t_dx = CELL / abs(dx) if abs(dx) > 1e-12 else inf
+    t_dz = CELL / abs(dz) if abs(dz) > 1e-12 else inf
+    t_x = ((cx + (step_x > 0)) - gx) * CELL / dx if abs(dx) > 1e-12 else inf
+    t_z = ((cz + (step_z > 0)) - gz) * CELL / dz if abs(dz) > 1e-12 else inf
+    t_cell = 0.0
+    while t_cell < best:
+        t_next = min(t_x, t_z)
+        if 0 <= cx < nx and 0 <= cz < nz and not (dy < 0 and oy + t_cell * dy < cell_top[cx * nz + cz]):
+            cell = cx * nz + cz
+            for j in range(cell_start[cell], cell_start[cell + 1]):
+                i = cell_items[j]
+                if mailbox[i] == ray:
+                    continue
+                mailbox[i] = ray
+                t, f = _hit(i, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, dz, t_min)
+                if t < best:
+                    best, prim, face = t, i, f
+                    if any_hit:
+                        return best, prim, face
+        elif (cx < 0 and step_x < 0) or (cx >= nx and step_x > 0) or (cz < 0 and step_z < 0) or (cz >= nz and step_z > 0):
+            break  # outside the grid and leaving it
+        if t_next >= best:
+            break
+        if t_x < t_z:
+            t_cell, t_x, cx = t_x, t_x + t_dx, cx + step_x
+        else:
+            t_cell, t_z, cz = t_z, t_z + t_dz, cz + step_z
+    if prim == SKY:
+        best = inf
+    return best, prim, face
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def cast(origins, dirs, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top,
+         any_hit, t_limit, t_min):
+    """Every ray's nearest hit: distance (``inf`` for the sky), primitive (:data:`SKY`, :data:`GROUND` or an index)
+    and face. With ``any_hit`` (shadow rays): whether anything lies before ``t_limit``."""
+    n = origins.shape[0]
+    t = np.empty(n)
+    prim = np.empty(n, np.int64)
+    face = np.empty(n, np.int64)
+    mailbox = np.full(kind.shape[0], -1, np.int64)
+    top = y_top.min()
+    for r in range(n):
+        t[r], prim[r], face[r] = _walk(origins[r], dirs[r], kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz,
+                                       cell_start, cell_items, cell_top, top, mailbox, r, any_hit, t_limit, t_min)
+    return t, prim, face
+
+
+def trace(scene: Scene, origins: np.ndarray, dirs: np.ndarray, any_hit: bool = False, t_limit: float = MAX_DISTANCE,
+          t_min: float = 1e-6):
+    """:func:`cast` on ``scene``: ``(t, primitive, face)`` per ray."""
+    return cast(np.ascontiguousarray(origins, float), np.ascontiguousarray(dirs, float), scene.kind, scene.planes,
+                scene.centre, scene.radius, scene.y_top, scene.y_bottom, scene.origin, scene.shape[0], scene.shape[1],
+                scene.cell_start, scene.cell_items, scene.cell_top, any_hit, t_limit, t_min)

@@ -1,0 +1,215 @@
+"""What the town looks like: materials (photographic textures from scikit-image, windows, doors, road markings)
+and light (a sun that casts exact shadows, sky light, exposure and colour temperature), under a named condition.
+
+A condition's ``strength`` runs from 0 (the reference traverse's light: a clear late morning, the sun high) to 1
+(dusk: the sun low in the west, warm light, long shadows, a darker exposure, a third of the windows lit); a
+chapter can sweep it. Every colour here is a function of the hit point alone, so a pose renders the same image
+wherever and whenever it is asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .layout import (BACKDROP, CANOPY, CAR, FACADE, POLE, ROOF, SIDE_WALL, SIGN, TRUNK, Town)
+
+
+@dataclass(frozen=True)
+class Condition:
+    """The light of one traverse. Angles in degrees: the sun's azimuth from +z towards +x, its elevation."""
+
+    name: str
+    sun_azimuth: float
+    sun_elevation: float
+    sun: tuple[float, float, float]  # the sun's light, RGB
+    ambient: tuple[float, float, float]  # sky light, RGB
+    exposure: float
+    horizon: tuple[float, float, float]
+    zenith: tuple[float, float, float]
+    lit_windows: float  # share of windows lit
+    strength: float = 0.0
+
+    @property
+    def sun_direction(self) -> np.ndarray:
+        """Unit vector towards the sun (OpenCV axes: y down)."""
+        a, e = math.radians(self.sun_azimuth), math.radians(self.sun_elevation)
+        return np.array([math.cos(e) * math.sin(a), -math.sin(e), math.cos(e) * math.cos(a)])
+
+
+DAY = Condition("day", sun_azimuth=40.0, sun_elevation=52.0, sun=(0.95, 0.93, 0.88), ambient=(0.46, 0.5, 0.56),
+                exposure=1.0, horizon=(214 / 255, 224 / 255, 236 / 255), zenith=(86 / 255, 136 / 255, 204 / 255),
+                lit_windows=0.0)
+DUSK = Condition("dusk", sun_azimuth=255.0, sun_elevation=9.0, sun=(1.25, 0.72, 0.38), ambient=(0.32, 0.31, 0.42),
+                 exposure=0.85, horizon=(236 / 255, 160 / 255, 110 / 255), zenith=(60 / 255, 70 / 255, 120 / 255),
+                 lit_windows=0.35, strength=1.0)
+
+
+def condition(strength: float) -> Condition:
+    """The light ``strength`` of the way from :data:`DAY` (0) to :data:`DUSK` (1); the sun moves along the sky."""
+    if not 0.0 <= strength <= 1.0:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"condition strength must be in [0, 1] (0: the reference's light, 1: dusk), got {strength}")
+    mix = lambda a, b: tuple(float(x) for x in np.asarray(a) * (1 - strength) + np.asarray(b) * strength)
+    return Condition("day" if strength == 0 else "dusk" if strength == 1 else f"dusk x {strength:g}",
+                     DAY.sun_azimuth + (DUSK.sun_azimuth - DAY.sun_azimuth) * strength,
+                     DAY.sun_elevation + (DUSK.sun_elevation - DAY.sun_elevation) * strength, mix(DAY.sun, DUSK.sun),
+                     mix(DAY.ambient, DUSK.ambient), DAY.exposure + (DUSK.exposure - DAY.exposure) * strength,
+                     mix(DAY.horizon, DUSK.horizon), mix(DAY.zenith, DUSK.zenith), DUSK.lit_windows * strength, strength)
+
+
+# ---------------------------------------------------------------------- textures
+
+
+@lru_cache(maxsize=4)
+def photo(name: str) -> np.ndarray:
+    """A bundled scikit-image photograph as float32 in [0, 1], high-pass normalised to mean 0.5 (tiles seamlessly)."""
+    import cv2
+    import skimage.data
+
+    grey = getattr(skimage.data, name)().astype(np.float32) / 255.0
+    low = cv2.GaussianBlur(grey, (0, 0), 40)
+    return np.clip(grey - low + 0.5, 0.0, 1.0)
+
+
+def sample(texture: np.ndarray, a: np.ndarray, b: np.ndarray, metres: float) -> np.ndarray:
+    """Bilinear, wrapped lookup of ``texture`` at surface coordinates ``(a, b)`` (one tile = ``metres``)."""
+    import cv2
+
+    n, count = texture.shape[0], a.size
+    if count == 0:
+        return np.zeros(0)
+    width = 1024  # cv2.remap takes 2-D maps of fewer than 32767 columns: fold the points into rows
+    rows = -(-count // width)
+    maps = np.zeros((2, rows * width), np.float32)
+    maps[0, :count], maps[1, :count] = np.mod(a / metres, 1.0) * n - 0.5, np.mod(b / metres, 1.0) * n - 0.5
+    out = cv2.remap(texture, maps[0].reshape(rows, width), maps[1].reshape(rows, width), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_WRAP)
+    return out.ravel()[:count].astype(np.float64)
+
+
+def _hash01(*keys: np.ndarray) -> np.ndarray:
+    """A deterministic pseudo-random number in [0, 1) per integer key tuple (for which windows are lit)."""
+    h = np.zeros(np.broadcast(*keys).shape, np.uint64)
+    for k in keys:
+        h = (h ^ np.asarray(k).astype(np.int64).astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
+        h ^= h >> np.uint64(31)
+    return (h >> np.uint64(11)).astype(np.float64) / float(1 << 53)
+
+
+def facade(town: Town, index: np.ndarray, u: np.ndarray, v: np.ndarray, lit_share: float):
+    """Albedo and emitted light of building fronts at distance ``u`` along the front and height ``v``: brick or
+    plaster, windows on every floor above the ground floor at the building's spacing, a door, a plinth, a cornice."""
+    b = town.buildings
+    brick = sample(photo("brick"), u, v, 2.0)
+    plaster = 0.5 + 0.35 * (sample(photo("gravel"), u, v, 3.0) - 0.5)
+    texture = np.where(b["material"][index] == 0, brick, plaster)
+    albedo = b["tint"][index] * (0.55 + 0.9 * texture)[:, None]
+    floor, spacing = b["floor"][index], b["spacing"][index]
+    storey, height_in = np.divmod(v, floor)
+    slot, across = np.divmod(u - b["offset"][index] * spacing, spacing)
+    inside = u > 0.5
+    window = inside & (storey >= 1) & (height_in > 0.9) & (height_in < 2.4) & (across < b["window"][index])
+    frame = inside & (storey >= 1) & (height_in > 0.8) & (height_in < 2.5) & (across < b["window"][index] + 0.1) & ~window
+    glass = np.stack([0.16 + 0.12 * height_in / 2.4, 0.22 + 0.14 * height_in / 2.4, 0.29 + 0.16 * height_in / 2.4], -1)
+    albedo = np.where(frame[:, None], 0.92, albedo)
+    albedo = np.where(window[:, None], glass, albedo)
+    door = (np.abs(u - b["door"][index] * 8.0) < 0.6) & (v < 2.3)
+    albedo = np.where(door[:, None], np.array([0.27, 0.2, 0.15]) * (0.8 + 0.4 * texture[:, None]), albedo)
+    albedo = np.where(((v < 0.4) & ~door)[:, None], albedo * 0.55, albedo)
+    lit = window & (_hash01(b["lit"][index], storey, slot) < lit_share)
+    emitted = np.where(lit[:, None], np.array([1.0, 0.78, 0.42]), 0.0)
+    return albedo, emitted
+
+
+def plain(tint: np.ndarray, u: np.ndarray, v: np.ndarray, scale: float = 3.0, dark: float = 0.8) -> np.ndarray:
+    """A tinted plaster texture (side walls, backdrops, roofs)."""
+    return tint * (dark * (0.6 + 0.8 * (sample(photo("gravel"), u, v, scale) - 0.5)))[:, None]
+
+
+def ground(town: Town, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Albedo of the ground: asphalt with a dashed centre line and stop lines at junctions, kerbs, paved sidewalks,
+    and beyond them (a gap, a side street's verge) gravel."""
+    s, lateral = town_coordinates(town, x, z)
+    half = town.route.at(s)[2]
+    spec = town.spec
+    asphalt = 0.24 + 0.27 * (sample(photo("gravel"), x, z, 1.5) - 0.5)
+    albedo = np.stack([asphalt, asphalt + 0.008, asphalt + 0.024], -1)
+    near_junction = np.zeros_like(s, bool)
+    for j in town.junctions:
+        near_junction |= np.abs(s - j) < 5.0
+    dash = (np.abs(lateral) < 0.08) & (np.mod(s, 8.0) < 3.0) & ~near_junction
+    albedo = np.where(dash[:, None], 0.88, albedo)
+    paving = 0.6 + 0.6 * (sample(photo("brick"), s, lateral, 1.2) - 0.5)
+    walk = np.stack([0.7 * paving, 0.67 * paving, 0.63 * paving], -1)
+    kerb = np.abs(np.abs(lateral) - half) < 0.12
+    on_walk = (np.abs(lateral) >= half - 0.12) & (np.abs(lateral) < half + spec.sidewalk + 3.0) & ~near_junction
+    albedo = np.where(on_walk[:, None], np.where(kerb[:, None], 0.8, walk), albedo)
+    return albedo
+
+
+@lru_cache(maxsize=4)
+def _coordinate_maps(spec, resolution: float = 0.5):
+    """(s, lateral) of the nearest centre-line point on a raster over the town (metres), for bilinear lookup."""
+    from scipy.spatial import cKDTree
+
+    from .layout import town as lay_out
+
+    route = lay_out(spec).route
+    lo = route.xz.min(axis=0) - 60
+    hi = route.xz.max(axis=0) + 60
+    xs, zs = np.arange(lo[0], hi[0], resolution), np.arange(lo[1], hi[1], resolution)
+    grid = np.stack(np.meshgrid(xs, zs, indexing="ij"), -1).reshape(-1, 2)
+    _, nearest = cKDTree(route.xz).query(grid)
+    heading = route.heading[nearest]
+    right = np.stack([np.cos(heading), -np.sin(heading)], -1)
+    forward = np.stack([np.sin(heading), np.cos(heading)], -1)
+    delta = grid - route.xz[nearest]
+    s = nearest * route.step + (delta * forward).sum(-1)
+    lateral = (delta * right).sum(-1)
+    shape = (len(xs), len(zs))
+    return lo, resolution, s.reshape(shape).astype(np.float32), lateral.reshape(shape).astype(np.float32)
+
+
+def town_coordinates(town: Town, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length along the route and signed distance right of it, for world points (x, z)."""
+    from scipy.ndimage import map_coordinates
+
+    lo, res, s_map, lateral_map = _coordinate_maps(town.spec)
+    coords = [(x - lo[0]) / res, (z - lo[1]) / res]
+    return (map_coordinates(s_map, coords, order=1, mode="nearest").astype(float),
+            map_coordinates(lateral_map, coords, order=1, mode="nearest").astype(float))
+
+
+@lru_cache(maxsize=1)
+def _clouds() -> np.ndarray:
+    """A smooth random cloud field over (elevation, azimuth), fixed seed: the same sky on every machine."""
+    from scipy.ndimage import gaussian_filter
+
+    field = gaussian_filter(np.random.default_rng(2024).random((96, 384)), (4, 8), mode="wrap")
+    return (field - field.min()) / (field.max() - field.min())
+
+
+def sky(directions: np.ndarray, light: Condition) -> np.ndarray:
+    """Sky colour of world ray directions ``(N, 3)``: the condition's gradient with soft clouds."""
+    from scipy.ndimage import map_coordinates
+
+    x, y, z = directions.T
+    elevation = np.arctan2(-y, np.hypot(x, z))
+    azimuth = np.arctan2(x, z)
+    t = np.clip(elevation / 1.2, 0.0, 1.0)[:, None]
+    colour = (1 - t) * np.array(light.horizon) + t * np.array(light.zenith)
+    field = _clouds()
+    cover = map_coordinates(field, [np.clip(elevation, 0, 1.5) / 1.5 * (field.shape[0] - 1),
+                                    (azimuth / (2 * math.pi) + 0.5) * field.shape[1]], order=1, mode="grid-wrap")
+    alpha = np.clip((cover - 0.5) / 0.2, 0.0, 1.0)[:, None] * 0.9
+    cloud = np.array(light.horizon) * 0.35 + 0.65 * np.array([0.94, 0.95, 0.965]) * (1 - 0.45 * light.strength)
+    return (1 - alpha) * colour + alpha * cloud
+
+
+MATERIAL_NAMES = {FACADE: "facade", SIDE_WALL: "side wall", ROOF: "roof", CAR: "car", TRUNK: "trunk", CANOPY: "canopy",
+                  POLE: "pole", SIGN: "sign", BACKDROP: "backdrop"}
