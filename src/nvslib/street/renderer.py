@@ -146,11 +146,17 @@ def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], light: Condi
     t, prim, face = raycast.trace(scene, np.broadcast_to(centre, dirs.shape), dirs)
     colour = shade(town, scene, centre, dirs, t, prim, face, light).reshape(*fine_shape, 3).astype(np.float32)
     image = cv2.resize(colour, (shape[1], shape[0]), interpolation=cv2.INTER_AREA) if k > 1 else colour
+    return np.clip(np.round(image * 255.0), 0, 255).astype(np.uint8), depth_map(pose, K, shape, spec)
+
+
+def depth_map(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], spec: TownSpec = TownSpec()) -> np.ndarray:
+    """The z-depth (metres; sky: :data:`SKY_DEPTH`) of each pixel-centre ray of :func:`render`'s camera, without
+    shading (what the oracle's orbit pivot needs)."""
+    _, scene = scene_of(spec)
     centre, dirs, z = camera_rays(pose, K, shape)
     t, _, _ = raycast.trace(scene, np.broadcast_to(centre, dirs.shape), dirs)
     depth = np.where(np.isfinite(t), t * z, SKY_DEPTH / np.maximum(z, 1e-12) * z).reshape(shape)
-    depth = np.where(np.isfinite(t.reshape(shape)), depth, SKY_DEPTH)
-    return np.clip(np.round(image * 255.0), 0, 255).astype(np.uint8), depth
+    return np.where(np.isfinite(t.reshape(shape)), depth, SKY_DEPTH)
 
 
 def camera_pose(xz: np.ndarray, heading: float, yaw_deg: float = 0.0) -> np.ndarray:

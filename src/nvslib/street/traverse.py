@@ -16,7 +16,7 @@ import numpy as np
 from PIL import Image
 
 from .layout import GROUND_Y, TownSpec
-from .renderer import camera_pose, render, scene_of
+from .renderer import camera_pose, depth_map, render, scene_of
 from .shading import DAY, Condition, condition
 
 SPACING = 3.0  # metres between places
@@ -114,7 +114,7 @@ def exact_view(index: int, motion, lateral: float = 0.0, yaw_deg: float = 0.0, l
 
     K = intrinsics_of(shape)
     source = place_pose(index, lateral, yaw_deg)
-    pivot = float(render(source, K, shape, light, supersample=1)[1].mean()) if not hasattr(motion, "right") else 0.0
+    pivot = float(depth_map(source, K, shape).mean()) if not hasattr(motion, "right") else 0.0
     return render(relative_pose(motion, pivot) @ source, K, shape, light)[0]
 
 
