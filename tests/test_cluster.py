@@ -123,13 +123,14 @@ def cluster(tmp_path, rendered_town):
 
 
 def kill_after_first_task(cluster: Cluster, name: str, done: threading.Event) -> None:
-    """SIGKILL worker ``name`` once it holds the result of a finished chapter task (a grid cell or a view)."""
+    """SIGKILL worker ``name`` once it holds the result of a finished chapter task (a grid cell or a view) while
+    other chapter tasks are still to run: mid-build, so the scheduler must run the lost work again."""
     from distributed import Client
 
     def finished_on(dask_scheduler=None, worker_name=None):
-        return sum(1 for ts in dask_scheduler.tasks.values()
-                   if ts.state == "memory" and str(ts.key).startswith(("_run_cell_in-", "_in_cache-"))
-                   and any(ws.name == worker_name for ws in ts.who_has))
+        chapter_tasks = [ts for ts in dask_scheduler.tasks.values() if str(ts.key).startswith(("_run_cell_in-", "_in_cache-"))]
+        held = any(ts.state == "memory" and any(ws.name == worker_name for ws in ts.who_has) for ts in chapter_tasks)
+        return held and any(ts.state in ("waiting", "queued", "processing", "no-worker") for ts in chapter_tasks)
 
     with Client(cluster.address, timeout="30s") as client:
         while not done.is_set():

@@ -176,20 +176,33 @@ def gather(client, futures, desc: str, progress: bool):
     return [done[f.key] for f in futures]
 
 
+def _value(value):
+    return value
+
+
+def shared(client, values: list) -> list:
+    """Futures of ``values`` that every task can depend on and that survive a lost worker: each is a task returning
+    its value (the value travels in the task, so the scheduler can run it again), not scattered data, which the
+    scheduler cannot recover once its last copy is gone (and whose extra copies dask's active memory manager
+    drops)."""
+    return [client.submit(_value, value, pure=False) for value in values]
+
+
 def run_cells(task, cells, by_name, configured, synthesizers, spec, fingerprints, bases, cache_root, progress):
     """The grid's cells as tasks (``task(cache_root, cell, ...)``, :func:`nvslib.experiment.run_grid`'s cell runner):
-    datasets, descriptors, the synthesizers and the base matrices are scattered once to every worker."""
+    datasets, descriptors, the synthesizers and the base matrices are sent once each, as tasks of their own
+    (:func:`shared`), so that a lost worker's copy is made again."""
     client = current_client()
     if client is None:
         raise ConfigError("backend='dask' runs on the current dask client: create one first, e.g. "
                           "distributed.Client(LocalCluster()) or Client('scheduler-address:8786'), or set NVSLIB_SCHEDULER")
     names = sorted(by_name)
-    dataset_futures = dict(zip(names, client.scatter([by_name[n] for n in names], broadcast=True)))
+    dataset_futures = dict(zip(names, shared(client, [by_name[n] for n in names])))
     pairs = sorted(configured)
-    descriptor_futures = dict(zip(pairs, client.scatter([configured[p] for p in pairs], broadcast=True)))
+    descriptor_futures = dict(zip(pairs, shared(client, [configured[p] for p in pairs])))
     base_pairs = sorted(bases)
-    base_futures = dict(zip(base_pairs, client.scatter([bases[p] for p in base_pairs], broadcast=True))) if bases else {}
-    synth_futures = dict(zip(names, client.scatter([synthesizers[n] for n in names], broadcast=True)))
+    base_futures = dict(zip(base_pairs, shared(client, [bases[p] for p in base_pairs])))
+    synth_futures = dict(zip(names, shared(client, [synthesizers[n] for n in names])))
     futures = [client.submit(task, cache_root, c, dataset_futures[c.dataset], descriptor_futures[c.dataset, c.descriptor],
                              synth_futures[c.dataset], spec, fingerprints[c.dataset], False,
                              base_futures.get((c.dataset, c.descriptor)), pure=False)
