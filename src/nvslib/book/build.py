@@ -272,12 +272,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[cluster] scheduler {args.scheduler}: {facts['workers']} workers, {facts['threads']} threads, "
                   f"{facts['gpus']} GPUs; each has nvslib {__version__}, this machine's data and cache folders and what the "
                   "chapters need", flush=True)
-        lines = plan_lines(chapters, min(jobs, len(chapters) or 1))
+        side_by_side = min(jobs, len(chapters) or 1)  # chapters at a time
+        lines = plan_lines(chapters, side_by_side)
         if not args.no_html:
             lines.append(plan.html_line(plan.toc_pages(book_root() / "_toc.yml")))
-        print(plan.format_plan(lines, min(jobs, len(chapters) or 1)), flush=True)
+        print(plan.format_plan(lines, side_by_side), flush=True)
         if args.scheduler:
-            print(cluster_plan_line(args.scheduler, chapters, facts, lines, min(jobs, len(chapters) or 1)), flush=True)
+            print(cluster_plan_line(args.scheduler, chapters, facts, lines, side_by_side), flush=True)
         if args.plan:
             print(not_counted(chapters), flush=True)
     except NvslibError as exc:
