@@ -14,7 +14,6 @@ from __future__ import annotations
 import logging
 import os
 import uuid
-from functools import lru_cache
 
 from .errors import ConfigError, NvslibError
 from .progress import tqdm
@@ -30,9 +29,10 @@ def scheduler_address() -> str | None:
     return os.environ.get(SCHEDULER_ENV) or None
 
 
-@lru_cache(maxsize=4)
 def connect(address: str):
     """A client of the scheduler at ``address``, once per process (it becomes the default client)."""
+    if address in _connected:
+        return _connected[address]
     try:
         from distributed import Client
     except ImportError:
@@ -49,7 +49,6 @@ def disconnect() -> None:
     """Close this process's clients of :func:`connect` (before it forks the chapters' processes)."""
     for address in list(_connected):
         _connected.pop(address).close()
-    connect.cache_clear()
 
 
 def current_client():
