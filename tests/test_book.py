@@ -207,7 +207,7 @@ def test_make_book_fetches_before_it_plans_and_plan_alone_says_what_it_left_out(
     nothing and names what it could not count."""
     calls = []
     monkeypatch.setattr(build, "fetch_inputs", lambda names, used, record: calls.append(("fetch", sorted(used))) or {})
-    monkeypatch.setattr(build, "plan_lines", lambda chapters, jobs=None: calls.append(("plan",)) or [])
+    monkeypatch.setattr(build, "plan_lines", lambda chapters, jobs=None, measured=None: calls.append(("plan",)) or [])
     monkeypatch.setattr(build, "run_chapters", lambda *a, **k: calls.append(("run", k.get("fetch"))) or [])
     monkeypatch.setattr(build, "write_build_summary", lambda *a, **k: None)
     spec = tiny_spec(tmp_path, name="descriptors", notebook="07_descriptors",

@@ -62,6 +62,33 @@ def test_the_plan_counts_views_pairs_and_chapter_starts():
     assert "pairs to score" in plan.format_plan(lines, 2)
 
 
+def test_work_that_chapters_share_is_counted_once_for_the_chapter_that_starts_first():
+    """A dataset's base features and matrix and a draw's views are the caches' (:mod:`nvslib.features`,
+    :func:`nvslib.experiment.pairwise_scores`, :mod:`nvslib.views`): the plan counts them for the first chapter in
+    launch order, a larger draw's extra views for the chapter that needs them, and both chapters when they start
+    together (neither finds the other's work in the cache)."""
+    from nvslib import plan, scheduling
+
+    base, draw = ("base", "corridor", "h"), ("features", "corridor", "warp", "w", "h", "query", "medium", 0)
+    line = lambda chapter, k: plan.Line(chapter, "corridor", "sad", 222 + k, 0, 1.0, pairs=1000 + 10 * k, seconds_per_pair=0.01,
+                                        image_work=((base, 222), (draw, k)), pair_work=((base, 1000), (draw + (k,), 10 * k)))
+    lines = [line("small", 10), line("large", 100)]
+    alone = plan.chapter_seconds(lines, alone=True)
+    assert alone == {"small": 3 + 232 + 11, "large": 3 + 322 + 20}
+    order = scheduling.launch_order({"small": 1, "large": 1}, {}, alone)
+    assert order == ["large", "small"]
+    shared = scheduling.shared_once(lines, order)
+    assert (shared[0].shared_images, shared[0].shared_pairs) == (222 + 10, 1000)  # its draw is the start of large's
+    assert (shared[1].shared_images, shared[1].shared_pairs) == (0, 0)
+    assert plan.chapter_seconds(shared) == {"small": 3 + 0 + 1, "large": 3 + 322 + 20}
+    starts = scheduling.schedule(order, plan.chapter_seconds(shared), {"small": 1, "large": 1}, 2)
+    assert starts == {"large": 0.0, "small": 0.0}  # two slots: launched together
+    assert scheduling.shared_once(lines, order, starts) == lines  # ... so each computes its own
+    assert scheduling.schedule(order, {"large": 345.0, "small": 4.0}, {"large": 1, "small": 1}, 1) == {"large": 0.0, "small": 345.0}
+    assert scheduling.schedule(["wide", "a", "b"], {"wide": 5.0, "a": 2.0, "b": 1.0}, {"wide": 2, "a": 1, "b": 1}, 2) == {
+        "wide": 0.0, "a": 5.0, "b": 5.0}
+
+
 def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far():
     from nvslib import plan
 
@@ -94,7 +121,8 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     warp, exact, described = plan.street_lines("extra_views", p, street, {"sad": sad})
     views = 50 * 2 * 2  # per arm
     assert (warp.images, warp.seconds) == (2 * views, 2 * views)  # prior and true depth
-    assert (exact.images, exact.seconds) == (views, 2 * views)
+    traverses = 3 * 50  # 50 places are not the registered dataset's 200: every query traverse is the chapter's own
+    assert (exact.images, exact.seconds) == (views + traverses, 2 * (views + traverses))
     assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views  # hog is not usable here
     arms = 2 + 1 + 2  # two synthetic, the oracle, duplicates and far places
     assert described.pairs == 3 * 50 * (arms * 2 * 50 + 5 * views)

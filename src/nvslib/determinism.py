@@ -1,6 +1,10 @@
 """Bit-for-bit reproducibility across processes and thread counts."""
 
-from threadpoolctl import threadpool_limits
+import sys
+
+from threadpoolctl import ThreadpoolController
+
+_controller: list = [None, -1]  # the controller of the libraries loaded so far, and len(sys.modules) when it was made
 
 
 def fixed_threads():
@@ -8,6 +12,11 @@ def fixed_threads():
 
     Their reductions sum in an order that depends on the thread count; the grid
     runs in worker processes with other thread counts than the main process and
-    must still give identical bits.
+    must still give identical bits. Finding the loaded libraries takes
+    threadpoolctl about 6 ms, so the controller is kept and made again only when
+    a module was imported since (a new extension module is how a BLAS or OpenMP
+    library arrives).
     """
-    return threadpool_limits(limits=1)
+    if _controller[0] is None or _controller[1] != len(sys.modules):
+        _controller[:] = [ThreadpoolController(), len(sys.modules)]
+    return _controller[0].limit(limits=1)

@@ -3,10 +3,12 @@ cache already holds, and an estimated time on this machine from a short calibrat
 
 ``python -m nvslib.book --plan`` prints the plan and stops; ``make book`` prints it first. Counts follow each
 chapter's parameters in ``book/chapters.yml``: the base images of every dataset present, and the injected views
-(seeds x levels or angles x injected sets x the largest k, nested samples share their views). The count is an
-upper bound: chapters share base images and some views through the cache, which the plan does not deduplicate
-across chapters. The calibration describes a few synthetic images at the dataset's image size with each
-descriptor whose weights are present, once per (descriptor configuration, size, thread count), cached in
+(seeds x levels or angles x injected sets x the largest k, nested samples share their views). Chapters share work
+through the caches (a dataset's base features and matrix per descriptor configuration, the views of one draw and
+their features and scored blocks): :func:`nvslib.scheduling.shared_once` counts each piece once, for the first
+chapter in the build's launch order that computes it, and shows the later ones' part as ``shared``. The
+calibration describes a few synthetic images at the dataset's image size with each descriptor whose weights are
+present, once per (descriptor configuration, size, thread count), cached in
 ``<cache>/calibration/``.
 """
 
@@ -37,9 +39,22 @@ class Line:
     seconds_per_image: float
     pairs: int = 0  # (reference, query) pairs scored: the base matrix and every view's new row or column
     seconds_per_pair: float = 0.0
+    # what of this line other chapters may compute too, as (key, count): images, a prefix of a key's list (a smaller
+    # draw is the start of a larger one), and pairs, one block per key; read by shared_once()
+    image_work: tuple = ()
+    pair_work: tuple = ()
+    shared_images: int = 0  # of images - cached: made or described by an earlier chapter (shared_once)
+    shared_pairs: int = 0
 
     @property
     def seconds(self) -> float:
+        """The line's time in this build: what no earlier chapter in the launch order computes."""
+        return ((self.images - self.cached - self.shared_images) * self.seconds_per_image
+                + (self.pairs - self.shared_pairs) * self.seconds_per_pair)
+
+    @property
+    def alone_seconds(self) -> float:
+        """The line's time were its chapter the only one (what orders the chapters before sharing is known)."""
         return (self.images - self.cached) * self.seconds_per_image + self.pairs * self.seconds_per_pair
 
 
@@ -61,6 +76,21 @@ def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
     variants = (len(parameters["levels"]) if "levels" in parameters else len(parameters["grid_levels"]) if "grid_levels" in parameters
                 else len(parameters["angles"]) if "angles" in parameters else 1)
     return seeds * variants * INJECTED_SETS.get(chapter, 1) * k
+
+
+def injection_draws(chapter: str, parameters: dict, sizes: dict[str, int]) -> list[tuple[str, str, int, list[int]]]:
+    """``(target, level, seed, ks)`` of every draw a grid-like chapter injects (``sizes``: images per target set;
+    each k at most that): the draws that :func:`nvslib.experiment.injection_plan` makes, nested in k."""
+    ks = parameters.get("grid_ks", parameters.get("ks", [parameters.get("k", 0)]))
+    if not ks or not max(ks):
+        return []
+    targets = parameters.get("targets") or (["query", "reference"] if INJECTED_SETS.get(chapter, 1) == 2 else
+                                            [parameters.get("target", "query")])
+    levels = (parameters["grid_levels"] if "grid_levels" in parameters else parameters["levels"] if "levels" in parameters
+              else [f"angle {a}" for a in parameters["angles"]] if "angles" in parameters else [parameters.get("level", "")])
+    seeds = parameters.get("seeds", [parameters.get("seed", 0)])
+    return [(t, str(level), int(seed), sorted({min(k, sizes[t]) for k in ks if k}))
+            for t in targets for level in levels for seed in seeds]
 
 
 def where_measured() -> str:
@@ -191,18 +221,24 @@ STREET_ARMS_COPIED = 2  # duplicates and far places: existing images (their feat
 def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[Line]:
     """The extra-views chapter's rendered-street part (``query_offsets``): per query traverse the first
     ``places`` places, ``per_place`` views per place and seed for each arm; views by the warp synthesizer
-    (prior and true depth, and each learned depth source present), exact renders for the oracle."""
+    (prior and true depth, and each learned depth source present), exact renders for the oracle and for the
+    query traverses other than the registered dataset's."""
     from . import synthesis
     from .synthesis import depth as depth_sources
+
+    from .street import QUERY_LATERAL
 
     places = min(parameters.get("places", street.n_reference), street.n_reference)
     views = places * parameters.get("per_place", 1) * len(parameters.get("seeds", [0]))
     offsets = len(parameters.get("query_offsets", [0.0]))
+    # the traverse at the registered offset, all places, is the rendered dataset itself (made when it is loaded)
+    registered = places == street.n_reference and any(abs(o - QUERY_LATERAL) < 1e-9 for o in parameters.get("query_offsets", [0.0]))
+    traverses = (offsets - registered) * places  # the other query traverses, rendered by the chapter
     learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
     synthesised = (STREET_ARMS_RENDERED + len(learned)) * views
     warp = synthesis.get("warp")
     lines = [Line(chapter, "rendered street", "(views: warp)", synthesised, 0, seconds_per_view(warp, street)),
-             Line(chapter, "rendered street", "(views: exact)", views, 0, seconds_per_exact_view())]
+             Line(chapter, "rendered street", "(views: exact)", views + traverses, 0, seconds_per_exact_view())]
     shape = street.reference_image(0).shape[:2]
     base = list(street.reference_paths[:places])
     arms, seeds = STREET_ARMS_RENDERED + len(learned) + 1 + STREET_ARMS_COPIED, len(parameters.get("seeds", [0]))
@@ -211,8 +247,11 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     for name in parameters.get("descriptors_used", []):
         if name in usable:
             d = usable[name].bind(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
+            cached = cached_count(d, base)
+            # the registered traverse (its references and queries) is the rendered dataset the grid chapters describe
+            work = ((("base", street.name, d.config_hash), 2 * places - cached),) if registered else ()
             lines.append(Line(chapter, "rendered street", name, places + offsets * places + synthesised + views,
-                              cached_count(d, base), seconds_per_image(d, shape), scored, seconds_per_pair(d, shape)))
+                              cached, seconds_per_image(d, shape), scored, seconds_per_pair(d, shape), image_work=work))
     return lines
 
 
@@ -270,19 +309,34 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
                 continue
             shape = load_image(ds.query_paths[0]).shape[:2]
             base = [*ds.reference_paths, *ds.query_paths]
-            views = injected_views(chapter["name"], p, ds.n_query)
+            sizes = {"query": ds.n_query, "reference": ds.n_reference}
+            draws = [] if "per_place" in p else injection_draws(chapter["name"], p, sizes)
+            views = sum(max(ks) for *_, ks in draws) if draws else injected_views(chapter["name"], p, ds.n_query)
+            synth = None
             if views and "synthesizer_name" in p:
                 from . import synthesis
 
                 synth = synthesis.get(p["synthesizer_name"], **p.get("synthesizer_options", {}))
-                lines.append(Line(chapter["name"], name, f"(views: {synth.name})", views, 0, seconds_per_view(synth, ds)))
+                made = tuple((("views", name, synth.name, synth.config_hash, *draw[:3]), max(draw[3])) for draw in draws)
+                lines.append(Line(chapter["name"], name, f"(views: {synth.name})", views, 0, seconds_per_view(synth, ds),
+                                  image_work=made))
             for d in used:
                 if d not in usable:
                     continue
                 descriptor = usable[d].bind(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
-                pairs = ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query)
-                lines.append(Line(chapter["name"], name, d, len(base) + views, cached_count(descriptor, base),
-                                  seconds_per_image(descriptor, shape), pairs, seconds_per_pair(descriptor, shape)))
+                cached = cached_count(descriptor, base)
+                other = {"query": ds.n_reference, "reference": ds.n_query}  # a view's new column or row
+                view_key = (name, synth.name, synth.config_hash) if synth is not None else (chapter["name"], name)
+                image_work = ((("base", name, descriptor.config_hash), len(base) - cached),
+                              *((("features", *view_key, descriptor.config_hash, *draw[:3]), max(draw[3])) for draw in draws))
+                pair_work = ((("base", name, descriptor.config_hash), ds.n_reference * ds.n_query),
+                             *((("block", *view_key, descriptor.config_hash, *draw[:3], k), k * other[draw[0]])
+                               for draw in draws for k in draw[3]))
+                pairs = (sum(n for _, n in pair_work) if draws
+                         else ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query))
+                lines.append(Line(chapter["name"], name, d, len(base) + views, cached, seconds_per_image(descriptor, shape),
+                                  pairs, seconds_per_pair(descriptor, shape), image_work=image_work,
+                                  pair_work=() if "per_place" in p else pair_work))  # extra views: scored row by row, uncached
         if "query_index" in p and "synthesizer_name" in p:  # the novel-views chapter: one view per level and dataset
             from . import synthesis
 
@@ -318,11 +372,12 @@ def total_seconds(lines: list[Line]) -> float:
     return sum(line.seconds for line in lines) + CHAPTER_OVERHEAD_S * len({line.chapter for line in lines})
 
 
-def chapter_seconds(lines: list[Line]) -> dict[str, float]:
-    """The plan's estimate per chapter: its lines and its start."""
+def chapter_seconds(lines: list[Line], alone: bool = False) -> dict[str, float]:
+    """The plan's estimate per chapter: its lines and its start (``alone``: each chapter as if no other shared
+    its work, :attr:`Line.alone_seconds`)."""
     out: dict[str, float] = {}
     for line in lines:
-        out[line.chapter] = out.get(line.chapter, CHAPTER_OVERHEAD_S) + line.seconds
+        out[line.chapter] = out.get(line.chapter, CHAPTER_OVERHEAD_S) + (line.alone_seconds if alone else line.seconds)
     return out
 
 
@@ -352,15 +407,17 @@ def format_plan(lines: list[Line], jobs: int) -> str:
     if not lines:
         return "[plan] nothing to describe (no dataset present)"
     frame = pd.DataFrame([{"chapter": l.chapter, "dataset": l.dataset, "descriptor": l.descriptor, "images": l.images,
-                           "cached": l.cached, "s/image": l.seconds_per_image, "pairs": l.pairs,
-                           "match (min)": l.pairs * l.seconds_per_pair / 60, "estimate (min)": l.seconds / 60} for l in lines])
-    by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "pairs", "estimate (min)"]].sum()
+                           "cached": l.cached, "shared": l.shared_images, "s/image": l.seconds_per_image,
+                           "pairs": l.pairs - l.shared_pairs, "match (min)": (l.pairs - l.shared_pairs) * l.seconds_per_pair / 60,
+                           "estimate (min)": l.seconds / 60} for l in lines])
+    by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "shared", "pairs", "estimate (min)"]].sum()
     total = total_seconds(lines) / 60
     text = [by_chapter.to_string(float_format=lambda v: f"{v:.1f}"), "",
-            frame.groupby("descriptor", sort=False)[["images", "cached", "s/image", "match (min)", "estimate (min)"]]
-            .agg({"images": "sum", "cached": "sum", "s/image": "mean", "match (min)": "sum", "estimate (min)": "sum"})
+            frame.groupby("descriptor", sort=False)[["images", "cached", "shared", "s/image", "match (min)", "estimate (min)"]]
+            .agg({"images": "sum", "cached": "sum", "shared": "sum", "s/image": "mean", "match (min)": "sum", "estimate (min)": "sum"})
             .to_string(float_format=lambda v: f"{v:.3f}"), "",
-            f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached) and "
+            f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached, "
+            f"{frame['shared'].sum():,} made by an earlier chapter) and "
             f"{frame['pairs'].sum():,} pairs to score: about {total:.0f} min of chapter time, {total / max(jobs, 1):.0f} min "
             f"on {jobs} chapters at a time" + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines)
                                                 else "")]

@@ -24,6 +24,7 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
+from ..scheduling import launch_order, slots_of
 from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, fetch_inputs, not_counted, plan_lines,
@@ -98,32 +99,21 @@ def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
     return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
 
-def slots_of(chapter: dict, jobs: int) -> int:
-    """How many of the build's ``jobs`` slots a chapter holds: its own worker processes (``n_jobs``), else one."""
-    return max(1, min(jobs, int(chapter.get("parameters", {}).get("n_jobs", 1) or 1)))
-
-
-def launch_order(slots: dict[str, int], measured: dict[str, float], estimates: dict[str, float]) -> list[str]:
-    """The order chapters start in (``slots``: each chapter's, :func:`slots_of`, in ``chapters.yml`` order).
-
-    The chapters that hold several slots first (they start while every slot is free, so no core waits for
-    one), then longest first: by the last build's measured seconds where a chapter has them, else by the plan's
-    estimate (a first build). Ties keep ``chapters.yml`` order. The build starts each chapter in this order as
-    soon as its slots are free, so with ``jobs`` slots the wall time approaches max(longest, total / jobs).
-    """
-    def seconds(name: str) -> float:
-        return measured.get(name, estimates.get(name, 0.0))
-
-    return sorted(slots, key=lambda name: (-slots[name], -seconds(name)))
-
-
 def unavailable_record() -> Path:
     """Where :func:`fetch_inputs` writes what could not be had (read by the chapters' kernels)."""
     return book_root() / "_build" / "logs" / "unavailable.json"
 
 
+def measured_seconds() -> dict[str, float]:
+    """Each chapter's seconds in the last build that ran it (``book/results/.build.json``)."""
+    record_path = book_root() / "book" / "results" / ".build.json"
+    record = json.loads(record_path.read_text()) if record_path.is_file() else {}
+    return {name: entry["seconds"] for name, entry in record.items() if "seconds" in entry}
+
+
 def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = False,
-                 estimates: dict[str, float] | None = None, fetch: bool = True) -> list[dict]:
+                 estimates: dict[str, float] | None = None, fetch: bool = True,
+                 order_by: dict[str, float] | None = None) -> list[dict]:
     """Execute the chapters (from :func:`chapters_of`) that changed since the last build, ``jobs`` at a time.
 
     A chapter is skipped when its notebook, parameters, the library's code, the
@@ -131,8 +121,11 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     in ``book/results/.build.json``). Pending chapters run longest first (by the
     last build's times), each in its own process and kernel. With ``estimates``
     (the plan's seconds per chapter, :func:`nvslib.plan.chapter_seconds`), each
-    finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). ``fetch=False``: the
-    caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before planning).
+    finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). The launch order
+    (:func:`nvslib.scheduling.launch_order`) reads ``order_by`` (default ``estimates``): :func:`main` gives the plan's
+    seconds of each chapter alone, the order its sharing was counted in (:func:`nvslib.scheduling.shared_once`).
+    ``fetch=False``: the caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before
+    planning).
     """
     from .. import plan
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -159,7 +152,8 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
             pending.append((chapter, fingerprint))
     measured = {name: entry["seconds"] for name, entry in record.items() if "seconds" in entry}
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(pending) or 1))
-    order = launch_order({c["name"]: slots_of(c, jobs) for c, _ in pending}, measured, estimates or {})
+    order = launch_order({c["name"]: slots_of(c, jobs) for c, _ in pending}, measured,
+                         order_by if order_by is not None else estimates or {})
     pending.sort(key=lambda cf: order.index(cf[0]["name"]))
     threads = max(1, (os.cpu_count() or 1) // jobs)
     log_dir = book_root() / "_build" / "logs"
@@ -273,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{facts['gpus']} GPUs; each has nvslib {__version__}, this machine's data and cache folders and what the "
                   "chapters need", flush=True)
         side_by_side = min(jobs, len(chapters) or 1)  # chapters at a time
-        lines = plan_lines(chapters, side_by_side)
+        lines = plan_lines(chapters, side_by_side, measured_seconds())
         if not args.no_html:
             lines.append(plan.html_line(plan.toc_pages(book_root() / "_toc.yml")))
         print(plan.format_plan(lines, side_by_side), flush=True)
@@ -293,7 +287,8 @@ def main(argv: list[str] | None = None) -> int:
         disconnect()  # the chapters' kernels connect themselves; no live client across the fork
     start = time.perf_counter()
     try:
-        timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False)
+        timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
+                               order_by=plan.chapter_seconds(lines, alone=True))
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2

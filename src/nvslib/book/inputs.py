@@ -52,16 +52,24 @@ def chapter_thread_count(jobs: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, jobs))
 
 
-def plan_lines(chapters: list[dict], jobs: int | None = None):
+def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str, float] | None = None):
     """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed
     with the threads each chapter will have when ``jobs`` run side by side (:func:`chapter_thread_count`; ``None``:
-    this process's); nothing is downloaded (the rendered street is made, once, as the build would)."""
+    this process's); nothing is downloaded (the rendered street is made, once, as the build would). Work that
+    chapters share is counted once, in the order the build will launch them (:func:`nvslib.scheduling.launch_order` by
+    ``measured``, the last build's seconds, else the plan's), by the chapters that started before
+    (:func:`nvslib.scheduling.schedule`, :func:`nvslib.scheduling.shared_once`)."""
     from contextlib import nullcontext
 
     from .. import plan
+    from ..scheduling import launch_order, schedule, shared_once, slots_of
 
     with plan.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
-        return _plan_lines(chapters)
+        lines = _plan_lines(chapters)
+    slots = {c["name"]: slots_of(c, jobs or 1) for c in chapters}
+    order = launch_order(slots, measured or {}, plan.chapter_seconds(lines, alone=True))
+    first = plan.chapter_seconds(shared_once(lines, order))  # in order only: each chapter's time, to schedule them
+    return shared_once(lines, order, schedule(order, {**first, **(measured or {})}, slots, jobs or 1))
 
 
 def _plan_lines(chapters: list[dict]):

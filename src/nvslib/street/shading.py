@@ -154,14 +154,30 @@ def ground(town: Town, x: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=4)
 def _coordinate_maps(spec, resolution: float = 0.5):
-    """(s, lateral) of the nearest centre-line point on a raster over the town (metres), for bilinear lookup."""
-    from scipy.spatial import cKDTree
+    """(s, lateral) of the nearest centre-line point on a raster over the town (metres), for bilinear lookup.
+    The raster's nearest-point query takes about 18 s, so it is made once per town and kept in the cache
+    (``<cache>/street/coordinates``), read back bit for bit by every process that renders."""
+    import hashlib
 
+    from ..cache import ArrayCache, stable_hash
     from .layout import town as lay_out
 
     route = lay_out(spec).route
     lo = route.xz.min(axis=0) - 60
-    hi = route.xz.max(axis=0) + 60
+    store = ArrayCache("street/coordinates")
+    route_bytes = hashlib.sha256(route.xz.tobytes() + route.heading.tobytes()).hexdigest()
+    key = stable_hash({"spec": repr(spec), "resolution": resolution, "route": route_bytes}, length=24)
+    maps = store.get(key)
+    if maps is None:
+        maps = _nearest_centre_line(route, lo, route.xz.max(axis=0) + 60, resolution)
+        store.put(key, maps)
+    return lo, resolution, maps[0], maps[1]
+
+
+def _nearest_centre_line(route, lo: np.ndarray, hi: np.ndarray, resolution: float) -> np.ndarray:
+    """``(2, nx, nz)`` float32: arc length and signed lateral distance of the route's nearest point, per raster cell."""
+    from scipy.spatial import cKDTree
+
     xs, zs = np.arange(lo[0], hi[0], resolution), np.arange(lo[1], hi[1], resolution)
     grid = np.stack(np.meshgrid(xs, zs, indexing="ij"), -1).reshape(-1, 2)
     _, nearest = cKDTree(route.xz).query(grid)
@@ -172,7 +188,7 @@ def _coordinate_maps(spec, resolution: float = 0.5):
     s = nearest * route.step + (delta * forward).sum(-1)
     lateral = (delta * right).sum(-1)
     shape = (len(xs), len(zs))
-    return lo, resolution, s.reshape(shape).astype(np.float32), lateral.reshape(shape).astype(np.float32)
+    return np.stack([s.reshape(shape), lateral.reshape(shape)]).astype(np.float32)
 
 
 def town_coordinates(town: Town, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,79 @@
+"""The order a book build launches its chapters in, and what they share: each chapter's slots (its own worker
+processes), the launch order (:func:`launch_order`), when each would start (:func:`schedule`) and the plan's lines
+with the work that chapters share counted once (:func:`shared_once`). The costs themselves are :mod:`nvslib.plan`'s."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from .plan import Line
+
+
+def slots_of(chapter: dict, jobs: int) -> int:
+    """How many of the build's ``jobs`` slots a chapter holds: its own worker processes (``n_jobs``), else one."""
+    return max(1, min(jobs, int(chapter.get("parameters", {}).get("n_jobs", 1) or 1)))
+
+
+def launch_order(slots: dict[str, int], measured: dict[str, float], estimates: dict[str, float]) -> list[str]:
+    """The order chapters start in (``slots``: each chapter's, :func:`slots_of`, in ``chapters.yml`` order).
+
+    The chapters that hold several slots first (they start while every slot is free, so no core waits for
+    one), then longest first: by the last build's measured seconds where a chapter has them, else by the plan's
+    estimate (a first build: :func:`chapter_seconds` ``alone``). Ties keep ``chapters.yml`` order. The build starts
+    each chapter in this order as soon as its slots are free, so with ``jobs`` slots the wall time approaches
+    max(longest, total / jobs).
+    """
+    def seconds(name: str) -> float:
+        return measured.get(name, estimates.get(name, 0.0))
+
+    return sorted(slots, key=lambda name: (-slots[name], -seconds(name)))
+
+
+def schedule(order: list[str], seconds: dict[str, float], slots: dict[str, int], jobs: int) -> dict[str, float]:
+    """When each chapter of ``order`` starts (seconds from the build's start) if each takes ``seconds`` and the
+    build launches them as :func:`nvslib.book.build.run_chapters` does: in order, each as soon as its ``slots`` are
+    free among ``jobs`` (one that needs more than are free waits, unless nothing runs)."""
+    starts: dict[str, float] = {}
+    queue, running, now = list(order), {}, 0.0  # running: name -> finish time
+    while queue:
+        free = jobs - sum(slots.get(n, 1) for n in running)
+        for name in list(queue):
+            if slots.get(name, 1) <= free or not running:
+                starts[name], running[name] = now, now + seconds.get(name, 0.0)
+                free -= slots.get(name, 1)
+                queue.remove(name)
+        if queue:
+            now = min(running.values())
+            running = {n: t for n, t in running.items() if t > now}
+    return starts
+
+
+def shared_once(lines: list[Line], order: list[str], starts: dict[str, float] | None = None) -> list[Line]:
+    """``lines`` with the work that chapters share counted once: for the first chapter in ``order`` that computes it
+    (chapters not in ``order`` after the others, in their own order). A piece of work is a key of a line's
+    ``image_work`` (a base's features, a draw's views or their features: a later chapter needing more of a draw,
+    a larger k, does the rest) or ``pair_work`` (a scored block, read back whole from the cache).
+
+    With ``starts`` (:func:`schedule`), a chapter shares only the work of chapters that started before it: two
+    chapters launched together both compute what they have in common (neither finds it in the cache yet)."""
+    rank = {name: i for i, name in enumerate(order)}
+    position = {id(line): i for i, line in enumerate(lines)}
+    start_of = lambda line: (starts or {}).get(line.chapter, float(rank.get(line.chapter, len(rank))))
+    images_done: dict = {}  # key -> [(start, count)] of the chapters that computed it
+    pairs_done: dict = {}
+    out = list(lines)
+    for line in sorted(lines, key=lambda l: (start_of(l), rank.get(l.chapter, len(rank)), position[id(l)])):
+        start = start_of(line)
+        earlier = lambda done: [c for s, c, chapter in done if s < start or chapter == line.chapter]
+        shared_images = shared_pairs = 0
+        for key, count in line.image_work:
+            done = max(earlier(images_done.get(key, [])), default=0)
+            shared_images += min(done, count)
+            images_done.setdefault(key, []).append((start, count, line.chapter))
+        for key, count in line.pair_work:
+            if earlier(pairs_done.get(key, [])):
+                shared_pairs += count
+            pairs_done.setdefault(key, []).append((start, count, line.chapter))
+        out[position[id(line)]] = replace(line, shared_images=min(shared_images, line.images - line.cached),
+                                          shared_pairs=min(shared_pairs, line.pairs))
+    return out
