@@ -89,6 +89,34 @@ def test_work_that_chapters_share_is_counted_once_for_the_chapter_that_starts_fi
         "wide": 0.0, "a": 5.0, "b": 5.0}
 
 
+def test_a_base_two_chapters_need_is_computed_first_once_and_read_back_by_both(corridor):
+    """The build's first step computes each base that several chapters need (features and matrix, into the
+    caches) before any chapter; the plan counts it there and as shared in both chapters."""
+    from nvslib import descriptors, experiment, plan, scheduling
+    from nvslib.book.inputs import compute_shared_bases
+    from nvslib.features import feature_cache
+
+    sad = descriptors.get("sad").bind(corridor)
+    key = ("base", "corridor", sad.config_hash)
+    n = corridor.n_reference + corridor.n_query
+    line = lambda chapter: plan.Line(chapter, "corridor", "sad", n, 0, 0.01, pairs=corridor.n_reference * corridor.n_query,
+                                     seconds_per_pair=1e-6, image_work=((key, n),),
+                                     pair_work=((key, corridor.n_reference * corridor.n_query),))
+    lines = [line("a"), line("b"), plan.Line("c", "corridor", "hog", n, 0, 0.01, image_work=((("base", "corridor", "h"), n),))]
+    (first,) = scheduling.shared_bases(lines)  # hog's base is one chapter's: not shared
+    assert (first.chapter, first.dataset, first.descriptor, first.images) == (scheduling.SHARED_BASES, "corridor", "sad", n)
+    counted = scheduling.shared_once([first, *lines], [scheduling.SHARED_BASES, "a", "b", "c"])
+    assert [l.seconds == 0 for l in counted[1:3]] == [True, True] and counted[0].seconds > 0
+    assert compute_shared_bases([first, *lines], 1) > 0
+    store = feature_cache(sad)
+    from nvslib.cache import file_hash
+
+    assert all(store.get(file_hash(p)) is not None for p in [*corridor.reference_paths, *corridor.query_paths])
+    S, _, _ = experiment.base_similarity(corridor, sad, progress=False)
+    assert S.shape == (corridor.n_reference, corridor.n_query)
+    assert compute_shared_bases(lines, 1) == 0.0  # no shared-bases line: nothing to do
+
+
 def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far():
     from nvslib import plan
 
@@ -131,7 +159,7 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
 def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own(monkeypatch, corridor, town):
     """No chapter is left out of the plan (one that describes nothing shows its start), the fidelity chapter counts
     its exact renders, views and descriptors, and the HTML build is a line of its own."""
-    from nvslib import plan
+    from nvslib import plan, scheduling
     from nvslib.book import build
     from nvslib.book.inputs import plan_lines
     from nvslib.book.profiles import chapters_of
@@ -143,7 +171,8 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     for profile in ("quick", "paper"):
         chapters = chapters_of(spec, None, profile)
         lines = plan_lines(chapters)
-        assert {c["name"] for c in chapters} == {line.chapter for line in lines}, profile
+        assert {c["name"] for c in chapters} == {line.chapter for line in lines} - {scheduling.SHARED_BASES}, profile
+        assert any(line.chapter == scheduling.SHARED_BASES for line in lines), profile  # Corridor's base, several chapters
     fidelity = [line for line in lines if line.chapter == "fidelity"]
     p = next(c for c in chapters if c["name"] == "fidelity")["parameters"]
     viewpoints = 2 * len(p["angles"])

@@ -36,6 +36,7 @@ def describe_paths(
     use_cache: bool = True,
     progress: bool = True,
     label: str = "",
+    n_jobs: int = 1,
 ) -> np.ndarray:
     """Features of the images at ``paths``, stacked on axis 0.
 
@@ -51,6 +52,9 @@ def describe_paths(
         Read and write the feature cache (see :mod:`nvslib.paths` for where).
     progress
         Show a tqdm bar while describing images that are not cached.
+    n_jobs
+        Worker processes (joblib) that describe the missing images, each a contiguous share of them; every image
+        is described on its own, so the features are the same bits as with one process.
     """
     paths = [Path(p) for p in paths]
     if not paths:
@@ -61,6 +65,12 @@ def describe_paths(
     missing = [i for i, f in enumerate(found) if f is None]
     if missing:
         log.info("%s: describing %d of %d images", descriptor.name, len(missing), len(paths))
+        if n_jobs > 1 and len(missing) >= 4 * n_jobs:
+            for i, feat in zip(missing, _described_in_processes(descriptor, [paths[i] for i in missing], batch_size, n_jobs)):
+                found[i] = feat
+                if store:
+                    store.put(keys[i], feat)
+            return np.stack(found)
         bar = tqdm(total=len(missing), desc=f"{descriptor.name} {label}".strip(), unit="img", disable=not progress)
         batches = [missing[start : start + batch_size] for start in range(0, len(missing), batch_size)]
         for batch, images in zip(batches, decoded_ahead([[paths[i] for i in b] for b in batches])):
@@ -73,6 +83,16 @@ def describe_paths(
             bar.update(len(batch))
         bar.close()
     return np.stack(found)
+
+
+def _described_in_processes(descriptor: Descriptor, paths: list[Path], batch_size: int, n_jobs: int) -> np.ndarray:
+    """Features of ``paths`` described in ``n_jobs`` joblib processes, a contiguous share each, in order."""
+    from joblib import Parallel, delayed
+
+    shares = [share for share in np.array_split(np.arange(len(paths)), n_jobs) if len(share)]
+    parts = Parallel(n_jobs=len(shares))(delayed(describe_paths)(descriptor, [paths[i] for i in share], batch_size,
+                                                                 use_cache=False, progress=False) for share in shares)
+    return np.concatenate(parts)
 
 
 def decoded_ahead(batches: Sequence[Sequence[Path]]) -> Iterator[list[np.ndarray]]:

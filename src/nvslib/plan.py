@@ -400,6 +400,11 @@ def wall_minutes(lines: list[Line], jobs: int) -> float:
     return total_seconds(lines) / 60 / max(jobs, 1)
 
 
+def _duration(minutes: float) -> str:
+    """``"25 min"``, or seconds under a minute (a small build is not "0 min")."""
+    return f"{minutes:.0f} min" if minutes >= 1 else f"{minutes * 60:.0f} s"
+
+
 def format_plan(lines: list[Line], jobs: int) -> str:
     """The plan as the table ``make book`` prints, with the total and the wall-clock estimate."""
     import pandas as pd
@@ -418,7 +423,7 @@ def format_plan(lines: list[Line], jobs: int) -> str:
             .to_string(float_format=lambda v: f"{v:.3f}"), "",
             f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached, "
             f"{frame['shared'].sum():,} made by an earlier chapter) and "
-            f"{frame['pairs'].sum():,} pairs to score: about {total:.0f} min of chapter time, {total / max(jobs, 1):.0f} min "
+            f"{frame['pairs'].sum():,} pairs to score: about {_duration(total)} of chapter time, {_duration(total / max(jobs, 1))} "
             f"on {jobs} chapters at a time" + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines)
                                                 else "")]
     return "\n".join(text)

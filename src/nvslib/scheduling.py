@@ -77,3 +77,28 @@ def shared_once(lines: list[Line], order: list[str], starts: dict[str, float] | 
         out[position[id(line)]] = replace(line, shared_images=min(shared_images, line.images - line.cached),
                                           shared_pairs=min(shared_pairs, line.pairs))
     return out
+
+
+SHARED_BASES = "(shared bases)"  # the build's first step: the bases several chapters need, on every slot
+
+
+def shared_bases(lines: list[Line]) -> list[Line]:
+    """One line per base (a dataset's features and matrix under one descriptor configuration) that two or more
+    chapters need and the cache does not hold: the build computes them first, on all its slots
+    (:func:`nvslib.book.inputs.compute_shared_bases`), so that no two chapters compute one side by side."""
+    users: dict = {}
+    for line in lines:
+        for key, count in line.image_work:
+            if key[0] == "base" and count > 0:
+                users.setdefault(key, []).append(line)
+    out = []
+    for key, using in users.items():
+        if len({line.chapter for line in using}) < 2:
+            continue
+        first = using[0]
+        images = max(count for line in using for k, count in line.image_work if k == key)
+        pairs = max((count for line in using for k, count in line.pair_work if k == key), default=0)
+        spp = max((line.seconds_per_pair for line in using if any(k == key for k, _ in line.pair_work)), default=0.0)
+        out.append(Line(SHARED_BASES, key[1], first.descriptor, images, 0, first.seconds_per_image, pairs, spp,
+                        image_work=((key, images),), pair_work=((key, pairs),) if pairs else ()))
+    return out

@@ -81,31 +81,40 @@ def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rul
     return best_two.mean(axis=1)
 
 
-def pairwise_parts(augmented: Augmented, descriptor: Descriptor,
-                   progress: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+def pairwise_parts(augmented: Augmented, descriptor: Descriptor, progress: bool = False,
+                   n_jobs: int = 1) -> tuple[np.ndarray, np.ndarray | None]:
     """The descriptor's pairwise scores of the references and of the views against the queries
-    (``None`` without views); ``descriptor`` bound to the dataset (checked).
+    (``None`` without views); ``descriptor`` bound to the dataset (checked). ``n_jobs`` processes describe the
+    images not cached and score the views' rows (the same bits as one process: each image and row on its own).
 
     Scored one image against all queries at a time: a matrix product's last bits depend on where a
     row falls in the BLAS kernel's tiles, so scoring the views as one block would give a view with
     a reference's features a score a rounding away from the reference's own."""
     dataset = augmented.dataset
     descriptor.check_bound(dataset, "nvslib.augment")
-    ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference")
-    qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
-    with fixed_threads():
-        S = rowwise_similarity(descriptor, ref, qry)
-        if not augmented.view_paths:
-            return S, None
-        views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views")
-        return S, rowwise_similarity(descriptor, views, qry)
+    ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference", n_jobs=n_jobs)
+    qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query", n_jobs=n_jobs)
+    S = rowwise_similarity(descriptor, ref, qry, n_jobs)
+    if not augmented.view_paths:
+        return S, None
+    views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views", n_jobs=n_jobs)
+    return S, rowwise_similarity(descriptor, views, qry, n_jobs)
 
 
-def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
+def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray,
+                       n_jobs: int = 1) -> np.ndarray:
     """``descriptor.pairwise_similarity`` of each image's features against all queries, one image at a time
-    (float64): an image's row is the same bits whichever other images are scored with it."""
-    return np.concatenate([np.asarray(descriptor.pairwise_similarity(f[None], query_features), dtype=np.float64)
-                           for f in features])
+    (float64, BLAS on one thread): an image's row is the same bits whichever other images are scored with it,
+    and in whichever of ``n_jobs`` processes (joblib, a contiguous share of the rows each)."""
+    if n_jobs > 1 and len(features) >= 4 * n_jobs:
+        from joblib import Parallel, delayed
+
+        shares = np.array_split(np.arange(len(features)), n_jobs)
+        return np.concatenate(Parallel(n_jobs=n_jobs)(delayed(rowwise_similarity)(descriptor, features[share], query_features)
+                                                      for share in shares))
+    with fixed_threads():
+        return np.concatenate([np.asarray(descriptor.pairwise_similarity(f[None], query_features), dtype=np.float64)
+                               for f in features])
 
 
 def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple[np.ndarray, np.ndarray | None],
@@ -118,15 +127,15 @@ def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple
 
 
 def place_similarity(augmented: Augmented, descriptor: Descriptor, rule: str = "max",
-                     progress: bool = False) -> np.ndarray:
+                     progress: bool = False, n_jobs: int = 1) -> np.ndarray:
     """``(n_places, n_query)`` similarity of the augmented database (``Augmented(dataset)``: no views).
 
     Pairwise scores are pooled per place first and the descriptor's whole-matrix
     step (Patch-NetVLAD's per-query z-score) is applied to the pooled matrix, so
-    duplicate views leave every score as it was.
+    duplicate views leave every score as it was. ``n_jobs``: :func:`pairwise_parts`'.
     """
     d = descriptor.bind(augmented.dataset)
-    return pooled_similarity(augmented, d, pairwise_parts(augmented, d, progress), rule)
+    return pooled_similarity(augmented, d, pairwise_parts(augmented, d, progress, n_jobs), rule)
 
 
 def top1_correct(S: np.ndarray, dataset: Dataset) -> np.ndarray:

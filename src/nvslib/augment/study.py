@@ -33,7 +33,7 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
     sources = [source.bind(dataset) for source in sources]
     for d in descriptors:
         bound = d.bind(dataset)
-        base_S = place_similarity(Augmented(dataset), bound)
+        base_S = place_similarity(Augmented(dataset), bound, n_jobs=n_jobs)
         base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
                 "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
         for seed in seeds:
@@ -41,7 +41,7 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
             motions = draw_motions(dataset.n_reference, spec, seed)
             for source in sources:
                 augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
-                parts = pairwise_parts(augmented, bound)  # scored once, pooled by every rule
+                parts = pairwise_parts(augmented, bound, n_jobs=n_jobs)  # scored once, pooled by every rule
                 for rule in rules:
                     S = pooled_similarity(augmented, bound, parts, rule)
                     rows.append({"descriptor": d.name, "arm": source.label, "rule": rule, "seed": seed,

@@ -24,11 +24,11 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
-from ..scheduling import launch_order, slots_of
+from ..scheduling import SHARED_BASES, launch_order, slots_of
 from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
-from .inputs import (check_cluster, choose_profile, cluster_plan_line, fetch_inputs, not_counted, plan_lines,
-                     write_build_summary, write_registry_tables, write_town_strip)
+from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
+                     plan_lines, write_build_summary, write_registry_tables, write_town_strip)
 from .parameters import parse_overrides, with_overrides
 from .profiles import PROFILE_ENV, PROFILES, chapters_of, inputs_of
 
@@ -287,6 +287,12 @@ def main(argv: list[str] | None = None) -> int:
         disconnect()  # the chapters' kernels connect themselves; no live client across the fork
     start = time.perf_counter()
     try:
+        if not args.scheduler:  # the bases several chapters need, first, on every slot (on a cluster: its workers')
+            bases = [line for line in lines if line.chapter == SHARED_BASES]
+            if bases:
+                print(f"[book] {SHARED_BASES}: {len(bases)} bases (dataset x descriptor) that several chapters need, "
+                      f"on {side_by_side} processes", flush=True)
+                print(f"[book] {SHARED_BASES}: done in {compute_shared_bases(lines, side_by_side):.1f} s", flush=True)
         timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
                                order_by=plan.chapter_seconds(lines, alone=True))
     except NvslibError as exc:

@@ -62,14 +62,49 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     from contextlib import nullcontext
 
     from .. import plan
-    from ..scheduling import launch_order, schedule, shared_once, slots_of
+    from ..scheduling import SHARED_BASES, launch_order, schedule, shared_bases, shared_once, slots_of
 
     with plan.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
         lines = _plan_lines(chapters)
     slots = {c["name"]: slots_of(c, jobs or 1) for c in chapters}
     order = launch_order(slots, measured or {}, plan.chapter_seconds(lines, alone=True))
+    lines = shared_bases(lines) + lines  # computed first, on every slot
+    order, slots = [SHARED_BASES, *order], {SHARED_BASES: jobs or 1, **slots}
     first = plan.chapter_seconds(shared_once(lines, order))  # in order only: each chapter's time, to schedule them
+    if SHARED_BASES in first:
+        first[SHARED_BASES] /= jobs or 1
     return shared_once(lines, order, schedule(order, {**first, **(measured or {})}, slots, jobs or 1))
+
+
+def compute_shared_bases(lines, jobs: int) -> float:
+    """Compute the plan's :data:`~nvslib.scheduling.SHARED_BASES` lines (each a dataset's base features and matrix
+    under one descriptor, :func:`nvslib.experiment.base_similarity`, into the cache) in ``jobs`` processes, before
+    any chapter; returns the seconds it took (0 with nothing to compute)."""
+    import time
+
+    from joblib import Parallel, delayed
+
+    from ..scheduling import SHARED_BASES
+
+    todo = [(line.dataset, line.descriptor) for line in lines if line.chapter == SHARED_BASES]
+    if not todo:
+        return 0.0
+    start = time.perf_counter()
+    processes = max(1, min(jobs, len(todo)))
+    Parallel(n_jobs=processes)(delayed(_compute_base)(dataset, descriptor, chapter_thread_count(processes))
+                               for dataset, descriptor in todo)
+    return time.perf_counter() - start
+
+
+def _compute_base(dataset: str, descriptor: str, threads: int) -> None:
+    """One shared base into the cache, with the threads a chapter would have."""
+    from .. import plan
+    from ..experiment import base_similarity
+
+    with plan.chapter_threads(threads):
+        ds = datasets_module.load(dataset, download=False)
+        (usable,), _ = load_descriptors([descriptor])
+        base_similarity(ds, usable.bind(ds), progress=False)
 
 
 def _plan_lines(chapters: list[dict]):
