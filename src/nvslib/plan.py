@@ -224,9 +224,8 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     (prior and true depth, and each learned depth source present), exact renders for the oracle and for the
     query traverses other than the registered dataset's."""
     from . import synthesis
-    from .synthesis import depth as depth_sources
-
     from .street import QUERY_LATERAL
+    from .synthesis import depth as depth_sources
 
     places = min(parameters.get("places", street.n_reference), street.n_reference)
     views = places * parameters.get("per_place", 1) * len(parameters.get("seeds", [0]))
