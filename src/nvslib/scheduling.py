@@ -59,7 +59,7 @@ def shared_once(lines: list[Line], order: list[str], starts: dict[str, float] | 
     rank = {name: i for i, name in enumerate(order)}
     position = {id(line): i for i, line in enumerate(lines)}
     start_of = lambda line: (starts or {}).get(line.chapter, float(rank.get(line.chapter, len(rank))))
-    images_done: dict = {}  # key -> [(start, count)] of the chapters that computed it
+    images_done: dict = {}  # key -> [(start, count, chapter)] of the chapters that computed it
     pairs_done: dict = {}
     out = list(lines)
     for line in sorted(lines, key=lambda l: (start_of(l), rank.get(l.chapter, len(rank)), position[id(l)])):

@@ -104,10 +104,15 @@ def unavailable_record() -> Path:
     return book_root() / "_build" / "logs" / "unavailable.json"
 
 
-def measured_seconds() -> dict[str, float]:
-    """Each chapter's seconds in the last build that ran it (``book/results/.build.json``)."""
+def build_record() -> tuple[Path, dict]:
+    """The record of past builds (``book/results/.build.json``: per chapter its fingerprint and seconds), and its path."""
     record_path = book_root() / "book" / "results" / ".build.json"
-    record = json.loads(record_path.read_text()) if record_path.is_file() else {}
+    return record_path, json.loads(record_path.read_text()) if record_path.is_file() else {}
+
+
+def measured_seconds(record: dict | None = None) -> dict[str, float]:
+    """Each chapter's seconds in the last build that ran it (``record``: :func:`build_record`'s, read if not given)."""
+    record = build_record()[1] if record is None else record
     return {name: entry["seconds"] for name, entry in record.items() if "seconds" in entry}
 
 
@@ -132,8 +137,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
 
     from ..descriptors.weights import WEIGHTS, is_present
 
-    record_path = book_root() / "book" / "results" / ".build.json"
-    record = json.loads(record_path.read_text()) if record_path.is_file() else {}
+    record_path, record = build_record()
     names, descriptor_names = inputs_of(chapters)
     unavailable = unavailable_record()
     if fetch or not unavailable.is_file():
@@ -150,7 +154,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
             done.append({"chapter": chapter["name"], "ok": True, "seconds": 0.0, "skipped": True})
         else:
             pending.append((chapter, fingerprint))
-    measured = {name: entry["seconds"] for name, entry in record.items() if "seconds" in entry}
+    measured = measured_seconds(record)
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(pending) or 1))
     order = launch_order({c["name"]: slots_of(c, jobs) for c, _ in pending}, measured,
                          order_by if order_by is not None else estimates or {})
