@@ -96,6 +96,25 @@ def test_shape_determinism_and_batch_invariance(name):
     np.testing.assert_array_equal(together, d.describe(imgs))
 
 
+@pytest.mark.parametrize("name", [*WEIGHT_FREE, "cohog"])
+def test_a_query_scorer_gives_pairwise_similaritys_bits_row_by_row(name):
+    """What the extra-views study scores one image at a time: the queries' part made once, the same bits."""
+    d = descriptors.get(name)
+    features = d.describe(images(5, seed=3))
+    if name == "sad":
+        features[1, :7] = np.nan  # SAD's NaN masks (flat patches)
+    reference, query = features[:2], features[2:]
+    score = d.query_scorer(query)
+    rows = [d.pairwise_similarity(f[None], query) for f in reference]
+    np.testing.assert_array_equal(np.concatenate([score(f[None]) for f in reference]), np.concatenate(rows))
+    np.testing.assert_array_equal(score(reference), d.pairwise_similarity(reference, query))
+    if name == "sad":  # and SAD's own formula, pair by pair: -mean |a - b| where neither is NaN
+        for i, r in enumerate(reference):
+            for j, q in enumerate(query):
+                both = ~np.isnan(r) & ~np.isnan(q)
+                assert score(r[None])[0, j] == -(np.abs(r[both] - q[both])).sum(dtype=np.float64) / both.sum()
+
+
 @pytest.mark.parametrize("name", WEIGHT_FREE)
 def test_self_similarity_is_highest(name):
     d = descriptors.get(name)

@@ -7,6 +7,7 @@ import pytest
 
 from nvslib import descriptors, experiment
 from nvslib.features import describe_paths, feature_cache
+from nvslib.images import load_image
 
 
 class CountingSAD(descriptors.get("sad").__class__):
@@ -52,6 +53,23 @@ def test_cache_is_keyed_by_content_not_path(fixture_root, tmp_path):
     ds.reference_paths[1].write_bytes(ds.reference_paths[2].read_bytes())  # content changed
     describe_paths(d, ds.reference_paths[:2], progress=False)
     assert CountingSAD.calls == 3  # image 1 now equals image 2, which is cached
+
+
+def test_files_with_the_same_bytes_in_one_call_are_described_once(fixture_root, tmp_path):
+    """A place's duplicates (the identity control's views) and a far place drawn twice are the same bytes."""
+    from nvslib import datasets
+
+    ds = datasets.load("essex3in1", root=fixture_root)
+    copies = []
+    for i, source in enumerate([ds.reference_paths[0]] * 3 + [ds.reference_paths[1]] * 2):
+        copies.append(tmp_path / f"copy{i}.jpg")
+        copies[-1].write_bytes(source.read_bytes())
+    CountingSAD.calls = 0
+    paths = [copies[0], ds.reference_paths[2], *copies[1:], ds.reference_paths[2]]
+    features = describe_paths(CountingSAD(), paths, batch_size=2, progress=False)
+    assert CountingSAD.calls == 3  # reference 0, reference 2, reference 1
+    expected = descriptors.get("sad").describe([load_image(p) for p in paths])
+    np.testing.assert_array_equal(features, expected)
 
 
 def test_cache_writes_leave_no_temporary_files(fixture_root):

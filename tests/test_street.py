@@ -42,3 +42,12 @@ def test_the_registered_scene_prior_is_the_towns():
     from nvslib import datasets
 
     assert datasets.spec("rendered").scene.depth_options == street.scene_prior()
+
+
+def test_traverses_rendered_in_two_processes_are_the_same_files_as_in_one(tmp_path):
+    from nvslib import street
+
+    one = street.write_images(tmp_path / "one", n=2, held_out=1)
+    two = street.write_images(tmp_path / "two", n=2, held_out=1, n_jobs=2)
+    for side in one:
+        assert [p.read_bytes() for p in one[side]] == [p.read_bytes() for p in two[side]], side

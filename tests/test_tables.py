@@ -54,12 +54,43 @@ def test_the_plan_counts_views_pairs_and_chapter_starts():
     grid = {"ks": [10, 50, 100], "levels": ["medium", "large"], "seeds": [0, 1, 2]}
     assert plan.injected_views("grid", grid, 200) == 3 * 2 * 100  # the largest k of each draw
     assert plan.injected_views("query_vs_reference", {"k": 10, "level": "small", "seeds": [0]}, 200) == 2 * 10
-    assert plan.injected_views("extra_views", {"places": 60, "per_place": 2, "seeds": [0, 1], "learned_depth": []}, 111) == 60 * 2 * 2 * 3
     lines = [plan.Line("a", "corridor", "sad", 100, 40, 0.5, pairs=1000, seconds_per_pair=0.01),
              plan.Line("a", "corridor", "hog", 10, 0, 1.0), plan.Line("b", "corridor", "sad", 0, 0, 0.5)]
     assert lines[0].seconds == 60 * 0.5 + 10
     assert plan.total_seconds(lines) == 30 + 10 + 10 + 2 * plan.CHAPTER_OVERHEAD_S
     assert "pairs to score" in plan.format_plan(lines, 2)
+
+
+def test_the_extra_views_plan_counts_the_images_and_pairs_the_study_computes(corridor):
+    """On a real dataset: the kept half's views, one duplicate's file per place (far places are the base's own
+    images), every image scored on its own against the kept queries; counted as the study computes them."""
+    from nvslib import augment, descriptors, plan
+    from nvslib.features import describe_paths
+
+    work = {"images": 0, "pairs": 0}
+
+    class Counting(descriptors.get("sad").__class__):
+        def describe(self, images):
+            work["images"] += len(images)
+            return super().describe(images)
+
+        def query_scorer(self, query_features):
+            score = super().query_scorer(query_features)
+
+            def counted(reference_features):
+                work["pairs"] += len(reference_features) * len(query_features)
+                return score(reference_features)
+
+            return counted
+
+    parameters = {"per_place": 2, "seeds": [0, 1], "learned_depth": [], "descriptors_used": ["sad"]}
+    describe_paths(Counting(), [*corridor.reference_paths, *corridor.query_paths], progress=False)  # the shared base
+    views, sad = plan.augment_lines("extra_views", parameters, "corridor", corridor, {"sad": Counting()})
+    work.update(images=0, pairs=0)  # not the calibration's
+    augment.real_dataset_changes([corridor], [Counting()], [], per_place=2, seeds=[0, 1])
+    assert (views.descriptor, sad.descriptor) == ("(views: warp)", "sad")
+    assert views.images == 56 * 2 * 2  # 56 places kept
+    assert (sad.images - sad.cached, sad.pairs) == (work["images"], work["pairs"])
 
 
 def test_work_that_chapters_share_is_counted_once_for_the_chapter_that_starts_first():
@@ -137,12 +168,14 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
 
     from nvslib import plan
 
-    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair"):
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda: 2.0)
     monkeypatch.setattr(plan, "cached_count", lambda d, paths: 0)
+    monkeypatch.setattr(plan, "far_places_drawn", lambda ds, spec, seeds: [set(range(40)), set(range(30, 80))])
     street = SimpleNamespace(n_reference=200, reference_paths=[f"{i}.png" for i in range(200)],
                              reference_image=lambda i: np.zeros((120, 160, 3), np.uint8))
+    street.subset = lambda references, queries: street
     sad = SimpleNamespace(bind=lambda ds: "sad configured")
     p = {"places": 50, "per_place": 2, "seeds": [0, 1], "query_offsets": [0.0, 1.0, 2.0], "descriptors_used": ["sad", "hog"],
          "learned_depth": []}
@@ -151,9 +184,11 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     assert (warp.images, warp.seconds) == (2 * views, 2 * views)  # prior and true depth
     traverses = 3 * 50  # 50 places are not the registered dataset's 200: every query traverse is the chapter's own
     assert (exact.images, exact.seconds) == (views + traverses, 2 * (views + traverses))
-    assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views  # hog is not usable here
-    arms = 2 + 1 + 2  # two synthetic, the oracle, duplicates and far places
-    assert described.pairs == 3 * 50 * (arms * 2 * 50 + 5 * views)
+    controls = 50 + 80  # a duplicate's file per place; the far places the two seeds draw
+    assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views + controls  # hog: not usable
+    # per traverse: the references once; per seed two synthetic arms' and the oracle's views, a duplicate per place,
+    # the far places that seed draws
+    assert described.pairs == 3 * 50 * (50 + 3 * views + 2 * 50 + 40 + 50)
 
 
 def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own(monkeypatch, corridor, town):
@@ -164,7 +199,7 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     from nvslib.book.inputs import plan_lines
     from nvslib.book.profiles import chapters_of
 
-    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair"):
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda: 2.0)
     spec = build.book_root() / "book" / "chapters.yml"

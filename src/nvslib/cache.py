@@ -97,3 +97,25 @@ class ArrayCache:
 
     def put(self, key: str, value: np.ndarray) -> None:
         atomic_write(self.path(key), lambda tmp: np.save(tmp, np.asarray(value), allow_pickle=False))
+
+
+class Recent:
+    """The last ``size`` values made in this process, by key, their arrays read-only: what many calls in a row
+    read (a grid's cells, each needing its dataset's base), kept in memory beside the files that hold them."""
+
+    def __init__(self, size: int):
+        from collections import OrderedDict
+
+        self.size, self.values = size, OrderedDict()
+
+    def get(self, key, make: Callable[[], tuple]) -> tuple:
+        if key not in self.values:
+            value = make()
+            for array in value:
+                array.flags.writeable = False
+            self.values[key] = value
+            while len(self.values) > self.size:
+                self.values.popitem(last=False)
+        self.values.move_to_end(key)
+        return self.values[key]
+

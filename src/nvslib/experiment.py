@@ -14,7 +14,7 @@ from joblib import Parallel, delayed, parallel_config
 from .progress import tqdm
 
 from . import metrics
-from .cache import ArrayCache, file_hash, stable_hash
+from .cache import ArrayCache, Recent, file_hash, stable_hash
 from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .errors import ConfigError
@@ -44,15 +44,23 @@ def pairwise_scores(descriptor: Descriptor, reference_paths, reference_features,
     return S
 
 
+_recent_bases = Recent(4)  # a grid's cells read the same base (HOG: 143 KB an image)
+
+
 def base_similarity(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True,
                     progress: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(S_pairwise, reference_features, query_features)`` of a descriptor bound to ``dataset``
-    (:meth:`~nvslib.registry.Configurable.bind`, checked); :func:`similarity_matrix` finalises S."""
+    (:meth:`~nvslib.registry.Configurable.bind`, checked); :func:`similarity_matrix` finalises S. With the cache,
+    the last few bases are also kept in this process (:class:`~nvslib.cache.Recent`), keyed as the caches are."""
     descriptor.check_bound(dataset, "base_similarity")
-    ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
-    qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
-    S = pairwise_scores(descriptor, dataset.reference_paths, ref, dataset.query_paths, qry, use_cache)
-    return S, ref, qry
+
+    def compute():
+        ref = describe_paths(descriptor, dataset.reference_paths, use_cache=use_cache, progress=progress, label="reference")
+        qry = describe_paths(descriptor, dataset.query_paths, use_cache=use_cache, progress=progress, label="query")
+        return pairwise_scores(descriptor, dataset.reference_paths, ref, dataset.query_paths, qry, use_cache), ref, qry
+
+    keys = tuple(tuple(map(file_hash, paths)) for paths in (dataset.reference_paths, dataset.query_paths)) if use_cache else ()
+    return _recent_bases.get((str(cache_dir()), descriptor.config_hash, keys), compute) if use_cache else compute()
 
 
 def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> np.ndarray:

@@ -38,7 +38,8 @@ def describe_paths(
     label: str = "",
     n_jobs: int = 1,
 ) -> np.ndarray:
-    """Features of the images at ``paths``, stacked on axis 0.
+    """Features of the images at ``paths``, stacked on axis 0. Files with the same bytes (a duplicate, a
+    far-place control's real image drawn twice) are decoded and described once.
 
     Parameters
     ----------
@@ -60,29 +61,42 @@ def describe_paths(
     if not paths:
         raise ValueError("describe_paths needs at least one image path")
     store = feature_cache(descriptor) if use_cache else None
-    keys = [file_hash(p) for p in paths] if use_cache else [None] * len(paths)
+    keys = [file_hash(p) for p in paths] if use_cache else list(range(len(paths)))
     found = [store.get(k) if store else None for k in keys]
-    missing = [i for i, f in enumerate(found) if f is None]
+    first = {}  # a file's content key -> its first position: files with the same bytes are described once
+    for i, (key, feat) in enumerate(zip(keys, found)):
+        if feat is None:
+            first.setdefault(key, i)
+    missing = sorted(first.values())
     if missing:
-        log.info("%s: describing %d of %d images", descriptor.name, len(missing), len(paths))
-        if n_jobs > 1 and len(missing) >= 4 * n_jobs:
-            for i, feat in zip(missing, _described_in_processes(descriptor, [paths[i] for i in missing], batch_size, n_jobs)):
-                found[i] = feat
-                if store:
-                    store.put(keys[i], feat)
-            return np.stack(found)
-        bar = tqdm(total=len(missing), desc=f"{descriptor.name} {label}".strip(), unit="img", disable=not progress)
-        batches = [missing[start : start + batch_size] for start in range(0, len(missing), batch_size)]
-        for batch, images in zip(batches, decoded_ahead([[paths[i] for i in b] for b in batches])):
-            with fixed_threads():
-                feats = descriptor.describe(images)
-            for i, feat in zip(batch, feats):
-                found[i] = feat
-                if store:
-                    store.put(keys[i], feat)
-            bar.update(len(batch))
-        bar.close()
+        _describe_missing(descriptor, paths, keys, found, missing, store, batch_size, progress, label, n_jobs)
+        for i, key in enumerate(keys):
+            if found[i] is None:
+                found[i] = found[first[key]]
     return np.stack(found)
+
+
+def _describe_missing(descriptor: Descriptor, paths: list[Path], keys: list, found: list, missing: list[int], store,
+                      batch_size: int, progress: bool, label: str, n_jobs: int) -> None:
+    """Describe ``paths[i]`` for every ``i`` in ``missing`` into ``found[i]``, writing each to ``store``."""
+    log.info("%s: describing %d of %d images", descriptor.name, len(missing), len(paths))
+
+    def keep(batch, feats):
+        for i, feat in zip(batch, feats):
+            found[i] = feat
+            if store:
+                store.put(keys[i], feat)
+
+    if n_jobs > 1 and len(missing) >= 4 * n_jobs:
+        keep(missing, _described_in_processes(descriptor, [paths[i] for i in missing], batch_size, n_jobs))
+        return
+    bar = tqdm(total=len(missing), desc=f"{descriptor.name} {label}".strip(), unit="img", disable=not progress)
+    batches = [missing[start : start + batch_size] for start in range(0, len(missing), batch_size)]
+    for batch, images in zip(batches, decoded_ahead([[paths[i] for i in b] for b in batches])):
+        with fixed_threads():
+            keep(batch, descriptor.describe(images))
+        bar.update(len(batch))
+    bar.close()
 
 
 def _described_in_processes(descriptor: Descriptor, paths: list[Path], batch_size: int, n_jobs: int) -> np.ndarray:

@@ -6,23 +6,19 @@ chapter's parameters in ``book/chapters.yml``: the base images of every dataset 
 (seeds x levels or angles x injected sets x the largest k, nested samples share their views). Chapters share work
 through the caches (a dataset's base features and matrix per descriptor configuration, the views of one draw and
 their features and scored blocks): :func:`nvslib.scheduling.shared_once` counts each piece once, for the first
-chapter in the build's launch order that computes it, and shows the later ones' part as ``shared``. The
-calibration describes a few synthetic images at the dataset's image size with each descriptor whose weights are
-present, once per (descriptor configuration, size, thread count), cached in
-``<cache>/calibration/``.
+chapter in the build's launch order that computes it, and shows the later ones' part as ``shared``; a grid row's
+own work (its metrics, its views' features read back) is each chapter's unless an earlier one computed the same
+row. The time of each piece is :mod:`nvslib.calibration`'s, measured on this machine.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import time
-from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-import numpy as np
+from .calibration import (seconds_per_exact_view, seconds_per_feature_read, seconds_per_grid_row, seconds_per_image,
+                          seconds_per_pair, seconds_per_row_pair, seconds_per_view)
 
-CALIBRATION_IMAGES = 3
 INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the query and the reference set
 
 
@@ -45,29 +41,22 @@ class Line:
     pair_work: tuple = ()
     shared_images: int = 0  # of images - cached: made or described by an earlier chapter (shared_once)
     shared_pairs: int = 0
+    processes: int = 1  # the chapter's own worker processes (n_jobs) that share this line's work
 
     @property
     def seconds(self) -> float:
-        """The line's time in this build: what no earlier chapter in the launch order computes."""
+        """The line's time in this build: what no earlier chapter in the launch order computes, over its processes."""
         return ((self.images - self.cached - self.shared_images) * self.seconds_per_image
-                + (self.pairs - self.shared_pairs) * self.seconds_per_pair)
+                + (self.pairs - self.shared_pairs) * self.seconds_per_pair) / self.processes
 
     @property
     def alone_seconds(self) -> float:
         """The line's time were its chapter the only one (what orders the chapters before sharing is known)."""
-        return (self.images - self.cached) * self.seconds_per_image + self.pairs * self.seconds_per_pair
-
-
-AUGMENT_ARMS = 3  # the extra-views chapter's arms on a real dataset: synthetic (prior), duplicates, far places
+        return ((self.images - self.cached) * self.seconds_per_image + self.pairs * self.seconds_per_pair) / self.processes
 
 
 def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
-    """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views),
-    or, for the extra-views chapter (``per_place``), the views it adds to the references."""
-    if "per_place" in parameters:
-        places = min(parameters.get("places", n_query), n_query)
-        arms = AUGMENT_ARMS + len(parameters.get("learned_depth", []))
-        return places * parameters["per_place"] * len(parameters.get("seeds", [0])) * arms
+    """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views)."""
     ks = parameters.get("ks", parameters.get("grid_ks", [parameters.get("k", 0)]))
     k = min(max(ks or [0]), n_query)
     if not k:
@@ -93,137 +82,17 @@ def injection_draws(chapter: str, parameters: dict, sizes: dict[str, int]) -> li
             for t in targets for level in levels for seed in seeds]
 
 
-def where_measured() -> str:
-    """The machine a calibration describes: this host, and whether it runs as a dask worker (a cluster's plan
-    calibrates on a worker, :func:`nvslib.book.inputs.cluster_plan_line`)."""
-    import socket
-
-    try:
-        from distributed import get_worker
-
-        get_worker()
-        return f"{socket.gethostname()} (dask worker)"
-    except (ImportError, ValueError):
-        return socket.gethostname()
-
-
-_chapter_threads: list[int] = []  # set by chapter_threads(): the thread count the chapters will run with
-
-
-@contextmanager
-def chapter_threads(threads: int):
-    """Calibrate as the chapters will run: ``threads`` threads for BLAS/OpenMP, OpenCV and torch (the book runs
-    ``jobs`` chapters side by side, each with cores / jobs threads). The calibration cache is keyed by it."""
-    from threadpoolctl import threadpool_limits
-
-    import cv2
-
-    before = cv2.getNumThreads()
-    _chapter_threads.append(threads)
-    try:
-        cv2.setNumThreads(threads)
-        with threadpool_limits(limits=threads):
-            yield
-    finally:
-        _chapter_threads.pop()
-        cv2.setNumThreads(before)
-
-
-def _calibrated(stem: str, fields: dict, quantity: str, measure) -> float:
-    """``measure()`` once per (``fields``, thread count, :func:`where_measured`), cached in
-    ``<cache>/calibration/<stem>-<key>.json``."""
-    from .cache import atomic_write, stable_hash
-    from .paths import cache_dir
-
-    threads = str(_chapter_threads[-1]) if _chapter_threads else os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
-    key = stable_hash({**fields, "threads": threads, "where": where_measured()})
-    path = cache_dir() / "calibration" / f"{stem}-{key}.json"
-    if path.is_file():
-        return json.loads(path.read_text())[quantity]
-    value = measure()
-    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({quantity: value})))
-    return value
-
-
-def seconds_per_image(descriptor, shape: tuple[int, int]) -> float:
-    """Seconds to describe one image of ``shape`` (H, W) with ``descriptor``, measured once and cached."""
-
-    def measure() -> float:
-        rng = np.random.default_rng(0)
-        images = [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES + 1)]
-        descriptor.describe(images[:1])  # warm-up: lazy model loading, first-call allocation
-        start = time.perf_counter()
-        descriptor.describe(images[1:])
-        return (time.perf_counter() - start) / CALIBRATION_IMAGES
-
-    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape)}
-    return _calibrated(descriptor.name, fields, "seconds_per_image", measure)
-
-
-MATCH_BLOCK = 24  # calibration features tiled to a 24 x 24 block: per-pair cost without per-call overhead
-
-
-def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
-    """Seconds to score one (reference, query) pair with ``descriptor``'s own matching (a cosine for a holistic
-    descriptor, region or patch matching for CoHOG and Patch-NetVLAD), measured once on a block of
-    calibration features and cached."""
-
-    def measure() -> float:
-        rng = np.random.default_rng(1)
-        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
-        block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
-        descriptor.pairwise_similarity(block[:2], block[:2])  # warm-up
-        start = time.perf_counter()
-        descriptor.pairwise_similarity(block, block)
-        return (time.perf_counter() - start) / MATCH_BLOCK**2
-
-    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK}
-    return _calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
-
-
-def seconds_per_view(synthesizer, dataset) -> float:
-    """Seconds to synthesise one view of ``dataset`` (a medium-level viewpoint), measured once and cached."""
-    from .synthesis import Viewpoint
-
-    def measure() -> float:
-        bound = synthesizer.bind(dataset)
-        image = dataset.query_image(0)
-        bound.synthesize(image, Viewpoint(5.0, 5.0, 0.1), seed=0)  # warm-up: compilation, priors
-        start = time.perf_counter()
-        for i in range(CALIBRATION_IMAGES):
-            bound.synthesize(image, Viewpoint(6.0 + i, 7.0, 0.15), seed=i)
-        return (time.perf_counter() - start) / CALIBRATION_IMAGES
-
-    fields = {"synthesizer": synthesizer.config_hash, "dataset": dataset.name, "n": dataset.n_query}
-    return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
-
-
-def seconds_per_exact_view() -> float:
-    """Seconds to ray-cast one exact view of the rendered street from a moved camera (the extra-views
-    chapter's oracle), measured once and cached."""
-    from . import street
-    from .synthesis import Motion
-
-    def measure() -> float:
-        street.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up: compilation, textures
-        start = time.perf_counter()
-        for i in range(CALIBRATION_IMAGES):
-            street.exact_view(i + 1, Motion(0.2 + 0.1 * i, 0.0, 2.0))
-        return (time.perf_counter() - start) / CALIBRATION_IMAGES
-
-    return _calibrated("view-exact", {"shape": list(street.SHAPE), "street": street.VERSION}, "seconds_per_view", measure)
-
-
 STREET_ARMS_RENDERED = 2  # the extra-views chapter's street arms that synthesise: prior depth, true depth
-STREET_ARMS_COPIED = 2  # duplicates and far places: existing images (their features are cached by content)
 
 
 def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[Line]:
     """The extra-views chapter's rendered-street part (``query_offsets``): per query traverse the first
     ``places`` places, ``per_place`` views per place and seed for each arm; views by the warp synthesizer
     (prior and true depth, and each learned depth source present), exact renders for the oracle and for the
-    query traverses other than the registered dataset's."""
+    query traverses other than the registered dataset's; the controls' images (a duplicate's file per place, the
+    held-out places drawn), described once each; every image scored on its own against each traverse's queries."""
     from . import synthesis
+    from .augment.arms import MotionSpec
     from .street import QUERY_LATERAL
     from .synthesis import depth as depth_sources
 
@@ -240,17 +109,72 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
              Line(chapter, "rendered street", "(views: exact)", views + traverses, 0, seconds_per_exact_view())]
     shape = street.reference_image(0).shape[:2]
     base = list(street.reference_paths[:places])
-    arms, seeds = STREET_ARMS_RENDERED + len(learned) + 1 + STREET_ARMS_COPIED, len(parameters.get("seeds", [0]))
-    # per query traverse, each (arm, seed) scores the references and that arm's views against the queries
-    scored = offsets * places * (arms * seeds * places + synthesised + views + STREET_ARMS_COPIED * views)
+    seeds = parameters.get("seeds", [0])
+    far = far_places_drawn(street.subset(range(places), range(places)), MotionSpec(per_place=parameters.get("per_place", 1)), seeds)
+    controls = places + len(set().union(*far))  # a duplicate's file per place; the held-out places drawn
+    # per query traverse: the references' rows once, then per seed each arm's distinct images (the synthetic arms'
+    # and the oracle's views, a duplicate per place, the far places drawn), each on its own against the queries
+    scored = offsets * places * (places + synthesised + views + len(seeds) * places + sum(len(f) for f in far))
     for name in parameters.get("descriptors_used", []):
         if name in usable:
             d = usable[name].bind(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
             cached = cached_count(d, base)
             # the registered traverse (its references and queries) is the rendered dataset the grid chapters describe
             work = ((("base", street.name, d.config_hash), 2 * places - cached),) if registered else ()
-            lines.append(Line(chapter, "rendered street", name, places + offsets * places + synthesised + views,
-                              cached, seconds_per_image(d, shape), scored, seconds_per_pair(d, shape), image_work=work))
+            lines.append(Line(chapter, "rendered street", name, places + offsets * places + synthesised + views + controls,
+                              cached, seconds_per_image(d, shape, sample=street.reference_paths), scored,
+                              seconds_per_row_pair(d, shape, places), image_work=work))
+    return lines
+
+
+def far_places_drawn(dataset, spec, seeds) -> list[set]:
+    """Per seed, the distinct images the far-place control gives ``dataset``'s views (drawn as the study draws
+    them, :func:`nvslib.augment.arms.draw_motions`): each is described and scored once."""
+    from .augment.arms import controls, draw_motions
+
+    far = controls()[1].bind(dataset)
+    return [{far.view_file(dataset, i, m, seed, make=False) for i, place in enumerate(draw_motions(dataset.n_reference, spec, seed))
+             for m in place} for seed in seeds]
+
+
+def augment_lines(chapter: str, parameters: dict, name: str, ds, usable: dict) -> list[Line]:
+    """The extra-views chapter on a real dataset (:func:`nvslib.augment.study.real_dataset_changes`): the places
+    and queries kept (:func:`nvslib.augment.study.study_pair`; the places held out, described as the dataset's
+    base, are the far places), ``per_place`` views per kept place and seed by the warp synthesizer with the
+    dataset's prior and each learned depth source present, a duplicate's file per kept place; per (arm, seed) the
+    kept references and the arm's views scored on their own against the kept queries."""
+    from . import synthesis
+    from .augment.arms import MotionSpec
+    from .augment.study import study_pair
+    from .datasets import DATASETS
+    from .images import load_image
+    from .synthesis import depth as depth_sources
+
+    pair = study_pair(ds)
+    if pair is None:
+        return []
+    kept, queries = pair.n_reference, pair.n_query
+    seeds = parameters.get("seeds", [0])
+    views = kept * parameters.get("per_place", 1) * len(seeds)
+    learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
+    synthesised = (1 + len(learned)) * views
+    warp = synthesis.get("warp")
+    lines = [Line(chapter, name, "(views: warp)", synthesised, 0, seconds_per_view(warp, ds))]
+    shape = load_image(ds.query_paths[0]).shape[:2]
+    base = [*ds.reference_paths, *ds.query_paths]
+    spec = DATASETS.get(ds.name)
+    moves = MotionSpec(per_place=parameters.get("per_place", 1), **(spec.extra_view_moves if spec is not None else {}))
+    far = far_places_drawn(pair, moves, seeds)
+    # the references' rows once, then per seed each arm's distinct images (as on the street, without the oracle)
+    scored = queries * (kept + synthesised + len(seeds) * kept + sum(len(f) for f in far))
+    for d in parameters.get("descriptors_used", []):
+        if d in usable:
+            descriptor = usable[d].bind(ds)
+            cached = cached_count(descriptor, base)
+            lines.append(Line(chapter, name, d, len(base) + synthesised + kept, cached,
+                              seconds_per_image(descriptor, shape, sample=ds.query_paths), scored,
+                              seconds_per_row_pair(descriptor, shape, queries),
+                              image_work=((("base", name, descriptor.config_hash), len(base) - cached),)))
     return lines
 
 
@@ -276,7 +200,48 @@ def fidelity_lines(chapter: str, parameters: dict, usable: dict) -> list[Line]:
     for name in parameters.get("descriptors_used", []):
         if name in usable:
             described = 2 * views + 2 * positions * viewpoints * FIDELITY_PIVOTS
-            lines.append(Line(chapter, "rendered street", name, described, 0, seconds_per_image(usable[name].bind(town), FIDELITY_SHAPE)))
+            lines.append(Line(chapter, "rendered street", name, described, 0,
+                              seconds_per_image(usable[name].bind(town), FIDELITY_SHAPE, sample=town.reference_paths)))
+    return lines
+
+
+CONTROL_ARMS = {"controls": ("identity", "far-place")}  # chapters that run the grid again with the controls
+
+
+def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, used: list, usable: dict) -> list[Line]:
+    """A grid-like chapter's lines on one dataset with one synthesizer (``None``: no views): its views, and per
+    descriptor the base, the views' features and scored blocks, and every grid row's own work (its metrics and
+    the views' features read back), each keyed for :func:`nvslib.scheduling.shared_once`. A control that gives
+    a real image of the dataset (far places) makes no file and describes nothing new."""
+    views = sum(max(ks) for *_, ks in draws) if draws else injected_views(chapter, p, ds.n_query)
+    lines = []
+    real = synth is not None and synth.bind(ds).real_view(ds.query_paths, 0) is not None
+    if views and synth is not None and not real:
+        made = tuple((("views", name, synth.name, synth.config_hash, *draw[:3]), max(draw[3])) for draw in draws)
+        lines.append(Line(chapter, name, f"(views: {synth.name})", views, 0, seconds_per_view(synth, ds), image_work=made))
+    base = [*ds.reference_paths, *ds.query_paths]
+    for d in used:
+        if d not in usable:
+            continue
+        descriptor = usable[d].bind(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
+        cached = cached_count(descriptor, base)
+        other = {"query": ds.n_reference, "reference": ds.n_query}  # a view's new column or row
+        view_key = (name, synth.name, synth.config_hash) if synth is not None else (chapter, name)
+        image_work = ((("base", name, descriptor.config_hash), len(base) - cached),
+                      *(() if real else ((("features", *view_key, descriptor.config_hash, *draw[:3]), max(draw[3])) for draw in draws)))
+        pair_work = ((("base", name, descriptor.config_hash), ds.n_reference * ds.n_query),
+                     *((("block", *view_key, descriptor.config_hash, *draw[:3], k), k * other[draw[0]])
+                       for draw in draws for k in draw[3]))
+        pairs = (sum(n for _, n in pair_work) if draws
+                 else ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query))
+        lines.append(Line(chapter, name, d, len(base) + (0 if real else views), cached,
+                          seconds_per_image(descriptor, shape, sample=ds.query_paths), pairs,
+                          seconds_per_pair(descriptor, shape), image_work=image_work, pair_work=pair_work))
+        rows = [(("row", *view_key, descriptor.config_hash, *draw[:3], k), k) for draw in draws for k in draw[3]]
+        if rows:  # a row cached by an earlier chapter (the same cell) costs nothing
+            lines.append(Line(chapter, name, "(grid rows)", sum(k for _, k in rows), 0, seconds_per_feature_read(descriptor, shape),
+                              len(rows), seconds_per_grid_row(ds), image_work=tuple((("read", *key[1:]), k) for key, k in rows),
+                              pair_work=tuple((key, 1) for key, _ in rows)))
     return lines
 
 
@@ -306,36 +271,20 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
             ds = loaded.get(name)
             if ds is None:
                 continue
+            if "per_place" in p:
+                lines += augment_lines(chapter["name"], p, name, ds, usable)
+                continue
             shape = load_image(ds.query_paths[0]).shape[:2]
-            base = [*ds.reference_paths, *ds.query_paths]
             sizes = {"query": ds.n_query, "reference": ds.n_reference}
-            draws = [] if "per_place" in p else injection_draws(chapter["name"], p, sizes)
-            views = sum(max(ks) for *_, ks in draws) if draws else injected_views(chapter["name"], p, ds.n_query)
-            synth = None
-            if views and "synthesizer_name" in p:
+            draws = injection_draws(chapter["name"], p, sizes)
+            synths = [None]
+            if "synthesizer_name" in p:
                 from . import synthesis
 
-                synth = synthesis.get(p["synthesizer_name"], **p.get("synthesizer_options", {}))
-                made = tuple((("views", name, synth.name, synth.config_hash, *draw[:3]), max(draw[3])) for draw in draws)
-                lines.append(Line(chapter["name"], name, f"(views: {synth.name})", views, 0, seconds_per_view(synth, ds),
-                                  image_work=made))
-            for d in used:
-                if d not in usable:
-                    continue
-                descriptor = usable[d].bind(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
-                cached = cached_count(descriptor, base)
-                other = {"query": ds.n_reference, "reference": ds.n_query}  # a view's new column or row
-                view_key = (name, synth.name, synth.config_hash) if synth is not None else (chapter["name"], name)
-                image_work = ((("base", name, descriptor.config_hash), len(base) - cached),
-                              *((("features", *view_key, descriptor.config_hash, *draw[:3]), max(draw[3])) for draw in draws))
-                pair_work = ((("base", name, descriptor.config_hash), ds.n_reference * ds.n_query),
-                             *((("block", *view_key, descriptor.config_hash, *draw[:3], k), k * other[draw[0]])
-                               for draw in draws for k in draw[3]))
-                pairs = (sum(n for _, n in pair_work) if draws
-                         else ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query))
-                lines.append(Line(chapter["name"], name, d, len(base) + views, cached, seconds_per_image(descriptor, shape),
-                                  pairs, seconds_per_pair(descriptor, shape), image_work=image_work,
-                                  pair_work=() if "per_place" in p else pair_work))  # extra views: scored row by row, uncached
+                synths = [synthesis.get(p["synthesizer_name"], **p.get("synthesizer_options", {})),
+                          *(synthesis.get(arm) for arm in CONTROL_ARMS.get(chapter["name"], ()))]
+            for synth in synths:
+                lines += grid_lines(chapter["name"], p, name, ds, shape, draws, synth, used, usable)
         if "query_index" in p and "synthesizer_name" in p:  # the novel-views chapter: one view per level and dataset
             from . import synthesis
 
@@ -345,7 +294,10 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
                                   seconds_per_view(synth, loaded[name])))
         if not any(line.chapter == chapter["name"] for line in lines):  # nothing to describe: its start only
             lines.append(Line(chapter["name"], "-", "(chapter start)", 0, 0, 0.0))
-    return lines
+    # a chapter with its own worker processes makes, describes and scores on all of them (the extra-views study)
+    processes = {c["name"]: max(1, int(c.get("parameters", {}).get("n_jobs", 1) or 1)) for c in chapters}
+    return [replace(line, processes=processes.get(line.chapter, 1)) if processes.get(line.chapter, 1) > 1 else line
+            for line in lines]
 
 
 JUPYTER_BOOK_S_PER_PAGE = 1.0  # jupyter-book build of the executed book: 14 s for its 15 chapters and 5 pages here
@@ -412,7 +364,7 @@ def format_plan(lines: list[Line], jobs: int) -> str:
         return "[plan] nothing to describe (no dataset present)"
     frame = pd.DataFrame([{"chapter": l.chapter, "dataset": l.dataset, "descriptor": l.descriptor, "images": l.images,
                            "cached": l.cached, "shared": l.shared_images, "s/image": l.seconds_per_image,
-                           "pairs": l.pairs - l.shared_pairs, "match (min)": (l.pairs - l.shared_pairs) * l.seconds_per_pair / 60,
+                           "pairs": l.pairs - l.shared_pairs, "match (min)": (l.pairs - l.shared_pairs) * l.seconds_per_pair / l.processes / 60,
                            "estimate (min)": l.seconds / 60} for l in lines])
     by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "shared", "pairs", "estimate (min)"]].sum()
     total = total_seconds(lines) / 60

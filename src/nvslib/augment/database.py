@@ -82,39 +82,56 @@ def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rul
 
 
 def pairwise_parts(augmented: Augmented, descriptor: Descriptor, progress: bool = False,
-                   n_jobs: int = 1) -> tuple[np.ndarray, np.ndarray | None]:
+                   n_jobs: int = 1, reference_scores: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """The descriptor's pairwise scores of the references and of the views against the queries
     (``None`` without views); ``descriptor`` bound to the dataset (checked). ``n_jobs`` processes describe the
     images not cached and score the views' rows (the same bits as one process: each image and row on its own).
+    ``reference_scores``: the references' rows, already scored (by an earlier call on the same dataset).
 
     Scored one image against all queries at a time: a matrix product's last bits depend on where a
     row falls in the BLAS kernel's tiles, so scoring the views as one block would give a view with
     a reference's features a score a rounding away from the reference's own."""
     dataset = augmented.dataset
     descriptor.check_bound(dataset, "nvslib.augment")
-    ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference", n_jobs=n_jobs)
     qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query", n_jobs=n_jobs)
-    S = rowwise_similarity(descriptor, ref, qry, n_jobs)
+    if reference_scores is None:
+        ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference", n_jobs=n_jobs)
+        reference_scores = rowwise_similarity(descriptor, ref, qry, n_jobs)
     if not augmented.view_paths:
-        return S, None
+        return reference_scores, None
     views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views", n_jobs=n_jobs)
-    return S, rowwise_similarity(descriptor, views, qry, n_jobs)
+    return reference_scores, rowwise_similarity(descriptor, views, qry, n_jobs)
 
 
 def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray,
                        n_jobs: int = 1) -> np.ndarray:
     """``descriptor.pairwise_similarity`` of each image's features against all queries, one image at a time
     (float64, BLAS on one thread): an image's row is the same bits whichever other images are scored with it,
-    and in whichever of ``n_jobs`` processes (joblib, a contiguous share of the rows each)."""
+    and in whichever of ``n_jobs`` processes (joblib, a contiguous share of the rows each). Images with the same
+    features (a place's duplicates, a far place drawn twice) are scored once."""
+    index: dict[bytes, int] = {}  # a row's bytes -> its position among the distinct rows
+    firsts, positions = [], []
+    for i, f in enumerate(features):
+        key = f.tobytes()
+        if key not in index:
+            index[key] = len(firsts)
+            firsts.append(i)
+        positions.append(index[key])
+    distinct = features if len(firsts) == len(features) else features[firsts]
+    return _rows(descriptor, distinct, query_features, n_jobs)[positions]
+
+
+def _rows(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray, n_jobs: int) -> np.ndarray:
+    """:func:`rowwise_similarity` of every row of ``features`` (in ``n_jobs`` processes)."""
     if n_jobs > 1 and len(features) >= 4 * n_jobs:
         from joblib import Parallel, delayed
 
         shares = np.array_split(np.arange(len(features)), n_jobs)
-        return np.concatenate(Parallel(n_jobs=n_jobs)(delayed(rowwise_similarity)(descriptor, features[share], query_features)
+        return np.concatenate(Parallel(n_jobs=n_jobs)(delayed(_rows)(descriptor, features[share], query_features, 1)
                                                       for share in shares))
     with fixed_threads():
-        return np.concatenate([np.asarray(descriptor.pairwise_similarity(f[None], query_features), dtype=np.float64)
-                               for f in features])
+        score = descriptor.query_scorer(query_features)  # the queries' part of the scoring done once
+        return np.concatenate([np.asarray(score(f[None]), dtype=np.float64) for f in features])
 
 
 def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple[np.ndarray, np.ndarray | None],

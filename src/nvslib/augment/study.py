@@ -17,7 +17,7 @@ from ..experiment import scores
 from ..features import describe_paths
 from ..synthesis import Motion
 from .arms import MotionSpec, Synthesized, ViewSource, controls, draw_motions, street_sources
-from .database import POOLING, Augmented, augment, pairwise_parts, place_similarity, pooled_similarity, top1, top1_correct
+from .database import POOLING, Augmented, augment, pairwise_parts, pooled_similarity, top1, top1_correct
 
 # ---------------------------------------------------------------------- the experiment
 
@@ -33,7 +33,8 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
     sources = [source.bind(dataset) for source in sources]
     for d in descriptors:
         bound = d.bind(dataset)
-        base_S = place_similarity(Augmented(dataset), bound, n_jobs=n_jobs)
+        base_parts = pairwise_parts(Augmented(dataset), bound, n_jobs=n_jobs)  # the references' rows, for every arm
+        base_S = pooled_similarity(Augmented(dataset), bound, base_parts)
         base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
                 "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
         for seed in seeds:
@@ -41,7 +42,7 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
             motions = draw_motions(dataset.n_reference, spec, seed)
             for source in sources:
                 augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
-                parts = pairwise_parts(augmented, bound, n_jobs=n_jobs)  # scored once, pooled by every rule
+                parts = pairwise_parts(augmented, bound, n_jobs=n_jobs, reference_scores=base_parts[0])  # pooled by every rule
                 for rule in rules:
                     S = pooled_similarity(augmented, bound, parts, rule)
                     rows.append({"descriptor": d.name, "arm": source.label, "rule": rule, "seed": seed,
@@ -113,7 +114,8 @@ def street_study(query_offsets: Sequence[float], places: int, descriptors: Seque
     with every arm of :func:`street_sources`, and the paired recall@1 changes (:func:`changes`)."""
     from ..datasets import street_dataset
 
-    street = {offset: street_dataset(offset, n=places).subset(range(places), range(places)) for offset in query_offsets}
+    street = {offset: street_dataset(offset, n=places, n_jobs=n_jobs).subset(range(places), range(places))
+              for offset in query_offsets}
     sources = street_sources(learned_depth, genwarp=genwarp)
     results = sweep(street, descriptors, sources, spec, seeds, n_jobs=n_jobs)
     return StreetStudy(street, sources, results, changes(results))
@@ -146,21 +148,31 @@ def real_dataset_changes(loaded: Sequence[Dataset], descriptors: Sequence[Descri
     second half of its places held out (:func:`hold_out`: the far-place control's distractors, in no database); the
     moves its registry entry declares (``extra_view_moves``); the warp synthesizer with the dataset's prior and each
     learned depth source, and the controls. Returns the recall@1 changes (:func:`changes`) by dataset name."""
-    from .. import fidelity, synthesis
+    from .. import synthesis
     from ..datasets import DATASETS
 
     arms = [Synthesized(synthesis.get("warp"), "synthetic, prior depth"),
             *[Synthesized(synthesis.get("warp", depth=name), f"synthetic, {name}") for name in learned_depth], *controls()]
     out = {}
     for ds in loaded:
-        spec = DATASETS.get(ds.name)
-        pair = fidelity.offset_traverse(ds) if spec is not None and spec.second_traverse else ds
+        pair = study_pair(ds)
         if pair is None:
             continue
-        pair = hold_out(pair)
+        spec = DATASETS.get(ds.name)
         moves = MotionSpec(per_place=per_place, **(spec.extra_view_moves if spec is not None else {}))
         out[ds.name] = changes(run_arms(pair, descriptors, arms, moves, seeds, n_jobs=n_jobs))
     return out
+
+
+def study_pair(ds: Dataset) -> Dataset | None:
+    """The dataset :func:`real_dataset_changes` studies: its second traverse as the queries where its registry
+    entry declares one, its second half held out (:func:`hold_out`); ``None`` when the second traverse is missing."""
+    from .. import fidelity
+    from ..datasets import DATASETS
+
+    spec = DATASETS.get(ds.name)
+    pair = fidelity.offset_traverse(ds) if spec is not None and spec.second_traverse else ds
+    return None if pair is None else hold_out(pair)
 
 
 def changes(results: pd.DataFrame, rule: str = "max") -> pd.DataFrame:

@@ -61,10 +61,10 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     (:func:`nvslib.scheduling.schedule`, :func:`nvslib.scheduling.shared_once`)."""
     from contextlib import nullcontext
 
-    from .. import plan
+    from .. import calibration, plan
     from ..scheduling import SHARED_BASES, launch_order, schedule, shared_bases, shared_once, slots_of
 
-    with plan.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
+    with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
         lines = _plan_lines(chapters)
     slots = {c["name"]: slots_of(c, jobs or 1) for c in chapters}
     order = launch_order(slots, measured or {}, plan.chapter_seconds(lines, alone=True))
@@ -98,10 +98,10 @@ def compute_shared_bases(lines, jobs: int) -> float:
 
 def _compute_base(dataset: str, descriptor: str, threads: int) -> None:
     """One shared base into the cache, with the threads a chapter would have."""
-    from .. import plan
+    from .. import calibration
     from ..experiment import base_similarity
 
-    with plan.chapter_threads(threads):
+    with calibration.chapter_threads(threads):
         ds = datasets_module.load(dataset, download=False)
         (usable,), _ = load_descriptors([descriptor])
         base_similarity(ds, usable.bind(ds), progress=False)

@@ -90,9 +90,10 @@ class Dataset:
     held_out_paths: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        self.reference_paths = [Path(p) for p in self.reference_paths]
-        self.query_paths = [Path(p) for p in self.query_paths]
-        self.held_out_paths = [Path(p) for p in self.held_out_paths]
+        as_path = lambda p: p if isinstance(p, Path) else Path(p)  # Path(a path) costs 10 us, a grid cell makes thousands
+        self.reference_paths = [as_path(p) for p in self.reference_paths]
+        self.query_paths = [as_path(p) for p in self.query_paths]
+        self.held_out_paths = [as_path(p) for p in self.held_out_paths]
         self.gt_hard = np.asarray(self.gt_hard).astype(bool)
         self.gt_soft = np.asarray(self.gt_soft).astype(bool)
         expected = (len(self.reference_paths), len(self.query_paths))

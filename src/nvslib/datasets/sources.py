@@ -110,7 +110,7 @@ class RenderedSource:
         from ..street import write_images
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
-            write_images(Path(tmp) / "tree", n=self.n, held_out=self.held_out)
+            write_images(Path(tmp) / "tree", n=self.n, held_out=self.held_out, n_jobs=os.cpu_count() or 1)
             move_into_place(Path(tmp) / "tree", target, spec)
 
 

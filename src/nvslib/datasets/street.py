@@ -30,10 +30,11 @@ def write_street_dataset(folder: str | os.PathLike, n: int = 200, lateral: float
                    scene=DATASETS["rendered"].scene, origin=DATASETS["rendered"].title, held_out_paths=paths["held_out"])
 
 
-def street_dataset(query_lateral: float | None = None, n: int | None = None, strength: float | None = None) -> Dataset:
+def street_dataset(query_lateral: float | None = None, n: int | None = None, strength: float | None = None,
+                   n_jobs: int = 1) -> Dataset:
     """The rendered town with its query traverse ``query_lateral`` metres right of the centre line, in the light of
-    ``strength``, rendered once into the cache; the references and held-out places are the registered dataset's
-    own files (defaults: the registered dataset's traverse)."""
+    ``strength``, rendered once into the cache (in ``n_jobs`` processes); the references and held-out places are the
+    registered dataset's own files (defaults: the registered dataset's traverse)."""
     from .. import street
 
     registered = load("rendered")
@@ -52,7 +53,7 @@ def street_dataset(query_lateral: float | None = None, n: int | None = None, str
                 shutil.copytree(source / side, tree / side)
                 shutil.copytree(source / "depth" / side, tree / "depth" / side)
             street.write_images(tree, n=n, lateral=lateral, strength=strength, held_out=len(registered.held_out_paths),
-                                sides=("query",))
+                                sides=("query",), n_jobs=n_jobs)
             shutil.rmtree(folder, ignore_errors=True)
             tree.rename(folder)
     return write_street_dataset(folder, n=n, lateral=lateral, strength=strength, held_out=len(registered.held_out_paths))

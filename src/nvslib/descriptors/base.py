@@ -7,7 +7,7 @@ feature sets into a similarity matrix of shape ``(n_reference, n_query)``
 
 from __future__ import annotations
 
-from typing import ClassVar, Sequence
+from typing import Callable, ClassVar, Sequence
 
 import numpy as np
 
@@ -65,6 +65,17 @@ class Descriptor(Configurable):
         computed alone and appended (what the injection grid does).
         """
         return l2_normalize(reference_features) @ l2_normalize(query_features).T
+
+    def query_scorer(self, query_features: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """A function of reference features ``(n, D)`` that returns their :meth:`pairwise_similarity` against
+        ``query_features``, the queries' own part of the work done once, here (what scoring one image at a time
+        against the same queries needs: the default cosine normalises the queries once, not once per image). The
+        same bits as :meth:`pairwise_similarity`. A descriptor with its own pairwise scoring gets that scoring as it
+        is, unless it overrides this too."""
+        if type(self).pairwise_similarity is not Descriptor.pairwise_similarity:
+            return lambda reference_features: self.pairwise_similarity(reference_features, query_features)
+        normalised = l2_normalize(query_features).T
+        return lambda reference_features: l2_normalize(reference_features) @ normalised
 
     def finalize_similarity(self, S: np.ndarray) -> np.ndarray:
         """Whole-matrix step after pairwise scoring (default: none; PatchNetVLAD z-scores each query)."""

@@ -68,15 +68,29 @@ class SAD(Descriptor):
 
     def pairwise_similarity(self, reference_features: np.ndarray, query_features: np.ndarray) -> np.ndarray:
         """``-mean |a - b|`` over dimensions where neither thumbnail is NaN (vectorised)."""
-        ref = np.asarray(reference_features, dtype=np.float32)
+        return self.query_scorer(query_features)(reference_features)
+
+    def query_scorer(self, query_features: np.ndarray):
+        """:meth:`pairwise_similarity` against ``query_features``, their NaN masks made once."""
         qry = np.asarray(query_features, dtype=np.float32)
-        ref_valid, qry_valid = ~np.isnan(ref), ~np.isnan(qry)
-        ref0, qry0 = np.nan_to_num(ref), np.nan_to_num(qry)
-        S = np.empty((ref.shape[0], qry.shape[0]), dtype=np.float64)
-        step = max(1, self.config["chunk_elements"] // max(1, ref.size))
-        for start in range(0, qry.shape[0], step):
-            q, qv = qry0[start : start + step], qry_valid[start : start + step]
-            both = ref_valid[:, None, :] & qv[None, :, :]
-            diff = np.abs(ref0[:, None, :] - q[None, :, :]) * both
-            S[:, start : start + step] = -diff.sum(axis=2, dtype=np.float64) / both.sum(axis=2)
-        return S
+        qry_valid, qry0 = ~np.isnan(qry), np.nan_to_num(qry)
+        qry_complete = bool(qry_valid.all())
+
+        def score(reference_features: np.ndarray) -> np.ndarray:
+            ref = np.asarray(reference_features, dtype=np.float32)
+            ref_valid, ref0 = ~np.isnan(ref), np.nan_to_num(ref)
+            complete = qry_complete and bool(ref_valid.all())  # no NaN: the masks are all ones (x * 1 == x)
+            S = np.empty((ref.shape[0], qry.shape[0]), dtype=np.float64)
+            step = max(1, self.config["chunk_elements"] // max(1, ref.size))
+            for start in range(0, qry.shape[0], step):
+                q, qv = qry0[start : start + step], qry_valid[start : start + step]
+                if complete:
+                    diff = np.abs(ref0[:, None, :] - q[None, :, :])
+                    S[:, start : start + step] = -diff.sum(axis=2, dtype=np.float64) / np.full((1, len(q)), ref.shape[1])
+                    continue
+                both = ref_valid[:, None, :] & qv[None, :, :]
+                diff = np.abs(ref0[:, None, :] - q[None, :, :]) * both
+                S[:, start : start + step] = -diff.sum(axis=2, dtype=np.float64) / both.sum(axis=2)
+            return S
+
+        return score

@@ -135,6 +135,12 @@ def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], light: Condi
     """Image (uint8) and z-depth (metres; sky: :data:`SKY_DEPTH`) seen by a camera with world-to-camera ``pose``
     (4x4) and intrinsics ``K``, under ``light``. Colours are averaged over ``supersample`` x ``supersample`` rays per
     pixel (box filter); the depth is that of each pixel-centre ray."""
+    return image_of(pose, K, shape, light, spec, supersample), depth_map(pose, K, shape, spec)
+
+
+def image_of(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], light: Condition = DAY, spec: TownSpec = TownSpec(),
+             supersample: int = 2) -> np.ndarray:
+    """:func:`render`'s image alone (its depth is a cast of its own: a view that needs no depth skips it)."""
     import cv2
 
     town, scene = scene_of(spec)
@@ -146,7 +152,7 @@ def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], light: Condi
     t, prim, face = raycast.trace(scene, np.broadcast_to(centre, dirs.shape), dirs)
     colour = shade(town, scene, centre, dirs, t, prim, face, light).reshape(*fine_shape, 3).astype(np.float32)
     image = cv2.resize(colour, (shape[1], shape[0]), interpolation=cv2.INTER_AREA) if k > 1 else colour
-    return np.clip(np.round(image * 255.0), 0, 255).astype(np.uint8), depth_map(pose, K, shape, spec)
+    return np.clip(np.round(image * 255.0), 0, 255).astype(np.uint8)
 
 
 def depth_map(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], spec: TownSpec = TownSpec()) -> np.ndarray:

@@ -10,13 +10,14 @@ radius VPR benchmarks use for a true match); ``gt_hard`` the place itself.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 from .layout import GROUND_Y, TownSpec
-from .renderer import camera_pose, depth_map, render, scene_of
+from .renderer import camera_pose, depth_map, image_of, render, scene_of
 from .shading import DAY, Condition, condition
 
 SPACING = 3.0  # metres between places
@@ -69,8 +70,10 @@ def _write(path: Path, pose, light: Condition, shape, depth_folder: Path) -> Non
 
 
 def write_images(folder: str | Path, n: int = PLACES, lateral: float = QUERY_LATERAL, strength: float = QUERY_STRENGTH,
-                 held_out: int = HELD_OUT, shape=SHAPE, sides=("reference", "query", "held_out")) -> dict[str, list[Path]]:
+                 held_out: int = HELD_OUT, shape=SHAPE, sides=("reference", "query", "held_out"),
+                 n_jobs: int = 1) -> dict[str, list[Path]]:
     """Render the town's traverses into ``folder`` (images already there are kept); returns the paths per side.
+    ``n_jobs`` processes (joblib) render the missing images: each is rendered on its own, the same bits as one.
 
     ``reference/i.png``: place ``i`` on the centre line, the day's light; ``query/i.png``: place ``i``, ``lateral``
     metres right, turned by :func:`query_yaw`, in the light of :func:`~nvslib.street.shading.condition` ``(strength)``;
@@ -83,14 +86,20 @@ def write_images(folder: str | Path, n: int = PLACES, lateral: float = QUERY_LAT
             "query": [(i, place_pose(i, lateral, query_yaw(i)), light) for i in range(n)],
             "held_out": [(i, place_pose(n + i), DAY) for i in range(held_out)]}
     paths: dict[str, list[Path]] = {}
+    todo = []
     for side in sides:
         (folder / side).mkdir(parents=True, exist_ok=True)
         (folder / "depth" / side).mkdir(parents=True, exist_ok=True)
-        paths[side] = []
-        for i, pose, side_light in plan[side]:
-            path = folder / side / f"{i:04d}.png"
-            _write(path, pose, side_light, shape, folder / "depth" / side)
-            paths[side].append(path)
+        paths[side] = [folder / side / f"{i:04d}.png" for i, _, _ in plan[side]]
+        todo += [(path, pose, side_light, shape, folder / "depth" / side)
+                 for path, (_, pose, side_light) in zip(paths[side], plan[side]) if not path.exists()]
+    if n_jobs != 1 and len(todo) > 1:
+        from joblib import Parallel, delayed
+
+        Parallel(n_jobs=n_jobs)(delayed(_write)(*job) for job in todo)
+    else:
+        for job in todo:
+            _write(*job)
     return paths
 
 
@@ -114,8 +123,14 @@ def exact_view(index: int, motion, lateral: float = 0.0, yaw_deg: float = 0.0, l
 
     K = intrinsics_of(shape)
     source = place_pose(index, lateral, yaw_deg)
-    pivot = float(depth_map(source, K, shape).mean()) if not hasattr(motion, "right") else 0.0
-    return render(relative_pose(motion, pivot) @ source, K, shape, light)[0]
+    pivot = _mean_depth(index, lateral, yaw_deg, tuple(shape)) if not hasattr(motion, "right") else 0.0
+    return image_of(relative_pose(motion, pivot) @ source, K, shape, light)
+
+
+@lru_cache(maxsize=1024)
+def _mean_depth(index: int, lateral: float, yaw_deg: float, shape: tuple[int, int]) -> float:
+    """The mean true depth of place ``index``'s camera: the orbit pivot of every view made from it."""
+    return float(depth_map(place_pose(index, lateral, yaw_deg), intrinsics_of(shape), shape).mean())
 
 
 def contains(center: np.ndarray, margin: float = 0.3, spec: TownSpec = TownSpec()) -> bool:

@@ -1,0 +1,249 @@
+"""How long a piece of a book build's work takes on this machine: each measured once, with the thread count the
+chapters run with, on the machine (:func:`where_measured`) that will do it, and cached in ``<cache>/calibration/``.
+
+Describing is timed on a dataset's own files as :func:`nvslib.features.describe_paths` does it (hash, decode,
+describe, write the feature); views as the view cache makes them (synthesise or render, write the PNG); matching
+per pair on a block (a grid's blocks) or row by row (the extra-views study); a grid row's metrics and its views'
+features read back. :mod:`nvslib.plan` multiplies them by what each chapter computes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+CALIBRATION_IMAGES = 3
+
+
+def where_measured() -> str:
+    """The machine a calibration describes: this host, and whether it runs as a dask worker (a cluster's plan
+    calibrates on a worker, :func:`nvslib.book.inputs.cluster_plan_line`)."""
+    import socket
+
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return f"{socket.gethostname()} (dask worker)"
+    except (ImportError, ValueError):
+        return socket.gethostname()
+
+
+_chapter_threads: list[int] = []  # set by chapter_threads(): the thread count the chapters will run with
+
+
+@contextmanager
+def chapter_threads(threads: int):
+    """Calibrate as the chapters will run: ``threads`` threads for BLAS/OpenMP, OpenCV and torch (the book runs
+    ``jobs`` chapters side by side, each with cores / jobs threads). The calibration cache is keyed by it."""
+    from threadpoolctl import threadpool_limits
+
+    import cv2
+
+    before = cv2.getNumThreads()
+    _chapter_threads.append(threads)
+    try:
+        cv2.setNumThreads(threads)
+        with threadpool_limits(limits=threads):
+            yield
+    finally:
+        _chapter_threads.pop()
+        cv2.setNumThreads(before)
+
+
+def _calibrated(stem: str, fields: dict, quantity: str, measure) -> float:
+    """``measure()`` once per (``fields``, thread count, :func:`where_measured`), cached in
+    ``<cache>/calibration/<stem>-<key>.json``."""
+    from .cache import atomic_write, stable_hash
+    from .paths import cache_dir
+
+    threads = str(_chapter_threads[-1]) if _chapter_threads else os.environ.get("OMP_NUM_THREADS") or str(os.cpu_count())
+    key = stable_hash({**fields, "threads": threads, "where": where_measured()})
+    path = cache_dir() / "calibration" / f"{stem}-{key}.json"
+    if path.is_file():
+        return json.loads(path.read_text())[quantity]
+    value = measure()
+    atomic_write(path, lambda tmp: tmp.write_text(json.dumps({quantity: value})))
+    return value
+
+
+def seconds_per_image(descriptor, shape: tuple[int, int], sample=None) -> float:
+    """Seconds to describe one image of ``shape`` (H, W) with ``descriptor``, measured once and cached.
+
+    With ``sample`` (a dataset's image files) it is what :func:`nvslib.features.describe_paths` does per image:
+    hash and decode the file, describe it, write its feature file, on the first few of those files (a descriptor's
+    time depends on what the image shows: SIFT finds more keypoints in a street than in noise); without, the
+    describing alone of synthetic images."""
+    import tempfile
+    from pathlib import Path
+
+    from .cache import atomic_write, file_hash
+    from .images import load_image
+
+    files = [Path(f) for f in (sample or [])][: CALIBRATION_IMAGES + 1]
+
+    def measure() -> float:
+        if files:
+            descriptor.describe([load_image(files[0])])  # warm-up: lazy model loading, first-call allocation
+            with tempfile.TemporaryDirectory() as folder:
+                start = time.perf_counter()
+                for i, path in enumerate(files[1:] or files):
+                    file_hash(path)
+                    feature = descriptor.describe([load_image(path)])[0]
+                    atomic_write(Path(folder) / f"{i}.npy", lambda tmp: np.save(tmp, feature, allow_pickle=False))
+                return (time.perf_counter() - start) / len(files[1:] or files)
+        rng = np.random.default_rng(0)
+        images = [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES + 1)]
+        descriptor.describe(images[:1])  # warm-up: lazy model loading, first-call allocation
+        start = time.perf_counter()
+        descriptor.describe(images[1:])
+        return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape),
+              **({"sample": [file_hash(f) for f in files]} if files else {})}
+    return _calibrated(descriptor.name, fields, "seconds_per_image", measure)
+
+
+MATCH_BLOCK = 24  # calibration features tiled to a 24 x 24 block: per-pair cost without per-call overhead
+
+
+def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
+    """Seconds to score one (reference, query) pair with ``descriptor``'s own matching (a cosine for a holistic
+    descriptor, region or patch matching for CoHOG and Patch-NetVLAD), measured once on a block of
+    calibration features and cached."""
+
+    def measure() -> float:
+        rng = np.random.default_rng(1)
+        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+        block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
+        descriptor.pairwise_similarity(block[:2], block[:2])  # warm-up
+        start = time.perf_counter()
+        descriptor.pairwise_similarity(block, block)
+        return (time.perf_counter() - start) / MATCH_BLOCK**2
+
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK}
+    return _calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
+
+
+def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int) -> float:
+    """Seconds per (image, query) pair when each image is scored on its own against ``n_query`` queries
+    (:func:`nvslib.augment.database.rowwise_similarity`, the extra-views study: one call per image, the queries'
+    part made once), measured once per query count and cached."""
+    from .augment.database import rowwise_similarity
+
+    def measure() -> float:
+        rng = np.random.default_rng(1)
+        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+        queries = np.concatenate([features] * -(-n_query // len(features)))[:n_query]
+        rows = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
+        rowwise_similarity(descriptor, rows[:2], queries)  # warm-up
+        start = time.perf_counter()
+        rowwise_similarity(descriptor, rows, queries)
+        return (time.perf_counter() - start) / (MATCH_BLOCK * n_query)
+
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "rows": MATCH_BLOCK,
+              "queries": int(n_query)}
+    return _calibrated(f"rows-{descriptor.name}", fields, "seconds_per_pair", measure)
+
+
+def seconds_per_grid_row(dataset) -> float:
+    """Seconds for the metrics of one grid row (:func:`nvslib.experiment.scores`: PR curve, AUC, recall@K) on a
+    matrix of ``dataset``'s size, measured once and cached: what every row costs even when its views, features and
+    block are another chapter's."""
+    from .experiment import scores
+
+    def measure() -> float:
+        S = np.random.default_rng(2).random((dataset.n_reference, dataset.n_query))
+        scores(S, dataset)  # warm-up
+        start = time.perf_counter()
+        for _ in range(CALIBRATION_IMAGES):
+            scores(S, dataset)
+        return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    return _calibrated("grid-row", {"dataset": dataset.name, "shape": [dataset.n_reference, dataset.n_query]},
+                       "seconds_per_pair", measure)
+
+
+def seconds_per_feature_read(descriptor, shape: tuple[int, int]) -> float:
+    """Seconds to read one image's cached feature back (a grid row reads every view's, cached or not), with the
+    view's cache path: measured once per descriptor configuration and cached."""
+    import tempfile
+    from pathlib import Path
+
+    from .cache import ArrayCache
+    from .paths import using_cache
+    from .synthesis import Viewpoint
+    from .views import view_path
+
+    def measure() -> float:
+        rng = np.random.default_rng(3)
+        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+        with tempfile.TemporaryDirectory() as folder, using_cache(folder):
+            image = Path(folder) / "image.png"
+            image.write_bytes(b"calibration")
+            store = ArrayCache("features")
+            for i, feature in enumerate(features):
+                store.put(str(i), feature)
+            start = time.perf_counter()
+            for i in range(len(features)):
+                view_path("calibration", image, Viewpoint(5.0 + i, 5.0, 0.1), seed=i)
+                store.get(str(i))
+            return (time.perf_counter() - start) / len(features)
+
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape)}
+    return _calibrated(f"read-{descriptor.name}", fields, "seconds_per_image", measure)
+
+
+@contextmanager
+def _view_files():
+    """A function that writes a view (an image or a :class:`~nvslib.synthesis.View`) as the view cache does
+    (:func:`nvslib.views.cached_view`: PNG, atomically), into a folder removed afterwards."""
+    import tempfile
+    from pathlib import Path
+
+    from .synthesis import View, save_view
+
+    with tempfile.TemporaryDirectory() as folder:
+        count = iter(range(1 << 30))
+        yield lambda made: save_view(made if isinstance(made, View) else View(np.asarray(made), None, None, None),
+                                     Path(folder) / f"{next(count)}.png")
+
+
+def seconds_per_view(synthesizer, dataset) -> float:
+    """Seconds to synthesise one view of ``dataset`` (a medium-level viewpoint) and write it, measured once and cached."""
+    from .synthesis import Viewpoint
+
+    def measure() -> float:
+        bound = synthesizer.bind(dataset)
+        image = dataset.query_image(0)
+        bound.synthesize(image, Viewpoint(5.0, 5.0, 0.1), seed=0)  # warm-up: compilation, priors
+        with _view_files() as save:
+            start = time.perf_counter()
+            for i in range(CALIBRATION_IMAGES):
+                save(bound.synthesize(image, Viewpoint(6.0 + i, 7.0, 0.15), seed=i))
+            return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    fields = {"synthesizer": synthesizer.config_hash, "dataset": dataset.name, "n": dataset.n_query, "written": "png"}
+    return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
+
+
+def seconds_per_exact_view() -> float:
+    """Seconds to ray-cast one exact view of the rendered street from a moved camera (the extra-views
+    chapter's oracle) and write it, measured once and cached."""
+    from . import street
+    from .synthesis import Motion
+
+    def measure() -> float:
+        street.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up: compilation, textures
+        with _view_files() as save:
+            start = time.perf_counter()
+            for i in range(CALIBRATION_IMAGES):
+                save(street.exact_view(i + 1, Motion(0.2 + 0.1 * i, 0.0, 2.0)))
+            return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    return _calibrated("view-exact", {"shape": list(street.SHAPE), "street": street.VERSION, "written": "png"},
+                       "seconds_per_view", measure)
