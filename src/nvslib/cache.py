@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import tempfile
+from collections import OrderedDict
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
@@ -99,13 +100,24 @@ class ArrayCache:
         atomic_write(self.path(key), lambda tmp: np.save(tmp, np.asarray(value), allow_pickle=False))
 
 
+def distinct(keys: list) -> tuple[list[int], list[int]]:
+    """Where each distinct key first occurs in ``keys``, and for every key the position of its own among those:
+    ``[keys[i] for i in firsts][positions[j]] == keys[j]``. What computes each distinct image or row once."""
+    index: dict = {}
+    firsts, positions = [], []
+    for i, key in enumerate(keys):
+        if key not in index:
+            index[key] = len(firsts)
+            firsts.append(i)
+        positions.append(index[key])
+    return firsts, positions
+
+
 class Recent:
     """The last ``size`` values made in this process, by key, their arrays read-only: what many calls in a row
     read (a grid's cells, each needing its dataset's base), kept in memory beside the files that hold them."""
 
     def __init__(self, size: int):
-        from collections import OrderedDict
-
         self.size, self.values = size, OrderedDict()
 
     def get(self, key, make: Callable[[], tuple]) -> tuple:

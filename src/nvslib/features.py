@@ -16,7 +16,7 @@ from typing import Iterator, Sequence
 import numpy as np
 from .progress import tqdm
 
-from .cache import ArrayCache, file_hash
+from .cache import ArrayCache, distinct, file_hash
 from .images import load_image
 from .descriptors.base import Descriptor
 from .determinism import fixed_threads
@@ -63,16 +63,13 @@ def describe_paths(
     store = feature_cache(descriptor) if use_cache else None
     keys = [file_hash(p) for p in paths] if use_cache else list(range(len(paths)))
     found = [store.get(k) if store else None for k in keys]
-    first = {}  # a file's content key -> its first position: files with the same bytes are described once
-    for i, (key, feat) in enumerate(zip(keys, found)):
-        if feat is None:
-            first.setdefault(key, i)
-    missing = sorted(first.values())
+    absent = [i for i, feat in enumerate(found) if feat is None]
+    firsts, positions = distinct([keys[i] for i in absent])  # files with the same bytes are described once
+    missing = [absent[j] for j in firsts]
     if missing:
         _describe_missing(descriptor, paths, keys, found, missing, store, batch_size, progress, label, n_jobs)
-        for i, key in enumerate(keys):
-            if found[i] is None:
-                found[i] = found[first[key]]
+        for i, position in zip(absent, positions):
+            found[i] = found[missing[position]]
     return np.stack(found)
 
 

@@ -10,6 +10,7 @@ from typing import Sequence
 import numpy as np
 
 from .. import metrics
+from ..cache import distinct
 from ..datasets import Dataset
 from ..descriptors.base import Descriptor
 from ..determinism import fixed_threads
@@ -109,16 +110,9 @@ def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_featu
     (float64, BLAS on one thread): an image's row is the same bits whichever other images are scored with it,
     and in whichever of ``n_jobs`` processes (joblib, a contiguous share of the rows each). Images with the same
     features (a place's duplicates, a far place drawn twice) are scored once."""
-    index: dict[bytes, int] = {}  # a row's bytes -> its position among the distinct rows
-    firsts, positions = [], []
-    for i, f in enumerate(features):
-        key = f.tobytes()
-        if key not in index:
-            index[key] = len(firsts)
-            firsts.append(i)
-        positions.append(index[key])
-    distinct = features if len(firsts) == len(features) else features[firsts]
-    return _rows(descriptor, distinct, query_features, n_jobs)[positions]
+    firsts, positions = distinct([f.tobytes() for f in features])
+    unique = features if len(firsts) == len(features) else features[firsts]
+    return _rows(descriptor, unique, query_features, n_jobs)[positions]
 
 
 def _rows(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray, n_jobs: int) -> np.ndarray:
