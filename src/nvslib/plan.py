@@ -112,9 +112,7 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     seeds = parameters.get("seeds", [0])
     far = far_places_drawn(street.subset(range(places), range(places)), MotionSpec(per_place=parameters.get("per_place", 1)), seeds)
     controls = places + len(set().union(*far))  # a duplicate's file per place; the held-out places drawn
-    # per query traverse: the references' rows once, then per seed each arm's distinct images (the synthetic arms'
-    # and the oracle's views, a duplicate per place, the far places drawn), each on its own against the queries
-    scored = offsets * places * (places + synthesised + views + len(seeds) * places + sum(len(f) for f in far))
+    scored = offsets * places * augment_rows(places, synthesised + views, seeds, far)  # the oracle's views too
     for name in parameters.get("descriptors_used", []):
         if name in usable:
             d = usable[name].bind(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
@@ -125,6 +123,13 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
                               cached, seconds_per_image(d, shape, sample=street.reference_paths), scored,
                               seconds_per_row_pair(d, shape, places), image_work=work))
     return lines
+
+
+def augment_rows(places: int, views: int, seeds: list, far: list[set]) -> int:
+    """Images the extra-views study scores, each on its own, against one query traverse: the references once,
+    then per seed each arm's distinct images (``views``: every synthesised or rendered view of all seeds, a
+    duplicate per place, the far places that seed draws)."""
+    return places + views + len(seeds) * places + sum(len(f) for f in far)
 
 
 def far_places_drawn(dataset, spec, seeds) -> list[set]:
@@ -165,8 +170,7 @@ def augment_lines(chapter: str, parameters: dict, name: str, ds, usable: dict) -
     spec = DATASETS.get(ds.name)
     moves = MotionSpec(per_place=parameters.get("per_place", 1), **(spec.extra_view_moves if spec is not None else {}))
     far = far_places_drawn(pair, moves, seeds)
-    # the references' rows once, then per seed each arm's distinct images (as on the street, without the oracle)
-    scored = queries * (kept + synthesised + len(seeds) * kept + sum(len(f) for f in far))
+    scored = queries * augment_rows(kept, synthesised, seeds, far)
     for d in parameters.get("descriptors_used", []):
         if d in usable:
             descriptor = usable[d].bind(ds)
