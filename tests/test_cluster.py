@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -122,21 +123,27 @@ def cluster(tmp_path, rendered_town):
     running.close()
 
 
-def kill_after_first_task(cluster: Cluster, name: str, done: threading.Event) -> None:
-    """SIGKILL worker ``name`` once it holds the result of a finished chapter task (a grid cell or a view) while
-    other chapter tasks are still to run: mid-build, so the scheduler must run the lost work again."""
+def kill_while_running_a_task(cluster: Cluster, name: str, done: threading.Event) -> None:
+    """SIGKILL worker ``name`` while it runs a chapter task (a grid cell or a view) that it has not finished: mid-build,
+    so the scheduler must run that task again elsewhere before the chapter can go on. The worker is frozen first
+    (SIGSTOP) and the task checked again half a second later, so that it cannot finish between the check and the
+    kill; a worker found done by then is let go on (SIGCONT) and watched again."""
     from distributed import Client
 
-    def finished_on(dask_scheduler=None, worker_name=None):
-        chapter_tasks = [ts for ts in dask_scheduler.tasks.values() if str(ts.key).startswith(("_run_cell_in-", "_in_cache-"))]
-        held = any(ts.state == "memory" and any(ws.name == worker_name for ws in ts.who_has) for ts in chapter_tasks)
-        return held and any(ts.state in ("waiting", "queued", "processing", "no-worker") for ts in chapter_tasks)
+    def running_on(dask_scheduler=None, worker_name=None):
+        return any(ts.processing_on is not None and ts.processing_on.name == worker_name
+                   and str(ts.key).startswith(("_run_cell_in-", "_in_cache-")) for ts in dask_scheduler.tasks.values())
 
+    worker = cluster.workers[name]
     with Client(cluster.address, timeout="30s") as client:
         while not done.is_set():
-            if client.run_on_scheduler(finished_on, worker_name=name):
-                cluster.workers[name].send_signal(signal.SIGKILL)
-                return
+            if client.run_on_scheduler(running_on, worker_name=name):
+                worker.send_signal(signal.SIGSTOP)
+                time.sleep(0.5)  # what it sent before it stopped reaches the scheduler
+                if client.run_on_scheduler(running_on, worker_name=name):
+                    worker.send_signal(signal.SIGKILL)
+                    return
+                worker.send_signal(signal.SIGCONT)
             time.sleep(0.1)
 
 
@@ -160,7 +167,7 @@ def test_a_worker_killed_mid_build_changes_no_number(local_build, cluster, tmp_p
     cluster.wait_for(2)
     root = book_root(tmp_path / "book-root")
     done = threading.Event()
-    killer = threading.Thread(target=kill_after_first_task, args=(cluster, "w1", done), daemon=True)
+    killer = threading.Thread(target=kill_while_running_a_task, args=(cluster, "w1", done), daemon=True)
     killer.start()
     result = build(root, cluster.env, "--scheduler", cluster.address)
     done.set()
@@ -169,7 +176,7 @@ def test_a_worker_killed_mid_build_changes_no_number(local_build, cluster, tmp_p
     assert cluster.workers["w1"].poll() == -signal.SIGKILL  # it was killed, mid-build
     assert tables(root) == local_build[1]
     logs = "".join(p.read_text() for p in (root / "_build" / "logs").glob("*.log"))
-    assert "lost during" in logs and "reran" in logs
+    assert re.search(r"lost during .*; the scheduler reran [1-9]", logs), logs[-3000:]  # the task it was running, at least
 
 
 def test_a_worker_without_the_shared_cache_stops_the_build_before_any_work(cluster, tmp_path):

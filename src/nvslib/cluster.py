@@ -144,22 +144,38 @@ def check_workers(client, needs: dict | None = None) -> dict:
 # ------------------------------------------------------------------ running tasks
 
 
-def _reruns(keys, dask_scheduler=None) -> int:
-    """How many of ``keys`` the scheduler started more than once (a worker died while running one, or with its
-    finished result): read from its transition log (run on the scheduler)."""
+def _scheduler_time(dask_scheduler=None) -> float:
+    """The scheduler's clock (run on the scheduler): its events are stamped with it."""
+    from distributed.metrics import time
+
+    return time()
+
+
+def _losses(keys, since: float, dask_scheduler=None) -> tuple[list[str], int]:
+    """The workers the scheduler lost (removed unexpectedly) since ``since`` on its clock, and how many of ``keys``
+    it started more than once (a worker died while running one, or holding its result): read from its event and
+    transition logs (run on the scheduler)."""
+    lost = sorted({msg["worker"] for stamp, msg in dask_scheduler.get_events("all") if stamp >= since
+                   and isinstance(msg, dict) and msg.get("action") == "remove-worker" and not msg.get("expected")})
     started = {}
     for key, _, finish, *_ in dask_scheduler.story(*keys):
         if finish == "processing":
             started[key] = started.get(key, 0) + 1
-    return sum(1 for n in started.values() if n > 1)
+    return lost, sum(1 for n in started.values() if n > 1)
 
 
-def gather(client, futures, desc: str, progress: bool):
-    """The futures' results in order, with a line when a worker was lost and its tasks were rerun; a lost scheduler
-    is one error saying that what finished is in the cache."""
+def scheduler_time(client) -> float:
+    """The scheduler's clock now: taken before tasks are submitted, it is where :func:`gather` starts looking for
+    lost workers (a snapshot of the workers taken after the tasks started could miss one killed in between)."""
+    return client.run_on_scheduler(_scheduler_time)
+
+
+def gather(client, futures, since: float, desc: str, progress: bool):
+    """The futures' results in order, with a line when a worker was lost after ``since`` (the scheduler's clock,
+    :func:`scheduler_time`) and its tasks were rerun; a lost scheduler is one error saying that what finished is in the
+    cache."""
     from distributed import as_completed
 
-    before = set(client.scheduler_info()["workers"])
     done = {}
     try:
         for future in tqdm(as_completed(futures), total=len(futures), desc=desc, unit="task", disable=not progress):
@@ -167,10 +183,9 @@ def gather(client, futures, desc: str, progress: bool):
     except OSError as exc:  # the comm to the scheduler closed
         raise NvslibError(f"the dask scheduler at {client.scheduler.address} was lost ({type(exc).__name__}); what finished "
                           "is in the cache: start it again and rerun to resume") from None
-    lost = before - set(client.scheduler_info()["workers"])
+    lost, reruns = client.run_on_scheduler(_losses, [f.key for f in futures], since)
     if lost:
-        reruns = client.run_on_scheduler(_reruns, [f.key for f in futures])
-        log.warning(f"worker(s) {', '.join(sorted(lost))} lost during {desc}; the scheduler reran {reruns} of their "
+        log.warning(f"worker(s) {', '.join(lost)} lost during {desc}; the scheduler reran {reruns} of their "
                     "tasks elsewhere")
     return [done[f.key] for f in futures]
 
@@ -195,6 +210,7 @@ def run_cells(task, cells, by_name, configured, synthesizers, spec, fingerprints
     if client is None:
         raise ConfigError("backend='dask' runs on the current dask client: create one first, e.g. "
                           "distributed.Client(LocalCluster()) or Client('scheduler-address:8786'), or set NVSLIB_SCHEDULER")
+    since = scheduler_time(client)
     names = sorted(by_name)
     dataset_futures = dict(zip(names, shared(client, [by_name[n] for n in names])))
     pairs = sorted(configured)
@@ -206,14 +222,15 @@ def run_cells(task, cells, by_name, configured, synthesizers, spec, fingerprints
                              synth_futures[c.dataset], spec, fingerprints[c.dataset], False,
                              base_futures.get((c.dataset, c.descriptor)), pure=False)
                for c in cells]
-    return gather(client, futures, "grid", progress)
+    return gather(client, futures, since, "grid", progress)
 
 
 def map_in_cache(function, items, cache_root: str, desc: str, progress: bool):
     """``function(*item)`` for every item as tasks of the current client, each under ``cache_root``."""
     client = current_client()
+    since = scheduler_time(client)
     futures = [client.submit(_in_cache, cache_root, function, *item, pure=False) for item in items]
-    return gather(client, futures, desc, progress)
+    return gather(client, futures, since, desc, progress)
 
 
 def _in_cache(cache_root, function, *args):
