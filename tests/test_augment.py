@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from nvslib import augment, datasets, descriptors, experiment, fidelity, street, synthesis
@@ -119,3 +120,28 @@ def test_an_unbound_component_is_refused_where_a_bound_one_is_needed(corridor):
         augment.Synthesized(synthesis.get("warp")).view_file(corridor, 0, Motion(0.2), 0)
     bound = descriptors.get("sad").bind(corridor)
     assert bound.bind(corridor) is bound  # binding twice is binding once
+
+
+def test_the_arms_give_the_same_rows_in_one_process_and_in_two(corridor):
+    """``run_arms`` shares its (arm, seed) tasks out over processes: every row, the per-query outcomes included,
+    the same as in one process, in the same order (a task's views made in a worker, the second descriptor's read
+    from the cache the first one filled)."""
+    from nvslib.augment.study import run_arms
+
+    held = augment.hold_out(corridor.subset(range(24), range(24)))
+    arms = [augment.Synthesized(synthesis.get("warp"), "synthetic"), *augment.controls()]
+    runs = [run_arms(held, [descriptors.get("sad"), descriptors.get("hog")], arms, augment.MotionSpec(per_place=2),
+                     seeds=[0, 1], n_jobs=n) for n in (1, 2)]
+    for frame in runs:
+        frame["correct"], frame["top1"] = (frame[c].map(lambda a: np.asarray(a).tobytes()) for c in ("correct", "top1"))
+    order = [(d, seed, arm, rule) for d in ("sad", "hog") for seed in (0, 1)
+             for arm, rule in [("base", "none"), *[(a.label, r) for a in arms for r in augment.POOLING]]]
+    assert list(zip(runs[1].descriptor, runs[1].seed, runs[1].arm, runs[1].rule)) == order
+    pd.testing.assert_frame_equal(runs[0], runs[1])
+    by_label = {arm.label: arm for arm in arms}
+    for row in runs[1][runs[1].arm != "base"].to_dict("records"):  # each row is its own arm's, seed's and rule's
+        motions = augment.draw_motions(held.n_reference, augment.MotionSpec(per_place=2), row["seed"])
+        S = augment.place_similarity(augment.augment(held, by_label[row["arm"]], motions, row["seed"]),
+                                     descriptors.get(row["descriptor"]), row["rule"])
+        expected = experiment.scores(S, held)
+        assert expected == {k: row[k] for k in expected}, row

@@ -28,26 +28,49 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
     """One row per (descriptor, arm, pooling rule, seed) with AUC and recall@1/5/10 over places, and the
     per-query top-1 outcome (``correct``: a boolean array; ``top1``: the best place) for the per-query analysis. The arm
     ``base`` (no views) has one row per descriptor and seed. Scores are the grid's (:func:`nvslib.experiment.scores`),
-    over places; the descriptors and the arms are bound to ``dataset`` once, here."""
+    over places; the descriptors and the arms are bound to ``dataset`` once, here. With ``n_jobs`` processes each
+    (arm, seed) of a descriptor is a task of its own (its views made, described and scored in one process: a whole
+    arm's work, not each call's, is what is shared out); on a dask cluster (``$NVSLIB_SCHEDULER``) the views are its
+    tasks instead. The rows are the same, in the same order, whatever ``n_jobs``."""
+    from joblib import Parallel, delayed
+
+    from ..cluster import scheduler_address
+    from ..progress import tqdm
+
     rows = []
     sources = [source.bind(dataset) for source in sources]
+    motions = {seed: draw_motions(dataset.n_reference, spec, seed) for seed in seeds}
+    tasks = [(seed, source) for seed in seeds for source in sources]
+    outer = 1 if scheduler_address() else n_jobs  # a cluster makes the views; this machine's processes the rest
+    inner = n_jobs if outer == 1 else 1
     for d in descriptors:
         bound = d.bind(dataset)
         base_parts = pairwise_parts(Augmented(dataset), bound, n_jobs=n_jobs)  # the references' rows, for every arm
         base_S = pooled_similarity(Augmented(dataset), bound, base_parts)
         base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
                 "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
+        runs = Parallel(n_jobs=outer, return_as="generator")(
+            delayed(_arm_rows)(dataset, bound, source, motions[seed], seed, rules, base_parts[0], inner,
+                               progress and outer == 1) for seed, source in tasks)
+        by_task = list(tqdm(runs, total=len(tasks), desc=f"arms: {d.name}", unit="arm", disable=not progress))
         for seed in seeds:
             rows.append({**base, "seed": seed})
-            motions = draw_motions(dataset.n_reference, spec, seed)
-            for source in sources:
-                augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
-                parts = pairwise_parts(augmented, bound, n_jobs=n_jobs, reference_scores=base_parts[0])  # pooled by every rule
-                for rule in rules:
-                    S = pooled_similarity(augmented, bound, parts, rule)
-                    rows.append({"descriptor": d.name, "arm": source.label, "rule": rule, "seed": seed,
-                                 **scores(S, dataset), "correct": top1_correct(S, dataset), "top1": top1(S, dataset)})
+            rows += [row for (s, _), arm_rows in zip(tasks, by_task) if s == seed for row in arm_rows]
     return pd.DataFrame(rows)
+
+
+def _arm_rows(dataset: Dataset, bound: Descriptor, source: ViewSource, motions, seed: int, rules: Sequence[str],
+              reference_scores: np.ndarray, n_jobs: int, progress: bool) -> list[dict]:
+    """:func:`run_arms`' rows of one arm and seed: its views made (those not yet in the cache), described and
+    scored, pooled by every rule."""
+    augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
+    parts = pairwise_parts(augmented, bound, n_jobs=n_jobs, reference_scores=reference_scores)
+    rows = []
+    for rule in rules:
+        S = pooled_similarity(augmented, bound, parts, rule)
+        rows.append({"descriptor": bound.name, "arm": source.label, "rule": rule, "seed": seed,
+                     **scores(S, dataset), "correct": top1_correct(S, dataset), "top1": top1(S, dataset)})
+    return rows
 
 
 def summarize(results: pd.DataFrame, value: str = "recall@1") -> pd.DataFrame:
