@@ -38,30 +38,42 @@ class Augmented:
 def augment(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Motion]], seed: int = 0,
             n_jobs: int = 1, progress: bool = False) -> Augmented:
     """Every reference place's views from ``source`` (bound to ``dataset`` here; ``motions[i]``: those of place
-    ``i``), the missing ones made in ``n_jobs`` processes (joblib)."""
-    from joblib import Parallel, delayed
-
-    from ..progress import tqdm
-
-    if len(motions) != dataset.n_reference:
-        raise ConfigError(f"motions are given for {len(motions)} places, {dataset.name} has {dataset.n_reference}")
+    ``i``), the missing ones made in ``n_jobs`` processes (:func:`make_views`)."""
     source = source.bind(dataset)
+    make_views(dataset, [(source, motions, seed)], n_jobs, progress)
     jobs = [(i, m) for i, place in enumerate(motions) for m in place]
-    todo = [(i, m) for i, m in jobs if not source.view_file(dataset, i, m, seed, make=False).is_file()]
-    from ..cluster import map_in_cache, scheduler_address
-    from ..paths import cache_dir
-
-    if todo and scheduler_address():  # on the cluster: one task per view, written into this process's cache folder
-        map_in_cache(source.view_file, [(dataset, i, m, seed) for i, m in todo], str(cache_dir()), f"views: {source.label}", progress)
-    elif todo:
-        runs = tqdm(todo, desc=f"views: {source.label}", disable=not progress)
-        if n_jobs == 1:
-            for i, m in runs:
-                source.view_file(dataset, i, m, seed)
-        else:
-            Parallel(n_jobs=n_jobs)(delayed(source.view_file)(dataset, i, m, seed) for i, m in runs)
     paths = [source.view_file(dataset, i, m, seed, make=False) for i, m in jobs]
     return Augmented(dataset, tuple(paths), np.array([i for i, _ in jobs], dtype=int), tuple(m for _, m in jobs))
+
+
+def make_views(dataset: Dataset, arms: Sequence[tuple[ViewSource, Sequence[Sequence[Motion]], int]], n_jobs: int = 1,
+               progress: bool = False) -> None:
+    """The views not yet in the cache of every ``(source, motions, seed)`` of ``arms`` (sources bound to
+    ``dataset``), each view a task of its own: in ``n_jobs`` processes (joblib), or on the dask cluster of
+    ``$NVSLIB_SCHEDULER`` (written into this process's cache folder)."""
+    from joblib import Parallel, delayed
+
+    from ..cluster import map_in_cache, scheduler_address
+    from ..paths import cache_dir
+    from ..progress import tqdm
+
+    for source, motions, _ in arms:
+        if len(motions) != dataset.n_reference:
+            raise ConfigError(f"motions are given for {len(motions)} places, {dataset.name} has {dataset.n_reference}")
+    todo = [(source, dataset, i, m, seed) for source, motions, seed in arms for i, place in enumerate(motions)
+            for m in place if not source.view_file(dataset, i, m, seed, make=False).is_file()]
+    desc = "views: " + ", ".join(dict.fromkeys(source.label for source, *_ in todo))
+    if todo and scheduler_address():
+        map_in_cache(_make_view, todo, str(cache_dir()), desc, progress)
+    elif todo and n_jobs == 1:
+        for item in tqdm(todo, desc=desc, disable=not progress):
+            _make_view(*item)
+    elif todo:
+        Parallel(n_jobs=n_jobs)(delayed(_make_view)(*item) for item in tqdm(todo, desc=desc, disable=not progress))
+
+
+def _make_view(source: ViewSource, dataset: Dataset, index: int, motion: Motion, seed: int) -> Path:
+    return source.view_file(dataset, index, motion, seed)
 
 
 def pool(S_views: np.ndarray, view_places: np.ndarray, S_places: np.ndarray, rule: str = "max") -> np.ndarray:

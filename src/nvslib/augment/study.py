@@ -17,7 +17,7 @@ from ..experiment import scores
 from ..features import describe_paths
 from ..synthesis import Motion
 from .arms import MotionSpec, Synthesized, ViewSource, controls, draw_motions, street_sources
-from .database import POOLING, Augmented, augment, pairwise_parts, pooled_similarity, top1, top1_correct
+from .database import POOLING, Augmented, augment, make_views, pairwise_parts, pooled_similarity, top1, top1_correct
 
 # ---------------------------------------------------------------------- the experiment
 
@@ -28,30 +28,28 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
     """One row per (descriptor, arm, pooling rule, seed) with AUC and recall@1/5/10 over places, and the
     per-query top-1 outcome (``correct``: a boolean array; ``top1``: the best place) for the per-query analysis. The arm
     ``base`` (no views) has one row per descriptor and seed. Scores are the grid's (:func:`nvslib.experiment.scores`),
-    over places; the descriptors and the arms are bound to ``dataset`` once, here. With ``n_jobs`` processes each
-    (arm, seed) of a descriptor is a task of its own (its views made, described and scored in one process: a whole
-    arm's work, not each call's, is what is shared out); on a dask cluster (``$NVSLIB_SCHEDULER``) the views are its
-    tasks instead. The rows are the same, in the same order, whatever ``n_jobs``."""
+    over places; the descriptors and the arms are bound to ``dataset`` once, here. Every arm's views are made first,
+    each view a task of its own (:func:`~nvslib.augment.database.make_views`: ``n_jobs`` processes, or the dask
+    cluster of ``$NVSLIB_SCHEDULER``); then each (arm, seed) of a descriptor is a task of its own, in ``n_jobs``
+    processes (described and scored in one process: a whole arm's work, not each call's small parts, is what is
+    shared out). The rows are the same, in the same order, whatever ``n_jobs``."""
     from joblib import Parallel, delayed
 
-    from ..cluster import scheduler_address
     from ..progress import tqdm
 
     rows = []
     sources = [source.bind(dataset) for source in sources]
     motions = {seed: draw_motions(dataset.n_reference, spec, seed) for seed in seeds}
     tasks = [(seed, source) for seed in seeds for source in sources]
-    outer = 1 if scheduler_address() else n_jobs  # a cluster makes the views; this machine's processes the rest
-    inner = n_jobs if outer == 1 else 1
+    make_views(dataset, [(source, motions[seed], seed) for seed, source in tasks], n_jobs, progress)
     for d in descriptors:
         bound = d.bind(dataset)
         base_parts = pairwise_parts(Augmented(dataset), bound, n_jobs=n_jobs)  # the references' rows, for every arm
         base_S = pooled_similarity(Augmented(dataset), bound, base_parts)
         base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
                 "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
-        runs = Parallel(n_jobs=outer, return_as="generator")(
-            delayed(_arm_rows)(dataset, bound, source, motions[seed], seed, rules, base_parts[0], inner,
-                               progress and outer == 1) for seed, source in tasks)
+        runs = Parallel(n_jobs=n_jobs, return_as="generator")(
+            delayed(_arm_rows)(dataset, bound, source, motions[seed], seed, rules, base_parts[0]) for seed, source in tasks)
         by_task = list(tqdm(runs, total=len(tasks), desc=f"arms: {d.name}", unit="arm", disable=not progress))
         for seed in seeds:
             rows.append({**base, "seed": seed})
@@ -60,11 +58,11 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
 
 
 def _arm_rows(dataset: Dataset, bound: Descriptor, source: ViewSource, motions, seed: int, rules: Sequence[str],
-              reference_scores: np.ndarray, n_jobs: int, progress: bool) -> list[dict]:
-    """:func:`run_arms`' rows of one arm and seed: its views made (those not yet in the cache), described and
-    scored, pooled by every rule."""
-    augmented = augment(dataset, source, motions, seed, n_jobs=n_jobs, progress=progress)
-    parts = pairwise_parts(augmented, bound, n_jobs=n_jobs, reference_scores=reference_scores)
+              reference_scores: np.ndarray) -> list[dict]:
+    """:func:`run_arms`' rows of one arm and seed: its views (made already) described and scored, pooled by every
+    rule."""
+    augmented = augment(dataset, source, motions, seed)
+    parts = pairwise_parts(augmented, bound, reference_scores=reference_scores)
     rows = []
     for rule in rules:
         S = pooled_similarity(augmented, bound, parts, rule)
