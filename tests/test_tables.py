@@ -104,8 +104,14 @@ def test_work_that_chapters_share_is_counted_once_for_the_chapter_that_starts_fi
     line = lambda chapter, k: plan.Line(chapter, "corridor", "sad", 222 + k, 0, 1.0, pairs=1000 + 10 * k, seconds_per_pair=0.01,
                                         image_work=((base, 222), (draw, k)), pair_work=((base, 1000), (draw + (k,), 10 * k)))
     lines = [line("small", 10), line("large", 100)]
-    alone = plan.chapter_seconds(lines, alone=True)
+    alone = scheduling.after_bases(lines)  # no shared bases: each chapter's own work
     assert alone == {"small": 3 + 232 + 11, "large": 3 + 322 + 20}
+    figure = plan.Line("figure", "corridor", "sad", 222, 0, 1.0, pairs=1000, seconds_per_pair=0.01,
+                       image_work=((base, 222),), pair_work=((base, 1000),))  # draws from the base alone
+    with_bases = scheduling.shared_bases([figure, *lines]) + [figure, *lines]
+    after = scheduling.after_bases(with_bases)  # the base is the build's first step: the figure is short
+    assert after == {"figure": 3.0, "small": 3 + 10 + 1, "large": 3 + 100 + 10}
+    assert scheduling.launch_order({"figure": 1, "small": 1, "large": 1}, {}, after) == ["large", "small", "figure"]
     order = scheduling.launch_order({"small": 1, "large": 1}, {}, alone)
     assert order == ["large", "small"]
     shared = scheduling.shared_once(lines, order)
@@ -160,6 +166,10 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     line = plan.time_left(estimates, {"a": 106.0}, 2)
     assert line.startswith("2 chapter(s) left, about 2 min on 2 at a time (the plan x 2.00"), line
     assert plan.time_left(estimates, {"a": 1.0, "b": 1.0, "c": 1.0}, 2) == "no chapter left"
+    table = plan.against_measured(estimates, {"a": 106.0, "b": 3.0}).splitlines()
+    assert table[0].split() == ["plan", "(s)", "measured", "(s)", "x", "plan"] and table[1].split() == ["chapter"]
+    assert table[2].split() == ["a", "53.0", "106.0", "2.00"] and table[3].split() == ["b", "3.0", "3.0", "1.00"]
+    assert table[4].split() == ["(all)", "56.0", "109.0", "1.95"]
 
 
 

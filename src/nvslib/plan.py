@@ -49,11 +49,6 @@ class Line:
         return ((self.images - self.cached - self.shared_images) * self.seconds_per_image
                 + (self.pairs - self.shared_pairs) * self.seconds_per_pair) / self.processes
 
-    @property
-    def alone_seconds(self) -> float:
-        """The line's time were its chapter the only one (what orders the chapters before sharing is known)."""
-        return ((self.images - self.cached) * self.seconds_per_image + self.pairs * self.seconds_per_pair) / self.processes
-
 
 def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
     """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views)."""
@@ -327,12 +322,11 @@ def total_seconds(lines: list[Line]) -> float:
     return sum(line.seconds for line in lines) + CHAPTER_OVERHEAD_S * len({line.chapter for line in lines})
 
 
-def chapter_seconds(lines: list[Line], alone: bool = False) -> dict[str, float]:
-    """The plan's estimate per chapter: its lines and its start (``alone``: each chapter as if no other shared
-    its work, :attr:`Line.alone_seconds`)."""
+def chapter_seconds(lines: list[Line]) -> dict[str, float]:
+    """The plan's estimate per chapter: its lines and its start."""
     out: dict[str, float] = {}
     for line in lines:
-        out[line.chapter] = out.get(line.chapter, CHAPTER_OVERHEAD_S) + (line.alone_seconds if alone else line.seconds)
+        out[line.chapter] = out.get(line.chapter, CHAPTER_OVERHEAD_S) + line.seconds
     return out
 
 
@@ -348,6 +342,19 @@ def time_left(estimates: dict[str, float], finished: dict[str, float], jobs: int
         return "no chapter left"
     return (f"{len(left)} chapter(s) left, about {minutes:.0f} min on {max(1, min(jobs, len(left)))} at a time "
             f"(the plan x {ratio:.2f}, as the chapters so far compared with it)")
+
+
+def against_measured(estimates: dict[str, float], finished: dict[str, float]) -> str:
+    """The build log's last table: each chapter run, its plan and its measured seconds and their ratio (longest
+    plan first), and the totals; the plan is held to 30% a chapter and 20% in all."""
+    import pandas as pd
+
+    names = sorted((c for c in finished if c in estimates), key=lambda c: -estimates[c])
+    table = pd.DataFrame({"plan (s)": [estimates[c] for c in names], "measured (s)": [finished[c] for c in names]},
+                         index=pd.Index(names, name="chapter"))
+    table.loc["(all)"] = table.sum()
+    table["x plan"] = table["measured (s)"] / table["plan (s)"]
+    return table.round({"plan (s)": 1, "measured (s)": 1, "x plan": 2}).to_string()
 
 
 def wall_minutes(lines: list[Line], jobs: int) -> float:

@@ -19,7 +19,7 @@ def launch_order(slots: dict[str, int], measured: dict[str, float], estimates: d
 
     The chapters that hold several slots first (they start while every slot is free, so no core waits for
     one), then longest first: by the last build's measured seconds where a chapter has them, else by the plan's
-    estimate (a first build: :func:`chapter_seconds` ``alone``). Ties keep ``chapters.yml`` order. The build starts
+    estimate (a first build: :func:`after_bases`). Ties keep ``chapters.yml`` order. The build starts
     each chapter in this order as soon as its slots are free, so with ``jobs`` slots the wall time approaches
     max(longest, total / jobs).
     """
@@ -101,4 +101,18 @@ def shared_bases(lines: list[Line]) -> list[Line]:
         spp = max((line.seconds_per_pair for line in using if any(k == key for k, _ in line.pair_work)), default=0.0)
         out.append(Line(SHARED_BASES, key[1], first.descriptor, images, 0, first.seconds_per_image, pairs, spp,
                         image_work=((key, images),), pair_work=((key, pairs),) if pairs else ()))
+    return out
+
+
+def after_bases(lines: list[Line]) -> dict[str, float]:
+    """Each chapter's estimate were it the only chapter after the build's first step (its :data:`SHARED_BASES`
+    lines, computed before any chapter): what orders a first build's chapters longest first. A chapter whose
+    work is all a shared base (a figure drawn from the base matrices) is short, whatever its images."""
+    from .plan import chapter_seconds
+
+    bases = [line for line in lines if line.chapter == SHARED_BASES]
+    out = {}
+    for name in dict.fromkeys(line.chapter for line in lines if line.chapter != SHARED_BASES):
+        own = [line for line in lines if line.chapter == name]
+        out[name] = chapter_seconds(shared_once(bases + own, [SHARED_BASES, name])[len(bases):])[name]
     return out

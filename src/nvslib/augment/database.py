@@ -41,6 +41,13 @@ def augment(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Mot
     ``i``), the missing ones made in ``n_jobs`` processes (:func:`make_views`)."""
     source = source.bind(dataset)
     make_views(dataset, [(source, motions, seed)], n_jobs, progress)
+    return augmented_with(dataset, source, motions, seed)
+
+
+def augmented_with(dataset: Dataset, source: ViewSource, motions: Sequence[Sequence[Motion]],
+                   seed: int = 0) -> Augmented:
+    """The :class:`Augmented` of views already made (``source`` bound to ``dataset``): their files, places and
+    motions, in place order."""
     jobs = [(i, m) for i, place in enumerate(motions) for m in place]
     paths = [source.view_file(dataset, i, m, seed, make=False) for i, m in jobs]
     return Augmented(dataset, tuple(paths), np.array([i for i, _ in jobs], dtype=int), tuple(m for _, m in jobs))

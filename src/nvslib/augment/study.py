@@ -17,7 +17,7 @@ from ..experiment import scores
 from ..features import describe_paths
 from ..synthesis import Motion
 from .arms import MotionSpec, Synthesized, ViewSource, controls, draw_motions, street_sources
-from .database import POOLING, Augmented, augment, make_views, pairwise_parts, pooled_similarity, top1, top1_correct
+from .database import POOLING, Augmented, augment, augmented_with, make_views, pairwise_parts, pooled_similarity, top1, top1_correct
 
 # ---------------------------------------------------------------------- the experiment
 
@@ -30,43 +30,51 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
     ``base`` (no views) has one row per descriptor and seed. Scores are the grid's (:func:`nvslib.experiment.scores`),
     over places; the descriptors and the arms are bound to ``dataset`` once, here. Every arm's views are made first,
     each view a task of its own (:func:`~nvslib.augment.database.make_views`: ``n_jobs`` processes, or the dask
-    cluster of ``$NVSLIB_SCHEDULER``); then each (arm, seed) of a descriptor is a task of its own, in ``n_jobs``
-    processes (described and scored in one process: a whole arm's work, not each call's small parts, is what is
-    shared out). The rows are the same, in the same order, whatever ``n_jobs``."""
+    cluster of ``$NVSLIB_SCHEDULER``); then each (descriptor, arm, seed) is a task of its own, all in one pool of
+    ``n_jobs`` processes (described and scored in one process: a whole arm's work, not each call's small parts, is
+    what is shared out; one pool, so no process waits for a descriptor's last arm). The rows are the same, in the
+    same order, whatever ``n_jobs``."""
     from joblib import Parallel, delayed
 
     from ..progress import tqdm
 
-    rows = []
     sources = [source.bind(dataset) for source in sources]
     motions = {seed: draw_motions(dataset.n_reference, spec, seed) for seed in seeds}
     tasks = [(seed, source) for seed in seeds for source in sources]
     make_views(dataset, [(source, motions[seed], seed) for seed, source in tasks], n_jobs, progress)
-    for d in descriptors:
-        bound = d.bind(dataset)
-        base_parts = pairwise_parts(Augmented(dataset), bound, n_jobs=n_jobs)  # the references' rows, for every arm
-        base_S = pooled_similarity(Augmented(dataset), bound, base_parts)
-        base = {"descriptor": d.name, "arm": "base", "rule": "none", **scores(base_S, dataset),
-                "correct": top1_correct(base_S, dataset), "top1": top1(base_S, dataset)}
-        runs = Parallel(n_jobs=n_jobs, return_as="generator")(
-            delayed(_arm_rows)(dataset, bound, source, motions[seed], seed, rules, base_parts[0]) for seed, source in tasks)
-        by_task = list(tqdm(runs, total=len(tasks), desc=f"arms: {d.name}", unit="arm", disable=not progress))
+    arms = [augmented_with(dataset, source, motions[seed], seed) for seed, source in tasks]
+    bound = [d.bind(dataset) for d in descriptors]
+    bases = [_base_row(dataset, b, n_jobs) for b in bound]  # the references' rows, for every arm; the base's row
+    work = [(j, t) for j in range(len(bound)) for t in range(len(tasks))]  # one pool for all: no wait per descriptor
+    runs = Parallel(n_jobs=n_jobs, return_as="generator")(
+        delayed(_arm_rows)(arms[t], bound[j], tasks[t][1].label, tasks[t][0], rules, bases[j][0]) for j, t in work)
+    done = dict(zip(work, tqdm(runs, total=len(work), desc="arms", unit="arm", disable=not progress)))
+    rows = []
+    for j in range(len(bound)):
         for seed in seeds:
-            rows.append({**base, "seed": seed})
-            rows += [row for (s, _), arm_rows in zip(tasks, by_task) if s == seed for row in arm_rows]
+            rows.append({**bases[j][1], "seed": seed})
+            rows += [row for t, (s, _) in enumerate(tasks) if s == seed for row in done[(j, t)]]
     return pd.DataFrame(rows)
 
 
-def _arm_rows(dataset: Dataset, bound: Descriptor, source: ViewSource, motions, seed: int, rules: Sequence[str],
+def _base_row(dataset: Dataset, bound: Descriptor, n_jobs: int) -> tuple[np.ndarray, dict]:
+    """:func:`run_arms`' references scored against the queries (every arm's first rows) and its ``base`` row."""
+    parts = pairwise_parts(Augmented(dataset), bound, n_jobs=n_jobs)
+    S = pooled_similarity(Augmented(dataset), bound, parts)
+    return parts[0], {"descriptor": bound.name, "arm": "base", "rule": "none", **scores(S, dataset),
+                      "correct": top1_correct(S, dataset), "top1": top1(S, dataset)}
+
+
+def _arm_rows(augmented: Augmented, bound: Descriptor, arm: str, seed: int, rules: Sequence[str],
               reference_scores: np.ndarray) -> list[dict]:
     """:func:`run_arms`' rows of one arm and seed: its views (made already) described and scored, pooled by every
     rule."""
-    augmented = augment(dataset, source, motions, seed)
+    dataset = augmented.dataset
     parts = pairwise_parts(augmented, bound, reference_scores=reference_scores)
     rows = []
     for rule in rules:
         S = pooled_similarity(augmented, bound, parts, rule)
-        rows.append({"descriptor": bound.name, "arm": source.label, "rule": rule, "seed": seed,
+        rows.append({"descriptor": bound.name, "arm": arm, "rule": rule, "seed": seed,
                      **scores(S, dataset), "correct": top1_correct(S, dataset), "top1": top1(S, dataset)})
     return rows
 

@@ -24,7 +24,7 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
-from ..scheduling import SHARED_BASES, launch_order, slots_of
+from ..scheduling import SHARED_BASES, after_bases, launch_order, slots_of
 from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
@@ -128,7 +128,8 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     (the plan's seconds per chapter, :func:`nvslib.plan.chapter_seconds`), each
     finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). The launch order
     (:func:`nvslib.scheduling.launch_order`) reads ``order_by`` (default ``estimates``): :func:`main` gives the plan's
-    seconds of each chapter alone, the order its sharing was counted in (:func:`nvslib.scheduling.shared_once`).
+    seconds of each chapter after the shared bases (:func:`nvslib.scheduling.after_bases`), the order its sharing
+    was counted in (:func:`nvslib.scheduling.shared_once`).
     ``fetch=False``: the caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before
     planning).
     """
@@ -189,13 +190,16 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
                     record_path.write_text(json.dumps(record, indent=1, sort_keys=True))
                     finished[chapter["name"]] = result["seconds"]
                     eta = f"; {plan.time_left(planned, finished, jobs)}" if planned else ""
-                    print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s{eta}", flush=True)
+                    against = f" (plan {planned[chapter['name']]:.0f} s)" if planned else ""
+                    print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s{against}{eta}", flush=True)
                 else:
                     failures.append(result)
                     print(f"[book] {chapter['name']}: FAILED after {result['seconds']:.1f} s: {result['error']}", flush=True)
                     tail = Path(result["log"]).read_text().splitlines()[-15:]
                     if tail:
                         print("\n".join(f"    {line}" for line in tail), flush=True)
+        if planned and finished:
+            print("[book] the plan against the measured times:\n" + plan.against_measured(planned, finished), flush=True)
     if failures:
         raise NvslibError(f"{len(failures)} chapter(s) failed: {', '.join(f['chapter'] for f in failures)}; "
                           f"see the messages above and the logs in {log_dir}")
@@ -275,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_html:
             lines.append(plan.html_line(plan.toc_pages(book_root() / "_toc.yml")))
         print(plan.format_plan(lines, side_by_side), flush=True)
+        order = launch_order({c["name"]: slots_of(c, side_by_side) for c in chapters}, measured_seconds(), after_bases(lines))
+        print("[plan] launch order (longest first, by the last build's times where recorded, else the plan's): "
+              + ", ".join(order), flush=True)
         if args.scheduler:
             print(cluster_plan_line(args.scheduler, chapters, facts, lines, side_by_side), flush=True)
         if args.plan:
@@ -298,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"on {side_by_side} processes", flush=True)
                 print(f"[book] {SHARED_BASES}: done in {compute_shared_bases(lines, side_by_side):.1f} s", flush=True)
         timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
-                               order_by=plan.chapter_seconds(lines, alone=True))
+                               order_by=after_bases(lines))
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2

@@ -62,13 +62,13 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     from contextlib import nullcontext
 
     from .. import calibration, plan
-    from ..scheduling import SHARED_BASES, launch_order, schedule, shared_bases, shared_once, slots_of
+    from ..scheduling import SHARED_BASES, after_bases, launch_order, schedule, shared_bases, shared_once, slots_of
 
     with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
         lines = _plan_lines(chapters)
     slots = {c["name"]: slots_of(c, jobs or 1) for c in chapters}
-    order = launch_order(slots, measured or {}, plan.chapter_seconds(lines, alone=True))
     lines = shared_bases(lines) + lines  # computed first, on every slot
+    order = launch_order(slots, measured or {}, after_bases(lines))
     order, slots = [SHARED_BASES, *order], {SHARED_BASES: jobs or 1, **slots}
     first = plan.chapter_seconds(shared_once(lines, order))  # in order only: each chapter's time, to schedule them
     if SHARED_BASES in first:
