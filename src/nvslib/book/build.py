@@ -275,11 +275,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"{facts['gpus']} GPUs; each has nvslib {__version__}, this machine's data and cache folders and what the "
                   "chapters need", flush=True)
         side_by_side = min(jobs, len(chapters) or 1)  # chapters at a time
-        lines = plan_lines(chapters, side_by_side, measured_seconds())
+        measured = measured_seconds()
+        lines = plan_lines(chapters, side_by_side, measured)
         if not args.no_html:
             lines.append(plan.html_line(plan.toc_pages(book_root() / "_toc.yml")))
         print(plan.format_plan(lines, side_by_side), flush=True)
-        order = launch_order({c["name"]: slots_of(c, side_by_side) for c in chapters}, measured_seconds(), after_bases(lines))
+        first_build_order = after_bases(lines)  # what orders the chapters without a measured time
+        order = launch_order({c["name"]: slots_of(c, side_by_side) for c in chapters}, measured, first_build_order)
         print("[plan] launch order (longest first, by the last build's times where recorded, else the plan's): "
               + ", ".join(order), flush=True)
         if args.scheduler:
@@ -305,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"on {side_by_side} processes", flush=True)
                 print(f"[book] {SHARED_BASES}: done in {compute_shared_bases(lines, side_by_side):.1f} s", flush=True)
         timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
-                               order_by=after_bases(lines))
+                               order_by=first_build_order)
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2
