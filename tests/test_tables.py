@@ -170,6 +170,12 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     assert table[0].split() == ["plan", "(s)", "measured", "(s)", "x", "plan"] and table[1].split() == ["chapter"]
     assert table[2].split() == ["a", "53.0", "106.0", "2.00"] and table[3].split() == ["b", "3.0", "3.0", "1.00"]
     assert table[4].split() == ["(all)", "56.0", "109.0", "1.95"]
+    steps = plan.against_measured({"(shared bases)": 132.0}, {"(shared bases)": 154.0}, total=False).splitlines()
+    assert steps[1].split() == ["step"] and steps[2].split() == ["(shared", "bases)", "132.0", "154.0", "1.17"]
+    assert len(steps) == 3  # no total row
+    # the shared bases on 2 processes: the longest on one, the next two on the other
+    bases = [plan.Line("(shared bases)", "corridor", d, n, 0, 1.0) for d, n in (("a", 90), ("b", 50), ("c", 30))]
+    assert plan.packed_seconds(bases, 2) == 90.0 and plan.packed_seconds(bases, 1) == 170.0
 
 
 
@@ -180,7 +186,7 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
 
     for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
-    monkeypatch.setattr(plan, "seconds_per_exact_view", lambda: 2.0)
+    monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: {"moved": 2.0, "traverse": 3.0}[use])
     monkeypatch.setattr(plan, "cached_count", lambda d, paths: 0)
     monkeypatch.setattr(plan, "far_places_drawn", lambda ds, spec, seeds: [set(range(40)), set(range(30, 80))])
     street = SimpleNamespace(n_reference=200, reference_paths=[f"{i}.png" for i in range(200)],
@@ -189,11 +195,12 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     sad = SimpleNamespace(bind=lambda ds: "sad configured")
     p = {"places": 50, "per_place": 2, "seeds": [0, 1], "query_offsets": [0.0, 1.0, 2.0], "descriptors_used": ["sad", "hog"],
          "learned_depth": []}
-    warp, exact, described = plan.street_lines("extra_views", p, street, {"sad": sad})
+    warp, exact, traversed, described = plan.street_lines("extra_views", p, street, {"sad": sad})
     views = 50 * 2 * 2  # per arm
     assert (warp.images, warp.seconds) == (2 * views, 2 * views)  # prior and true depth
     traverses = 3 * 50  # 50 places are not the registered dataset's 200: every query traverse is the chapter's own
-    assert (exact.images, exact.seconds) == (views + traverses, 2 * (views + traverses))
+    assert (exact.images, exact.seconds) == (views, 2 * views)  # the oracle's views, timed as moved cameras
+    assert (traversed.images, traversed.seconds) == (traverses, 3 * traverses)  # images and depth, timed as traverses
     controls = 50 + 80  # a duplicate's file per place; the far places the two seeds draw
     assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views + controls  # hog: not usable
     # per traverse: the references once; per seed two synthetic arms' and the oracle's views, a duplicate per place,
@@ -211,7 +218,7 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
 
     for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
-    monkeypatch.setattr(plan, "seconds_per_exact_view", lambda: 2.0)
+    monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: 2.0)
     spec = build.book_root() / "book" / "chapters.yml"
     for profile in ("quick", "paper"):
         chapters = chapters_of(spec, None, profile)
@@ -226,3 +233,33 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     assert [line.descriptor for line in fidelity[2:]] == p["descriptors_used"]
     assert plan.toc_pages(build.book_root() / "_toc.yml") == 1 + len({c["output"] for c in build.chapters_of(spec)}) + 1
     assert "Jupyter Book's build included" in plan.format_plan([*lines, plan.html_line(3)], 2)
+
+
+def test_a_calibration_is_the_median_of_timed_calls_after_an_untimed_one_and_times_every_tiled_row(monkeypatch):
+    """One timed call of a few milliseconds is at the machine's mercy (a block's first BLAS call took 4x the next
+    ones here): the calibration takes the median of up to five after a warm-up, and the row calibration scores
+    every tiled row (the study scores each distinct image once, which would time three rows for 24)."""
+    from nvslib import calibration
+    from nvslib.augment.database import rowwise_similarity, score_each_row
+    from nvslib.errors import ConfigError
+
+    clock, durations = [0.0], iter([7.0, 5.0, 1.0, 2.0, 100.0, 3.0, 9.0])
+    monkeypatch.setattr(calibration.time, "perf_counter", lambda: clock[0])
+    advance = lambda: clock.__setitem__(0, clock[0] + next(durations))
+    assert calibration._median_call(advance, budget_s=1000.0) == 3.0  # 7 untimed; the median of 5, 1, 2, 100, 3
+    durations = iter([7.0, 5.0])
+    assert calibration._median_call(advance) == 5.0  # one call past the budget is enough
+    monkeypatch.undo()
+
+    scored = []
+
+    class Counting:
+        def query_scorer(self, queries):
+            return lambda rows: scored.append(len(rows)) or rows @ queries.T
+
+    features = np.tile(np.eye(3), (2, 1))  # three distinct rows, each twice
+    queries = np.arange(6.0).reshape(2, 3)
+    assert np.array_equal(score_each_row(Counting(), features, queries), rowwise_similarity(Counting(), features, queries))
+    assert len(scored) == 6 + 3  # every row, then each distinct one once
+    with pytest.raises(ConfigError, match="use must be one of moved, traverse, orbit"):
+        calibration.seconds_per_exact_view("sideways")

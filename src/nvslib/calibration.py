@@ -111,42 +111,51 @@ def seconds_per_image(descriptor, shape: tuple[int, int], sample=None) -> float:
 MATCH_BLOCK = 24  # calibration features tiled to a 24 x 24 block: per-pair cost without per-call overhead
 
 
+def _median_call(call, budget_s: float = 0.5, rounds: int = 5) -> float:
+    """The median seconds of ``call()`` after one untimed call (first-call allocations, a BLAS kernel's first use
+    at this size): timed ``rounds`` times, fewer when they pass ``budget_s`` (at least once). One timed call of a
+    few milliseconds moves by a factor of several with the machine's other work; the median of five does not."""
+    call()
+    times = []
+    while len(times) < rounds and (not times or sum(times) < budget_s):
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
 def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
     """Seconds to score one (reference, query) pair with ``descriptor``'s own matching (a cosine for a holistic
     descriptor, region or patch matching for CoHOG and Patch-NetVLAD), measured once on a block of
-    calibration features and cached."""
+    calibration features (:func:`_median_call`) and cached."""
 
     def measure() -> float:
         rng = np.random.default_rng(1)
         features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
         block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
-        descriptor.pairwise_similarity(block[:2], block[:2])  # warm-up
-        start = time.perf_counter()
-        descriptor.pairwise_similarity(block, block)
-        return (time.perf_counter() - start) / MATCH_BLOCK**2
+        return _median_call(lambda: descriptor.pairwise_similarity(block, block)) / MATCH_BLOCK**2
 
-    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK}
+    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK,
+              "timing": "median"}
     return _calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
 
 
 def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int) -> float:
     """Seconds per (image, query) pair when each image is scored on its own against ``n_query`` queries
     (:func:`nvslib.augment.database.rowwise_similarity`, the extra-views study: one call per image, the queries'
-    part made once), measured once per query count and cached."""
-    from .augment.database import rowwise_similarity
+    part made once; each distinct image once, so the calibration's tiled rows are each scored, :func:`~nvslib.augment.database.score_each_row`),
+    measured once per query count (:func:`_median_call`) and cached."""
+    from .augment.database import score_each_row
 
     def measure() -> float:
         rng = np.random.default_rng(1)
         features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
         queries = np.concatenate([features] * -(-n_query // len(features)))[:n_query]
         rows = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
-        rowwise_similarity(descriptor, rows[:2], queries)  # warm-up
-        start = time.perf_counter()
-        rowwise_similarity(descriptor, rows, queries)
-        return (time.perf_counter() - start) / (MATCH_BLOCK * n_query)
+        return _median_call(lambda: score_each_row(descriptor, rows, queries)) / (MATCH_BLOCK * n_query)
 
     fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "rows": MATCH_BLOCK,
-              "queries": int(n_query)}
+              "queries": int(n_query), "timing": "median"}
     return _calibrated(f"rows-{descriptor.name}", fields, "seconds_per_pair", measure)
 
 
@@ -231,13 +240,32 @@ def seconds_per_view(synthesizer, dataset) -> float:
     return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
 
 
-def seconds_per_exact_view() -> float:
-    """Seconds to ray-cast one exact view of the rendered street from a moved camera (the extra-views
-    chapter's oracle) and write it, measured once and cached."""
-    from . import street
-    from .synthesis import Motion
+EXACT_VIEW_USES = ("moved", "traverse", "orbit")
 
-    def measure() -> float:
+
+def seconds_per_exact_view(use: str = "moved") -> float:
+    """Seconds to ray-cast one exact image of the rendered street as a chapter uses it, measured once and cached:
+
+    * ``moved``: from a place's camera moved by a :class:`~nvslib.synthesis.Motion`, the image alone, written (the
+      extra-views chapter's oracle);
+    * ``traverse``: a query traverse's image and its true depth at another offset, both written
+      (:func:`nvslib.street.write_images`, the extra-views chapter's other traverses);
+    * ``orbit``: the image and depth from a camera orbiting about the town's first places at the fidelity
+      chapter's angles, not written (:func:`nvslib.fidelity.rendered_study`'s truths).
+
+    What a view shows moves its time (the ground's texture, the sky, the shadow rays): an orbit's image took
+    1.4-1.8x a moved one's here, so each use is timed on its own poses."""
+    import tempfile
+
+    from . import street
+    from .synthesis import Motion, Viewpoint, intrinsics, relative_pose
+
+    if use not in EXACT_VIEW_USES:
+        from .errors import ConfigError
+
+        raise ConfigError(f"use must be one of {', '.join(EXACT_VIEW_USES)}, got {use!r}")
+
+    def moved() -> float:
         street.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up: compilation, textures
         with _view_files() as save:
             start = time.perf_counter()
@@ -245,5 +273,27 @@ def seconds_per_exact_view() -> float:
                 save(street.exact_view(i + 1, Motion(0.2 + 0.1 * i, 0.0, 2.0)))
             return (time.perf_counter() - start) / CALIBRATION_IMAGES
 
-    return _calibrated("view-exact", {"shape": list(street.SHAPE), "street": street.VERSION, "written": "png"},
-                       "seconds_per_view", measure)
+    def traverse() -> float:
+        street.exact_view(0, Motion(0.3, 0.0, 1.0))  # warm-up
+        with tempfile.TemporaryDirectory() as folder:
+            start = time.perf_counter()
+            street.write_images(folder, n=CALIBRATION_IMAGES, lateral=0.5, sides=("query",))
+            return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
+    def orbit() -> float:
+        shape = street.SHAPE
+        K = intrinsics(shape[1], shape[0])
+        poses = []
+        for z, viewpoint in ((0.0, Viewpoint(0, 20, 0.1)), (12.0, Viewpoint(30, 0, 0.1)), (24.0, Viewpoint(0, 45, 0.1))):
+            source = street.traverse_pose(street.along(0) + z)
+            pivot = float(street.render(source, K, shape)[1].mean())  # and the warm-up
+            poses.append(relative_pose(viewpoint, pivot) @ source)
+        start = time.perf_counter()
+        for pose in poses[:CALIBRATION_IMAGES]:
+            street.render(pose, K, shape)
+        return (time.perf_counter() - start) / min(len(poses), CALIBRATION_IMAGES)
+
+    fields = {"shape": list(street.SHAPE), "street": street.VERSION, "written": "png"}
+    if use != "moved":  # the oracle's calibration kept its key
+        fields["use"] = use
+    return _calibrated("view-exact", fields, "seconds_per_view", {"moved": moved, "traverse": traverse, "orbit": orbit}[use])

@@ -101,7 +101,9 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     synthesised = (STREET_ARMS_RENDERED + len(learned)) * views
     warp = synthesis.get("warp")
     lines = [Line(chapter, "rendered street", "(views: warp)", synthesised, 0, seconds_per_view(warp, street)),
-             Line(chapter, "rendered street", "(views: exact)", views + traverses, 0, seconds_per_exact_view())]
+             Line(chapter, "rendered street", "(views: exact)", views, 0, seconds_per_exact_view("moved"))]
+    if traverses:
+        lines.append(Line(chapter, "rendered street", "(traverses: exact)", traverses, 0, seconds_per_exact_view("traverse")))
     shape = street.reference_image(0).shape[:2]
     base = list(street.reference_paths[:places])
     seeds = parameters.get("seeds", [0])
@@ -194,7 +196,7 @@ def fidelity_lines(chapter: str, parameters: dict, usable: dict) -> list[Line]:
     views = positions * viewpoints * len(fidelity.street_synthesizers(learned))
     truths = positions * (1 + viewpoints * FIDELITY_PIVOTS)
     town = load("rendered")
-    lines = [Line(chapter, "rendered street", "(views: exact)", truths, 0, seconds_per_exact_view()),
+    lines = [Line(chapter, "rendered street", "(views: exact)", truths, 0, seconds_per_exact_view("orbit")),
              Line(chapter, "rendered street", "(views: warp)", views, 0, seconds_per_view(synthesis.get("warp"), town))]
     for name in parameters.get("descriptors_used", []):
         if name in usable:
@@ -299,7 +301,7 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
             for line in lines]
 
 
-JUPYTER_BOOK_S_PER_PAGE = 1.0  # jupyter-book build of the executed book: 14 s for its 15 chapters and 5 pages here
+JUPYTER_BOOK_S_PER_PAGE = 0.25  # jupyter-book build of the executed book: 3.5 and 4.2 s for its 17 pages in two cold builds here
 
 
 def html_line(pages: int) -> Line:
@@ -344,17 +346,27 @@ def time_left(estimates: dict[str, float], finished: dict[str, float], jobs: int
             f"(the plan x {ratio:.2f}, as the chapters so far compared with it)")
 
 
-def against_measured(estimates: dict[str, float], finished: dict[str, float]) -> str:
+def against_measured(estimates: dict[str, float], finished: dict[str, float], total: bool = True) -> str:
     """The build log's last table: each chapter run, its plan and its measured seconds and their ratio (longest
-    plan first), and the totals; the plan is held to 30% a chapter and 20% in all."""
+    plan first), and (``total``) the totals; the plan is held to 30% a chapter and 20% in all."""
     import pandas as pd
 
     names = sorted((c for c in finished if c in estimates), key=lambda c: -estimates[c])
     table = pd.DataFrame({"plan (s)": [estimates[c] for c in names], "measured (s)": [finished[c] for c in names]},
-                         index=pd.Index(names, name="chapter"))
-    table.loc["(all)"] = table.sum()
+                         index=pd.Index(names, name="chapter" if total else "step"))
+    if total:
+        table.loc["(all)"] = table.sum()
     table["x plan"] = table["measured (s)"] / table["plan (s)"]
     return table.round({"plan (s)": 1, "measured (s)": 1, "x plan": 2}).to_string()
+
+
+def packed_seconds(lines: list[Line], slots: int) -> float:
+    """Wall seconds of ``lines`` run ``slots`` at a time, each on the least loaded slot, longest first (the
+    build's first step: its shared bases on every slot)."""
+    loads = [0.0] * max(1, slots)
+    for seconds in sorted((line.seconds for line in lines), reverse=True):
+        loads[loads.index(min(loads))] += seconds
+    return max(loads)
 
 
 def wall_minutes(lines: list[Line], jobs: int) -> float:

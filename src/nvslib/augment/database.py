@@ -131,16 +131,17 @@ def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_featu
     features (a place's duplicates, a far place drawn twice) are scored once."""
     firsts, positions = distinct([f.tobytes() for f in features])
     unique = features if len(firsts) == len(features) else features[firsts]
-    return _rows(descriptor, unique, query_features, n_jobs)[positions]
+    return score_each_row(descriptor, unique, query_features, n_jobs)[positions]
 
 
-def _rows(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray, n_jobs: int) -> np.ndarray:
-    """:func:`rowwise_similarity` of every row of ``features`` (in ``n_jobs`` processes)."""
+def score_each_row(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray, n_jobs: int = 1) -> np.ndarray:
+    """:func:`rowwise_similarity` of every row of ``features``, equal rows too (in ``n_jobs`` processes): the
+    work one distinct image costs (what :func:`nvslib.calibration.seconds_per_row_pair` times)."""
     if n_jobs > 1 and len(features) >= 4 * n_jobs:
         from joblib import Parallel, delayed
 
         shares = np.array_split(np.arange(len(features)), n_jobs)
-        return np.concatenate(Parallel(n_jobs=n_jobs)(delayed(_rows)(descriptor, features[share], query_features, 1)
+        return np.concatenate(Parallel(n_jobs=n_jobs)(delayed(score_each_row)(descriptor, features[share], query_features, 1)
                                                       for share in shares))
     with fixed_threads():
         score = descriptor.query_scorer(query_features)  # the queries' part of the scoring done once

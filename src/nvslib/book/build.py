@@ -299,13 +299,17 @@ def main(argv: list[str] | None = None) -> int:
 
         disconnect()  # the chapters' kernels connect themselves; no live client across the fork
     start = time.perf_counter()
+    steps_planned, steps_measured = {}, {}  # the build's steps beside the chapters, against the plan
     try:
         if not args.scheduler:  # the bases several chapters need, first, on every slot (on a cluster: its workers')
             bases = [line for line in lines if line.chapter == SHARED_BASES]
             if bases:
                 print(f"[book] {SHARED_BASES}: {len(bases)} bases (dataset x descriptor) that several chapters need, "
                       f"on {side_by_side} processes", flush=True)
-                print(f"[book] {SHARED_BASES}: done in {compute_shared_bases(lines, side_by_side):.1f} s", flush=True)
+                steps_planned[SHARED_BASES] = plan.packed_seconds(bases, side_by_side)
+                steps_measured[SHARED_BASES] = compute_shared_bases(lines, side_by_side)
+                print(f"[book] {SHARED_BASES}: done in {steps_measured[SHARED_BASES]:.1f} s "
+                      f"(plan {steps_planned[SHARED_BASES]:.0f} s on {side_by_side} processes)", flush=True)
         timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
                                order_by=first_build_order)
     except NvslibError as exc:
@@ -324,7 +328,12 @@ def main(argv: list[str] | None = None) -> int:
         jb = Path(sys.executable).parent / "jupyter-book"
         t0 = time.perf_counter()
         subprocess.run([str(jb), "build", str(book_root()), "--quiet"], check=True)
-        print(f"[book] jupyter-book {time.perf_counter() - t0:.1f} s; HTML: {book_root() / '_build' / 'html' / 'index.html'}")
+        html = next(line for line in lines if line.chapter == plan.html_line(0).chapter)
+        steps_planned[html.chapter], steps_measured[html.chapter] = html.seconds, time.perf_counter() - t0
+        print(f"[book] jupyter-book {steps_measured[html.chapter]:.1f} s; HTML: {book_root() / '_build' / 'html' / 'index.html'}")
+    if steps_measured:
+        print("[book] the build's other steps against the plan (wall seconds):\n"
+              + plan.against_measured(steps_planned, steps_measured, total=False), flush=True)
     print(f"[book] total {time.perf_counter() - start:.1f} s")
     return 0
 
