@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import pandas as pd
@@ -176,6 +178,13 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     # the shared bases on 2 processes: the longest on one, the next two on the other
     bases = [plan.Line("(shared bases)", "corridor", d, n, 0, 1.0) for d, n in (("a", 90), ("b", 50), ("c", 30))]
     assert plan.packed_seconds(bases, 2) == 90.0 and plan.packed_seconds(bases, 1) == 170.0
+    # the wall: the bases (90 s on 2 slots), then a chapter on its 2 processes (100 s) holding both slots, then
+    # 40 s and 30 s side by side (each + its 3 s start), then Jupyter Book (4 pages)
+    chapters = [plan.Line("pool", "d", "x", 200, 0, 1.0, processes=2), plan.Line("b", "d", "x", 40, 0, 1.0),
+                plan.Line("c", "d", "x", 30, 0, 1.0), plan.html_line(4)]
+    expected = 90.0 + (100.0 + 3.0) + (40.0 + 3.0) + 4 * plan.JUPYTER_BOOK_S_PER_PAGE
+    assert plan.wall_seconds([*bases, *chapters], 2) == pytest.approx(expected)
+    assert plan.wall_seconds([*bases, *chapters], 2) > plan.total_seconds([*bases, *chapters]) / 2  # not total / jobs
 
 
 
@@ -187,6 +196,8 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: {"moved": 2.0, "traverse": 3.0}[use])
+    monkeypatch.setattr(plan, "seconds_per_view_check", lambda ds: 0.5)
+    monkeypatch.setattr(plan, "seconds_per_feature_read", lambda d, shape: 0.25)
     monkeypatch.setattr(plan, "cached_count", lambda d, paths: 0)
     monkeypatch.setattr(plan, "far_places_drawn", lambda ds, spec, seeds: [set(range(40)), set(range(30, 80))])
     street = SimpleNamespace(n_reference=200, reference_paths=[f"{i}.png" for i in range(200)],
@@ -195,7 +206,7 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     sad = SimpleNamespace(bind=lambda ds: "sad configured")
     p = {"places": 50, "per_place": 2, "seeds": [0, 1], "query_offsets": [0.0, 1.0, 2.0], "descriptors_used": ["sad", "hog"],
          "learned_depth": []}
-    warp, exact, traversed, described = plan.street_lines("extra_views", p, street, {"sad": sad})
+    warp, exact, traversed, looked_up, described, read = plan.street_lines("extra_views", p, street, {"sad": sad})
     views = 50 * 2 * 2  # per arm
     assert (warp.images, warp.seconds) == (2 * views, 2 * views)  # prior and true depth
     traverses = 3 * 50  # 50 places are not the registered dataset's 200: every query traverse is the chapter's own
@@ -206,6 +217,14 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     # per traverse: the references once; per seed two synthetic arms' and the oracle's views, a duplicate per place,
     # the far places that seed draws
     assert described.pairs == 3 * 50 * (50 + 3 * views + 2 * 50 + 40 + 50)
+    # each offset looks every synthesised arm's and control's view up twice, in the chapter's own process
+    assert looked_up.serial and looked_up.images == 2 * 3 * (2 + 2) * views and looked_up.seconds == 0.5 * looked_up.images
+    assert replace(looked_up, processes=2).seconds == looked_up.seconds
+    assert replace(described, processes=2).seconds == described.seconds / 2
+    # per offset every (arm, seed) reads its 50 queries and its images back (5 arms: 2 synthetic, the oracle, 2
+    # controls), the base its references and queries; less what was described there and then
+    assert read.descriptor == "(features read back)" and read.images == 3 * (5 * 2 * 50 + 5 * views + 2 * 50) - described.images
+    assert read.seconds == 0.25 * read.images
 
 
 def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own(monkeypatch, corridor, town):
@@ -219,6 +238,8 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: 2.0)
+    monkeypatch.setattr(plan, "seconds_per_view_check", lambda ds: 1e-4)
+    monkeypatch.setattr(plan, "seconds_of_fidelity_fixed_studies", lambda descriptors, angles: 5.0)
     spec = build.book_root() / "book" / "chapters.yml"
     for profile in ("quick", "paper"):
         chapters = chapters_of(spec, None, profile)
@@ -230,7 +251,8 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     viewpoints = 2 * len(p["angles"])
     assert fidelity[0].descriptor == "(views: exact)" and fidelity[0].images == len(p["positions"]) * (1 + viewpoints * plan.FIDELITY_PIVOTS)
     assert fidelity[1].descriptor == "(views: warp)" and fidelity[1].images % (len(p["positions"]) * viewpoints) == 0
-    assert [line.descriptor for line in fidelity[2:]] == p["descriptors_used"]
+    assert [line.descriptor for line in fidelity[2:-1]] == p["descriptors_used"]
+    assert fidelity[-1].descriptor == "(ground, stereo, edge studies)" and fidelity[-1].seconds == 5.0
     assert plan.toc_pages(build.book_root() / "_toc.yml") == 1 + len({c["output"] for c in build.chapters_of(spec)}) + 1
     assert "Jupyter Book's build included" in plan.format_plan([*lines, plan.html_line(3)], 2)
 
@@ -263,3 +285,17 @@ def test_a_calibration_is_the_median_of_timed_calls_after_an_untimed_one_and_tim
     assert len(scored) == 6 + 3  # every row, then each distinct one once
     with pytest.raises(ConfigError, match="use must be one of moved, traverse, orbit"):
         calibration.seconds_per_exact_view("sideways")
+
+
+def test_the_extra_views_look_ups_and_the_fidelity_studies_are_timed_once_as_the_chapters_run_them(monkeypatch, town):
+    """The two calibrations of the chapters' work beside describing and rendering: a view's cache look-up on the
+    town (the real call) and the fidelity chapter's fixed studies (run once, then read back from the cache)."""
+    from nvslib import calibration, fidelity
+
+    check = calibration.seconds_per_view_check(town)
+    assert 0 < check < 0.05
+    seconds = calibration.seconds_of_fidelity_fixed_studies([descriptors.get("sad")], [5])
+    assert seconds > 0
+    monkeypatch.setattr(fidelity, "motorcycle", lambda: pytest.fail("measured twice"))
+    assert calibration.seconds_of_fidelity_fixed_studies([descriptors.get("sad")], [5]) == seconds
+    assert calibration.seconds_per_view_check(town) == check

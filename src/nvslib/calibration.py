@@ -240,6 +240,44 @@ def seconds_per_view(synthesizer, dataset) -> float:
     return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
 
 
+def seconds_per_view_check(dataset) -> float:
+    """Seconds to find a synthesised view's cache path without making it (``view_file(..., make=False)``), as the
+    extra-views study does for every view of every arm at each query offset, in its own process (before it makes
+    the missing ones and again as it lists each arm's images): the median of timed rounds over 100 views of
+    ``dataset``, measured once and cached."""
+    from .augment.arms import MotionSpec, Synthesized, draw_motions
+    from .synthesis import get
+
+    def measure() -> float:
+        source = Synthesized(get("warp")).bind(dataset)
+        motions = draw_motions(dataset.n_reference, MotionSpec(per_place=1), 0)
+        calls = [(i % dataset.n_reference, motions[i % dataset.n_reference][0]) for i in range(100)]
+        return _median_call(lambda: [source.view_file(dataset, i, m, 0, make=False) for i, m in calls]) / len(calls)
+
+    return _calibrated("view-check", {"dataset": dataset.name, "n_reference": dataset.n_reference}, "seconds_per_call",
+                       measure)
+
+
+def seconds_of_fidelity_fixed_studies(descriptors, angles) -> float:
+    """Seconds of the fidelity chapter's studies that no parameter but ``angles`` and the descriptors sizes: the
+    ground study at the chapter's viewpoints, the stereo pair's study (every depth map, each descriptor's gain) and
+    its depth-edge rules (:mod:`nvslib.fidelity`), run once as the chapter runs them and cached."""
+    from . import fidelity
+    from .synthesis import Viewpoint
+
+    def measure() -> float:
+        start = time.perf_counter()
+        viewpoints = [Viewpoint(0, a, 0.1) for a in angles] + [Viewpoint(a, 0, 0.1) for a in angles]
+        fidelity.ground_study(fidelity.ground_synthesizers(), viewpoints)
+        pair = fidelity.motorcycle()
+        fidelity.stereo_study(pair, fidelity.stereo_depths(pair), descriptors)
+        fidelity.edge_rule_study(pair)
+        return time.perf_counter() - start
+
+    fields = {"descriptors": sorted(f"{d.name}-{d.config_hash}" for d in descriptors), "angles": list(angles)}
+    return _calibrated("fidelity-fixed", fields, "seconds", measure)
+
+
 EXACT_VIEW_USES = ("moved", "traverse", "orbit")
 
 

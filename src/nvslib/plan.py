@@ -16,8 +16,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, replace
 
-from .calibration import (seconds_per_exact_view, seconds_per_feature_read, seconds_per_grid_row, seconds_per_image,
-                          seconds_per_pair, seconds_per_row_pair, seconds_per_view)
+from .calibration import (seconds_of_fidelity_fixed_studies, seconds_per_exact_view, seconds_per_feature_read,
+                          seconds_per_grid_row, seconds_per_image, seconds_per_pair, seconds_per_row_pair,
+                          seconds_per_view, seconds_per_view_check)
 
 INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the query and the reference set
 
@@ -42,12 +43,13 @@ class Line:
     shared_images: int = 0  # of images - cached: made or described by an earlier chapter (shared_once)
     shared_pairs: int = 0
     processes: int = 1  # the chapter's own worker processes (n_jobs) that share this line's work
+    serial: bool = False  # done in the chapter's own process, not shared out over its worker processes
 
     @property
     def seconds(self) -> float:
         """The line's time in this build: what no earlier chapter in the launch order computes, over its processes."""
         return ((self.images - self.cached - self.shared_images) * self.seconds_per_image
-                + (self.pairs - self.shared_pairs) * self.seconds_per_pair) / self.processes
+                + (self.pairs - self.shared_pairs) * self.seconds_per_pair) / (1 if self.serial else self.processes)
 
 
 def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
@@ -78,6 +80,7 @@ def injection_draws(chapter: str, parameters: dict, sizes: dict[str, int]) -> li
 
 
 STREET_ARMS_RENDERED = 2  # the extra-views chapter's street arms that synthesise: prior depth, true depth
+STREET_CONTROLS = 2  # and its controls: duplicates, far places
 
 
 def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[Line]:
@@ -110,15 +113,27 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     far = far_places_drawn(street.subset(range(places), range(places)), MotionSpec(per_place=parameters.get("per_place", 1)), seeds)
     controls = places + len(set().union(*far))  # a duplicate's file per place; the held-out places drawn
     scored = offsets * places * augment_rows(places, synthesised + views, seeds, far)  # the oracle's views too
+    # every synthesised arm's and control's view is looked up at each offset, before the missing ones are made and
+    # again as each arm's images are listed, in the chapter's own process
+    looked_up = 2 * offsets * (STREET_ARMS_RENDERED + len(learned) + STREET_CONTROLS) * views
+    lines.append(Line(chapter, "rendered street", "(view look-ups)", looked_up, 0, seconds_per_view_check(street),
+                      serial=True))
+    arms = STREET_ARMS_RENDERED + len(learned) + 1 + STREET_CONTROLS  # the synthesised arms, the oracle, the controls
     for name in parameters.get("descriptors_used", []):
         if name in usable:
             d = usable[name].bind(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
             cached = cached_count(d, base)
             # the registered traverse (its references and queries) is the rendered dataset the grid chapters describe
             work = ((("base", street.name, d.config_hash), 2 * places - cached),) if registered else ()
-            lines.append(Line(chapter, "rendered street", name, places + offsets * places + synthesised + views + controls,
+            described = places + offsets * places + synthesised + views + controls
+            lines.append(Line(chapter, "rendered street", name, described,
                               cached, seconds_per_image(d, shape, sample=street.reference_paths), scored,
                               seconds_per_row_pair(d, shape, places), image_work=work))
+            # at each offset every (arm, seed) reads its queries' and its images' features back, and the base its
+            # references' and queries': all but the ones described there and then
+            read = offsets * (arms * len(seeds) * places + arms * views + 2 * places) - described
+            lines.append(Line(chapter, "rendered street", "(features read back)", max(read, 0), 0,
+                              seconds_per_feature_read(d, shape)))
     return lines
 
 
@@ -203,6 +218,9 @@ def fidelity_lines(chapter: str, parameters: dict, usable: dict) -> list[Line]:
             described = 2 * views + 2 * positions * viewpoints * FIDELITY_PIVOTS
             lines.append(Line(chapter, "rendered street", name, described, 0,
                               seconds_per_image(usable[name].bind(town), FIDELITY_SHAPE, sample=town.reference_paths)))
+    used = [usable[name] for name in parameters.get("descriptors_used", []) if name in usable]
+    lines.append(Line(chapter, "motorcycle pair", "(ground, stereo, edge studies)", 1, 0,
+                      seconds_of_fidelity_fixed_studies(used, parameters.get("angles", []))))
     return lines
 
 
@@ -369,9 +387,28 @@ def packed_seconds(lines: list[Line], slots: int) -> float:
     return max(loads)
 
 
+def wall_seconds(lines: list[Line], jobs: int) -> float:
+    """The build's wall seconds by the plan, its steps one after the other as the build runs them: the shared bases
+    packed on ``jobs`` slots (:func:`packed_seconds`), the chapters launched longest first, each as soon as its slots
+    are free (a chapter with its own worker processes holds that many: :func:`nvslib.scheduling.schedule`) until
+    the last one ends, then Jupyter Book's build. Not total / jobs: a chapter on two processes holds both slots."""
+    from .scheduling import SHARED_BASES, launch_order, schedule
+
+    steps = (SHARED_BASES, html_line(0).chapter)
+    chapters = chapter_seconds([line for line in lines if line.chapter not in steps])
+    slots: dict[str, int] = {}
+    for line in lines:
+        if line.chapter in chapters:
+            slots[line.chapter] = max(slots.get(line.chapter, 1), min(max(jobs, 1), line.processes))
+    starts = schedule(launch_order(slots, {}, chapters), chapters, slots, max(jobs, 1))
+    last_end = max((starts[name] + chapters[name] for name in chapters), default=0.0)
+    return (packed_seconds([line for line in lines if line.chapter == SHARED_BASES], jobs) + last_end
+            + sum(line.seconds for line in lines if line.chapter == steps[1]))
+
+
 def wall_minutes(lines: list[Line], jobs: int) -> float:
-    """Estimated minutes of chapter time, spread over ``jobs`` chapters at a time."""
-    return total_seconds(lines) / 60 / max(jobs, 1)
+    """:func:`wall_seconds` in minutes: what the ``auto`` profile holds to its budget."""
+    return wall_seconds(lines, jobs) / 60
 
 
 def _duration(minutes: float) -> str:
@@ -397,7 +434,8 @@ def format_plan(lines: list[Line], jobs: int) -> str:
             .to_string(float_format=lambda v: f"{v:.3f}"), "",
             f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached, "
             f"{frame['shared'].sum():,} made by an earlier chapter) and "
-            f"{frame['pairs'].sum():,} pairs to score: about {_duration(total)} of chapter time, {_duration(total / max(jobs, 1))} "
-            f"on {jobs} chapters at a time" + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines)
-                                                else "")]
+            f"{frame['pairs'].sum():,} pairs to score: about {_duration(total)} of chapter time"
+            + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines) else "")
+            + f"; {_duration(wall_minutes(lines, jobs))} of wall time on {jobs} chapters at a time (the shared bases first, "
+            "then the chapters longest first, each on its own processes' slots)"]
     return "\n".join(text)
