@@ -185,6 +185,10 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     expected = 90.0 + (100.0 + 3.0) + (40.0 + 3.0) + 4 * plan.JUPYTER_BOOK_S_PER_PAGE
     assert plan.wall_seconds([*bases, *chapters], 2) == pytest.approx(expected)
     assert plan.wall_seconds([*bases, *chapters], 2) > plan.total_seconds([*bases, *chapters]) / 2  # not total / jobs
+    # the summary counts what is described and what is made; read-backs are work, not images to describe
+    text = plan.format_plan([plan.Line("a", "d", "sad", 10, 2, 1.0), plan.Line("a", "d", "(views: warp)", 5, 0, 1.0),
+                             plan.Line("a", "d", "(features read back)", 100, 0, 0.001)], 1)
+    assert "at most 10 images to describe (2 of them cached, 0 described by an earlier chapter), 5 views to make" in text
 
 
 

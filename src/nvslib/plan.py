@@ -426,14 +426,19 @@ def format_plan(lines: list[Line], jobs: int) -> str:
                            "cached": l.cached, "shared": l.shared_images, "s/image": l.seconds_per_image,
                            "pairs": l.pairs - l.shared_pairs, "match (min)": (l.pairs - l.shared_pairs) * l.seconds_per_pair / l.processes / 60,
                            "estimate (min)": l.seconds / 60} for l in lines])
+    # a descriptor's line describes; a "(views: ...)" or "(traverses: ...)" line makes images; the other lines in
+    # parentheses are their own work (feature read-backs, look-ups, grid rows, a chapter's start or fixed studies)
+    described = frame[~frame.descriptor.str.startswith("(")]
+    made = frame[frame.descriptor.str.startswith(("(views", "(traverses"))]
     by_chapter = frame.groupby("chapter", sort=False)[["images", "cached", "shared", "pairs", "estimate (min)"]].sum()
     total = total_seconds(lines) / 60
     text = [by_chapter.to_string(float_format=lambda v: f"{v:.1f}"), "",
             frame.groupby("descriptor", sort=False)[["images", "cached", "shared", "s/image", "match (min)", "estimate (min)"]]
             .agg({"images": "sum", "cached": "sum", "shared": "sum", "s/image": "mean", "match (min)": "sum", "estimate (min)": "sum"})
             .to_string(float_format=lambda v: f"{v:.3f}"), "",
-            f"[plan] at most {frame['images'].sum():,} images to describe ({frame['cached'].sum():,} of them cached, "
-            f"{frame['shared'].sum():,} made by an earlier chapter) and "
+            f"[plan] at most {described['images'].sum():,} images to describe ({described['cached'].sum():,} of them cached, "
+            f"{described['shared'].sum():,} described by an earlier chapter), {made['images'].sum():,} views to make "
+            f"({made['shared'].sum():,} made by an earlier chapter) and "
             f"{frame['pairs'].sum():,} pairs to score: about {_duration(total)} of chapter time"
             + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines) else "")
             + f"; {_duration(wall_minutes(lines, jobs))} of wall time on {jobs} chapters at a time (the shared bases first, "
