@@ -157,7 +157,7 @@ def test_a_base_two_chapters_need_is_computed_first_once_and_read_back_by_both(c
 
 
 def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far():
-    from nvslib import plan
+    from nvslib import plan, scheduling
 
     lines = [plan.Line("a", "corridor", "sad", 100, 0, 0.5), plan.Line("b", "corridor", "sad", 0, 0, 0.5),
              plan.Line("c", "corridor", "sad", 200, 0, 0.5)]
@@ -183,12 +183,13 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     chapters = [plan.Line("pool", "d", "x", 200, 0, 1.0, processes=2), plan.Line("b", "d", "x", 40, 0, 1.0),
                 plan.Line("c", "d", "x", 30, 0, 1.0), plan.html_line(4)]
     expected = 90.0 + (100.0 + 3.0) + (40.0 + 3.0) + 4 * plan.JUPYTER_BOOK_S_PER_PAGE
-    assert plan.wall_seconds([*bases, *chapters], 2) == pytest.approx(expected)
-    assert plan.wall_seconds([*bases, *chapters], 2) > plan.total_seconds([*bases, *chapters]) / 2  # not total / jobs
+    assert scheduling.wall_seconds([*bases, *chapters], 2) == pytest.approx(expected)
+    assert scheduling.wall_seconds([*bases, *chapters], 2) > plan.total_seconds([*bases, *chapters]) / 2  # not total / jobs
     # the summary counts what is described and what is made; read-backs are work, not images to describe
     text = plan.format_plan([plan.Line("a", "d", "sad", 10, 2, 1.0), plan.Line("a", "d", "(views: warp)", 5, 0, 1.0),
                              plan.Line("a", "d", "(features read back)", 100, 0, 0.001)], 1)
     assert "at most 10 images to describe (2 of them cached, 0 described by an earlier chapter), 5 views to make" in text
+    assert "wall time" not in text and "; 2 min of wall time on 1 chapters" in plan.format_plan([plan.Line("a", "d", "sad", 10, 2, 1.0)], 1, 120.0)
 
 
 

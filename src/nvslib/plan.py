@@ -387,37 +387,14 @@ def packed_seconds(lines: list[Line], slots: int) -> float:
     return max(loads)
 
 
-def wall_seconds(lines: list[Line], jobs: int) -> float:
-    """The build's wall seconds by the plan, its steps one after the other as the build runs them: the shared bases
-    packed on ``jobs`` slots (:func:`packed_seconds`), the chapters launched longest first, each as soon as its slots
-    are free (a chapter with its own worker processes holds that many: :func:`nvslib.scheduling.schedule`) until
-    the last one ends, then Jupyter Book's build. Not total / jobs: a chapter on two processes holds both slots."""
-    from .scheduling import SHARED_BASES, launch_order, schedule
-
-    steps = (SHARED_BASES, html_line(0).chapter)
-    chapters = chapter_seconds([line for line in lines if line.chapter not in steps])
-    slots: dict[str, int] = {}
-    for line in lines:
-        if line.chapter in chapters:
-            slots[line.chapter] = max(slots.get(line.chapter, 1), min(max(jobs, 1), line.processes))
-    starts = schedule(launch_order(slots, {}, chapters), chapters, slots, max(jobs, 1))
-    last_end = max((starts[name] + chapters[name] for name in chapters), default=0.0)
-    return (packed_seconds([line for line in lines if line.chapter == SHARED_BASES], jobs) + last_end
-            + sum(line.seconds for line in lines if line.chapter == steps[1]))
-
-
-def wall_minutes(lines: list[Line], jobs: int) -> float:
-    """:func:`wall_seconds` in minutes: what the ``auto`` profile holds to its budget."""
-    return wall_seconds(lines, jobs) / 60
-
-
 def _duration(minutes: float) -> str:
     """``"25 min"``, or seconds under a minute (a small build is not "0 min")."""
     return f"{minutes:.0f} min" if minutes >= 1 else f"{minutes * 60:.0f} s"
 
 
-def format_plan(lines: list[Line], jobs: int) -> str:
-    """The plan as the table ``make book`` prints, with the total and the wall-clock estimate."""
+def format_plan(lines: list[Line], jobs: int, wall_s: float | None = None) -> str:
+    """The plan as the table ``make book`` prints, with the total and (``wall_s``: the schedule's,
+    :func:`nvslib.scheduling.wall_seconds`) the wall-clock estimate."""
     import pandas as pd
 
     if not lines:
@@ -441,6 +418,6 @@ def format_plan(lines: list[Line], jobs: int) -> str:
             f"({made['shared'].sum():,} made by an earlier chapter) and "
             f"{frame['pairs'].sum():,} pairs to score: about {_duration(total)} of chapter time"
             + (", Jupyter Book's build included" if any(l.chapter == html_line(0).chapter for l in lines) else "")
-            + f"; {_duration(wall_minutes(lines, jobs))} of wall time on {jobs} chapters at a time (the shared bases first, "
-            "then the chapters longest first, each on its own processes' slots)"]
+            + (f"; {_duration(wall_s / 60)} of wall time on {jobs} chapters at a time (the shared bases first, "
+               "then the chapters longest first, each on its own processes' slots)" if wall_s is not None else "")]
     return "\n".join(text)

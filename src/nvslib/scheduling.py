@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .plan import Line
+from .plan import Line, chapter_seconds, html_line, packed_seconds
 
 
 def slots_of(chapter: dict, jobs: int) -> int:
@@ -108,11 +108,27 @@ def after_bases(lines: list[Line]) -> dict[str, float]:
     """Each chapter's estimate were it the only chapter after the build's first step (its :data:`SHARED_BASES`
     lines, computed before any chapter): what orders a first build's chapters longest first. A chapter whose
     work is all a shared base (a figure drawn from the base matrices) is short, whatever its images."""
-    from .plan import chapter_seconds
-
     bases = [line for line in lines if line.chapter == SHARED_BASES]
     out = {}
     for name in dict.fromkeys(line.chapter for line in lines if line.chapter != SHARED_BASES):
         own = [line for line in lines if line.chapter == name]
         out[name] = chapter_seconds(shared_once(bases + own, [SHARED_BASES, name])[len(bases):])[name]
     return out
+
+
+def wall_seconds(lines: list[Line], jobs: int) -> float:
+    """The build's wall seconds by the plan, its steps one after the other as the build runs them: the shared bases
+    packed on ``jobs`` slots (:func:`nvslib.plan.packed_seconds`), the chapters launched longest first, each as soon
+    as its slots are free (a chapter with its own worker processes holds that many: :func:`schedule`) until the last
+    one ends, then Jupyter Book's build. Not total / jobs: a chapter on two processes holds both slots. What the
+    ``auto`` profile holds to its budget."""
+    steps = (SHARED_BASES, html_line(0).chapter)
+    chapters = chapter_seconds([line for line in lines if line.chapter not in steps])
+    slots: dict[str, int] = {}
+    for line in lines:
+        if line.chapter in chapters:
+            slots[line.chapter] = max(slots.get(line.chapter, 1), min(max(jobs, 1), line.processes))
+    starts = schedule(launch_order(slots, {}, chapters), chapters, slots, max(jobs, 1))
+    last_end = max((starts[name] + chapters[name] for name in chapters), default=0.0)
+    return (packed_seconds([line for line in lines if line.chapter == SHARED_BASES], jobs) + last_end
+            + sum(line.seconds for line in lines if line.chapter == steps[1]))

@@ -24,7 +24,7 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
-from ..scheduling import SHARED_BASES, after_bases, launch_order, slots_of
+from ..scheduling import SHARED_BASES, after_bases, launch_order, slots_of, wall_seconds
 from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
         lines = plan_lines(chapters, side_by_side, measured)
         if not args.no_html:
             lines.append(plan.html_line(plan.toc_pages(book_root() / "_toc.yml")))
-        print(plan.format_plan(lines, side_by_side), flush=True)
+        print(plan.format_plan(lines, side_by_side, wall_seconds(lines, side_by_side)), flush=True)
         first_build_order = after_bases(lines)  # what orders the chapters without a measured time
         order = launch_order({c["name"]: slots_of(c, side_by_side) for c in chapters}, measured, first_build_order)
         print("[plan] launch order (longest first, by the last build's times where recorded, else the plan's): "

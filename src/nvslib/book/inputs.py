@@ -174,13 +174,13 @@ def not_counted(chapters: list[dict]) -> str:
 def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: float, descriptors=(),
                    datasets=()) -> tuple[str, dict[str, float]]:
     """The largest profile whose estimated chapter time (on ``jobs`` chapters at a time) fits ``budget_min``
-    minutes, and every profile's estimate; ``quick`` when none fits."""
-    from .. import plan
+    minutes, and every profile's estimate (the schedule's wall time); ``quick`` when none fits."""
+    from ..scheduling import wall_seconds
 
     estimates = {}
     for profile in PROFILE_ORDER:
         lines = plan_lines(chapters_of(spec, only, profile, descriptors, datasets), jobs)
-        estimates[profile] = plan.wall_minutes(lines, jobs)
+        estimates[profile] = wall_seconds(lines, jobs) / 60
         if estimates[profile] <= budget_min:
             return profile, estimates
     return PROFILE_ORDER[-1], estimates
