@@ -101,7 +101,8 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     registered = places == street.n_reference and any(abs(o - QUERY_LATERAL) < 1e-9 for o in parameters.get("query_offsets", [0.0]))
     traverses = (offsets - registered) * places  # the other query traverses, rendered by the chapter
     learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
-    synthesised = (STREET_ARMS_RENDERED + len(learned)) * views
+    synthesising = STREET_ARMS_RENDERED + len(learned)  # the arms whose views are synthesised
+    synthesised = synthesising * views
     warp = synthesis.get("warp")
     lines = [Line(chapter, "rendered street", "(views: warp)", synthesised, 0, seconds_per_view(warp, street)),
              Line(chapter, "rendered street", "(views: exact)", views, 0, seconds_per_exact_view("moved"))]
@@ -115,10 +116,10 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
     scored = offsets * places * augment_rows(places, synthesised + views, seeds, far)  # the oracle's views too
     # every synthesised arm's and control's view is looked up at each offset, before the missing ones are made and
     # again as each arm's images are listed, in the chapter's own process
-    looked_up = 2 * offsets * (STREET_ARMS_RENDERED + len(learned) + STREET_CONTROLS) * views
+    looked_up = 2 * offsets * (synthesising + STREET_CONTROLS) * views
     lines.append(Line(chapter, "rendered street", "(view look-ups)", looked_up, 0, seconds_per_view_check(street),
                       serial=True))
-    arms = STREET_ARMS_RENDERED + len(learned) + 1 + STREET_CONTROLS  # the synthesised arms, the oracle, the controls
+    arms = synthesising + 1 + STREET_CONTROLS  # the synthesised arms, the oracle, the controls
     for name in parameters.get("descriptors_used", []):
         if name in usable:
             d = usable[name].bind(street)  # as the chapter uses it (DenseVLAD learns its vocabulary, cached)
