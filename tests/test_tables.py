@@ -245,13 +245,16 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: 2.0)
     monkeypatch.setattr(plan, "seconds_per_view_check", lambda ds: 1e-4)
     monkeypatch.setattr(plan, "seconds_of_fidelity_fixed_studies", lambda descriptors, angles: 5.0)
+    monkeypatch.setattr(plan, "seconds_per_figure_panel", lambda: 0.1)
     spec = build.book_root() / "book" / "chapters.yml"
     for profile in ("quick", "paper"):
         chapters = chapters_of(spec, None, profile)
         lines = plan_lines(chapters)
         assert {c["name"] for c in chapters} == {line.chapter for line in lines} - {scheduling.SHARED_BASES}, profile
         assert any(line.chapter == scheduling.SHARED_BASES for line in lines), profile  # Corridor's base, several chapters
-    fidelity = [line for line in lines if line.chapter == "fidelity"]
+    drawn = {line.chapter for line in lines if line.descriptor == "(figures)" and line.images > 0}
+    assert drawn == {c["name"] for c in chapters} & set(plan.FIGURE_PANELS), drawn  # Corridor and the town present
+    fidelity = [line for line in lines if line.chapter == "fidelity" and line.descriptor != "(figures)"]
     p = next(c for c in chapters if c["name"] == "fidelity")["parameters"]
     viewpoints = 2 * len(p["angles"])
     assert fidelity[0].descriptor == "(views: exact)" and fidelity[0].images == len(p["positions"]) * (1 + viewpoints * plan.FIDELITY_PIVOTS)
@@ -304,3 +307,51 @@ def test_the_extra_views_look_ups_and_the_fidelity_studies_are_timed_once_as_the
     monkeypatch.setattr(fidelity, "motorcycle", lambda: pytest.fail("measured twice"))
     assert calibration.seconds_of_fidelity_fixed_studies([descriptors.get("sad")], [5]) == seconds
     assert calibration.seconds_per_view_check(town) == check
+
+
+def test_the_identity_controls_views_are_described_once_per_source_as_the_feature_cache_finds_them(monkeypatch, corridor):
+    """Every identity view of one source is the same file content, so its feature is described once (the cache is
+    keyed by content): the plan counts the distinct sources of the draws, checked on the views the grid makes."""
+    from nvslib import experiment, plan, synthesis
+    from nvslib.cache import file_hash
+
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_feature_read",
+                 "seconds_per_grid_row"):
+        monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
+    small = corridor.subset(range(20), range(20))
+    p = {"ks": [10, 15], "level": "medium", "seeds": [0, 1, 2]}
+    draws = plan.injection_draws("controls", p, {"query": 20, "reference": 20})
+    identity, warp = synthesis.get("identity"), synthesis.get("warp")
+    sad = {"sad": descriptors.get("sad")}
+    lines = plan.grid_lines("controls", p, "corridor", small, (120, 160), draws, identity, ["sad"], sad)
+    made = {file_hash(path) for seed in p["seeds"]
+            for path in experiment.inject(small, "query", 15, "medium", seed, identity, progress=False).query_paths[-15:]}
+    described = next(line for line in lines if line.descriptor == "sad").images - 40  # the base: 20 + 20
+    assert described == len(made) == len(set().union(*(experiment.injection_plan(20, 15, synthesis.Viewpoint(0, 0, 0), s)[0].tolist() for s in p["seeds"])))
+    assert described < 45  # three draws of 15 from 20 sources overlap
+    views = next(line for line in plan.grid_lines("controls", p, "corridor", small, (120, 160), draws, warp, ["sad"], sad)
+                 if line.descriptor == "sad")
+    assert views.images - 40 == 45  # a warped view depends on its viewpoint: each is its own
+
+
+def test_the_figure_lines_count_the_panels_the_figures_draw(corridor):
+    """The plan's panels of the PR-curve and novel-view chapters are the axes their figures draw (the calibration
+    times one such panel, cached)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from nvslib import calibration, experiment, figures, plan, synthesis
+
+    small = corridor.subset(range(12), range(12))
+    used = [descriptors.get("sad").bind(small), descriptors.get("hog").bind(small)]
+    injected = experiment.inject(small, "query", 4, "large", 0, synthesis.get("identity"), progress=False)
+    fig = figures.curve_rows(small, injected, used, label="+4")
+    assert len(fig.axes) == plan.FIGURE_PANELS["pr_curves"]({}, 1, len(used))
+    fig = figures.novel_view_panel(small, synthesis.get("warp"), levels=["small", "large"])
+    images = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(images) == plan.FIGURE_PANELS["novel_views"]({"levels": ["small", "large"]}, 1, 0)
+    plt.close("all")
+    seconds = calibration.seconds_per_figure_panel()
+    assert 0 < seconds < 2 and calibration.seconds_per_figure_panel() == seconds

@@ -335,3 +335,39 @@ def seconds_per_exact_view(use: str = "moved") -> float:
     if use != "moved":  # the oracle's calibration kept its key
         fields["use"] = use
     return _calibrated("view-exact", fields, "seconds_per_view", {"moved": moved, "traverse": traverse, "orbit": orbit}[use])
+
+
+FIGURE_PANEL_VERSION = 2  # the calibration figure below; a change of it re-measures
+
+
+def seconds_per_figure_panel() -> float:
+    """Seconds to draw one panel of a book figure and render it as the notebook's inline backend does (a PNG at
+    the figure's dpi, ``bbox_inches="tight"``): a row of the PR-curve figure's panels (a precision-recall panel of
+    two 2,000-point curves, recall@N and precision@N panels of two 25-point curves with markers; titles, grid,
+    legends), constrained layout; the median of timed rounds, measured once and cached. The book's curve panels
+    cost this (a row or a column more is linear in panels); an image panel about half of it, here."""
+    import io
+
+    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend and figures are left alone
+
+    rng = np.random.default_rng(0)
+    recall = np.sort(rng.random((2, 2000)), axis=1)
+    precision = 1 - recall ** 2 * rng.uniform(0.5, 1, (2, 1))
+    n = np.arange(1, 26)
+
+    def draw() -> None:
+        fig = Figure(figsize=(9, 2.9), layout="constrained")
+        axes = fig.subplots(1, 3)
+        for curve in range(2):
+            axes[0].plot(recall[curve], precision[curve], label=f"curve {curve} (AUC 0.5)")
+            for ax in axes[1:]:
+                ax.plot(n, 1 - 0.5 / n ** (curve + 1), marker=".", label=f"curve {curve}")
+        for ax, title in zip(axes, ("dataset / descriptor: PR", "recall@N", "precision@N")):
+            ax.set(xlabel="N", ylabel=title, ylim=(0, 1.02), title=title)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        fig.savefig(io.BytesIO(), format="png", bbox_inches="tight")
+
+    return _calibrated("figure-panel", {"version": FIGURE_PANEL_VERSION, "matplotlib": matplotlib.__version__},
+                       "seconds_per_panel", lambda: _median_call(draw, budget_s=2.0, rounds=3) / 3)

@@ -17,10 +17,9 @@ import os
 from dataclasses import dataclass, replace
 
 from .calibration import (seconds_of_fidelity_fixed_studies, seconds_per_exact_view, seconds_per_feature_read,
-                          seconds_per_grid_row, seconds_per_image, seconds_per_pair, seconds_per_row_pair,
-                          seconds_per_view, seconds_per_view_check)
-
-INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the query and the reference set
+                          seconds_per_figure_panel, seconds_per_grid_row, seconds_per_image, seconds_per_pair,
+                          seconds_per_row_pair, seconds_per_view, seconds_per_view_check)
+from .chapter_work import CONTROL_ARMS, FEATURES_READ_BACK, FIGURE_PANELS, INJECTED_SETS
 
 
 CHAPTER_OVERHEAD_S = 3.0  # a kernel's start and imports: a chapter with nothing to compute took 2.8-2.9 s here
@@ -225,7 +224,6 @@ def fidelity_lines(chapter: str, parameters: dict, usable: dict) -> list[Line]:
     return lines
 
 
-CONTROL_ARMS = {"controls": ("identity", "far-place")}  # chapters that run the grid again with the controls
 
 
 def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, used: list, usable: dict) -> list[Line]:
@@ -236,6 +234,10 @@ def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, 
     views = sum(max(ks) for *_, ks in draws) if draws else injected_views(chapter, p, ds.n_query)
     lines = []
     real = synth is not None and synth.bind(ds).real_view(ds.query_paths, 0) is not None
+    sizes = {"query": ds.n_query, "reference": ds.n_reference}
+    # a view of its source alone (the identity control): one file content per source, described once
+    source_only = synth is not None and synth.source_only and bool(draws)
+    distinct = distinct_sources(draws, sizes) if source_only else views
     if views and synth is not None and not real:
         made = tuple((("views", name, synth.name, synth.config_hash, *draw[:3]), max(draw[3])) for draw in draws)
         lines.append(Line(chapter, name, f"(views: {synth.name})", views, 0, seconds_per_view(synth, ds), image_work=made))
@@ -247,22 +249,39 @@ def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, 
         cached = cached_count(descriptor, base)
         other = {"query": ds.n_reference, "reference": ds.n_query}  # a view's new column or row
         view_key = (name, synth.name, synth.config_hash) if synth is not None else (chapter, name)
-        image_work = ((("base", name, descriptor.config_hash), len(base) - cached),
-                      *(() if real else ((("features", *view_key, descriptor.config_hash, *draw[:3]), max(draw[3])) for draw in draws)))
+        view_features = (((("features", *view_key, descriptor.config_hash, "sources"), distinct),) if source_only else
+                         ((("features", *view_key, descriptor.config_hash, *draw[:3]), max(draw[3])) for draw in draws))
+        image_work = ((("base", name, descriptor.config_hash), len(base) - cached), *(() if real else view_features))
         pair_work = ((("base", name, descriptor.config_hash), ds.n_reference * ds.n_query),
                      *((("block", *view_key, descriptor.config_hash, *draw[:3], k), k * other[draw[0]])
                        for draw in draws for k in draw[3]))
         pairs = (sum(n for _, n in pair_work) if draws
                  else ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query))
-        lines.append(Line(chapter, name, d, len(base) + (0 if real else views), cached,
+        lines.append(Line(chapter, name, d, len(base) + (0 if real else distinct), cached,
                           seconds_per_image(descriptor, shape, sample=ds.query_paths), pairs,
                           seconds_per_pair(descriptor, shape), image_work=image_work, pair_work=pair_work))
+        if chapter in FEATURES_READ_BACK:  # its matrices from the features, each of its images read back once
+            lines.append(Line(chapter, name, "(features read back)", len(base) + (0 if real else distinct), 0,
+                              seconds_per_feature_read(descriptor, shape)))
+            continue
         rows = [(("row", *view_key, descriptor.config_hash, *draw[:3], k), k) for draw in draws for k in draw[3]]
         if rows:  # a row cached by an earlier chapter (the same cell) costs nothing
             lines.append(Line(chapter, name, "(grid rows)", sum(k for _, k in rows), 0, seconds_per_feature_read(descriptor, shape),
                               len(rows), seconds_per_grid_row(ds), image_work=tuple((("read", *key[1:]), k) for key, k in rows),
                               pair_work=tuple((key, 1) for key, _ in rows)))
     return lines
+
+
+def distinct_sources(draws: list, sizes: dict[str, int]) -> int:
+    """The distinct source images of ``draws`` (``(target, level, seed, ks)``, :func:`injection_draws`): the
+    sources of each draw's largest k (:func:`nvslib.experiment.injection_plan`'s, which no viewpoint changes), per
+    target set."""
+    from .experiment import injection_plan
+    from .synthesis import Viewpoint
+
+    sources = lambda n, k, seed: injection_plan(n, k, Viewpoint(0, 0, 0), seed)[0].tolist()
+    return sum(len(set().union(*(sources(sizes[t], max(ks), seed) for target, _, seed, ks in draws if target == t)))
+               for t in {draw[0] for draw in draws})
 
 
 def cached_count(descriptor, paths) -> int:
@@ -312,6 +331,10 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
             for name in (n for n in names if n in loaded):
                 lines.append(Line(chapter["name"], name, f"(views: {synth.name})", len(p.get("levels", [])), 0,
                                   seconds_per_view(synth, loaded[name])))
+        panels = FIGURE_PANELS.get(chapter["name"], lambda *_: 0)(
+            p, sum(n in loaded for n in names), sum(d in usable for d in used))
+        if panels:
+            lines.append(Line(chapter["name"], "-", "(figures)", panels, 0, seconds_per_figure_panel()))
         if not any(line.chapter == chapter["name"] for line in lines):  # nothing to describe: its start only
             lines.append(Line(chapter["name"], "-", "(chapter start)", 0, 0, 0.0))
     # a chapter with its own worker processes makes, describes and scores on all of them (the extra-views study)

@@ -72,6 +72,9 @@ class Synthesizer(Configurable):
 
     summary: ClassVar[str] = ""
     stochastic: ClassVar[bool] = False
+    # its view is a function of the source image alone (no viewpoint, no seed): every view of one source is the
+    # same file content, so a descriptor describes it once (the feature cache is keyed by content); the plan counts so
+    source_only: ClassVar[bool] = False
 
     def synthesize(self, image: np.ndarray, viewpoint: Viewpoint, depth: np.ndarray | None = None,
                    seed: int | None = None) -> View:
@@ -134,6 +137,7 @@ class Identity(Synthesizer):
 
     name = "identity"
     summary = "the source image itself (control)"
+    source_only = True
 
     def synthesize(self, image, viewpoint, depth=None, seed=None) -> View:
         image = check_image(image)
