@@ -252,6 +252,9 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
         lines = plan_lines(chapters)
         assert {c["name"] for c in chapters} == {line.chapter for line in lines} - {scheduling.SHARED_BASES}, profile
         assert any(line.chapter == scheduling.SHARED_BASES for line in lines), profile  # Corridor's base, several chapters
+    baseline = [line for line in lines if line.chapter == "baseline"]  # its matrices from the shared bases' features
+    assert [line.images for line in baseline[1::2]] == [line.images for line in baseline[::2]]
+    assert {line.descriptor for line in baseline[1::2]} == {"(features read back)"}
     drawn = {line.chapter for line in lines if line.descriptor == "(figures)" and line.images > 0}
     assert drawn == {c["name"] for c in chapters} & set(plan.FIGURE_PANELS), drawn  # Corridor and the town present
     fidelity = [line for line in lines if line.chapter == "fidelity" and line.descriptor != "(figures)"]

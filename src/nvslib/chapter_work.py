@@ -8,6 +8,7 @@ INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the 
 CONTROL_ARMS = {"controls": ("identity", "far-place")}  # chapters that run the grid again with the controls
 # chapters that compute each similarity matrix from the features (nvslib.experiment.similarity_matrix, the PR
 # curves of every descriptor) instead of reading grid rows: the features an earlier chapter described are read back
+# (as in every chapter that injects nothing: nvslib.experiment.evaluate's base matrices)
 FEATURES_READ_BACK = {"pr_curves"}
 
 # the panels each chapter's figures draw (nvslib.figures), from its parameters, its datasets present and its

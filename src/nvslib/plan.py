@@ -260,7 +260,7 @@ def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, 
         lines.append(Line(chapter, name, d, len(base) + (0 if real else distinct), cached,
                           seconds_per_image(descriptor, shape, sample=ds.query_paths), pairs,
                           seconds_per_pair(descriptor, shape), image_work=image_work, pair_work=pair_work))
-        if chapter in FEATURES_READ_BACK:  # its matrices from the features, each of its images read back once
+        if chapter in FEATURES_READ_BACK or not draws:  # its matrices from the features: each image's read back
             lines.append(Line(chapter, name, "(features read back)", len(base) + (0 if real else distinct), 0,
                               seconds_per_feature_read(descriptor, shape)))
             continue
