@@ -4,8 +4,9 @@ descriptor, as a ratio to SAD, all measured in this one run (cold: no feature ca
 For DenseVLAD the time includes learning its vocabulary from the 111 references. CoHOG's region
 matching is batched over references (no Python loop over region pairs).
 
-Then CoHOG's matching in pairs per second before and after matching only a query's good regions (both measured
-here: the "before" is nvslib 0.1's loop, kept in this file), and where DenseVLAD's time per image goes.
+Then CoHOG's matching in pairs per second: nvslib 0.1's loop (every region of a query, 16 references a product;
+kept in this file), a query's good regions only with 16 references a product (version 2) and with one (version 3,
+the default), all measured here; and where DenseVLAD's time per image goes.
 
 Run: .venv/bin/python benchmarks/descriptors.py
 """
@@ -40,15 +41,14 @@ def main():
               f"{t_m / sad_match:7.1f}x SAD | AUC {auc:.4f}")
 
 
-def cohog_every_region(d, reference_features, query_features):
+def cohog_every_region(d, reference_features, query_features, chunk: int = 16):
     """CoHOG's scores as nvslib 0.1 computed them (the "before" of ``cohog_pairs``): every region of a query matched,
-    the zero-weight ones too, one product per chunk of references."""
+    the zero-weight ones too, one product per ``chunk`` references."""
     import numpy as np
 
     ref, _ = d._split(reference_features)
     qry, goodness = d._split(query_features)
     S = np.empty((len(ref), len(qry)))
-    chunk = d.config["reference_chunk"]
     with fixed_threads():
         for j in range(len(qry)):
             weights = goodness[j] if goodness[j].any() else np.ones_like(goodness[j])
@@ -60,24 +60,28 @@ def cohog_every_region(d, reference_features, query_features):
 
 
 def cohog_pairs(ds, images) -> None:
-    """CoHOG's matching in pairs per second, before (every region) and after (a query's good regions only), and how
-    far apart their scores are."""
+    """CoHOG's matching in pairs per second: every region (nvslib 0.1), a query's good regions only 16 references a
+    product (version 2), then one reference a product (version 3, the default); each ratio to the first, and how
+    far each one's scores are from the first's."""
     import numpy as np
 
     d = descriptors.get("cohog").bind(ds)
     feats = d.describe(images)
     ref, qry = feats[: ds.n_reference], feats[ds.n_reference:]
+    sixteen = descriptors.get("cohog", reference_chunk=16).bind(ds)
     timings = {}
-    for label, match in (("before (every region)", lambda: cohog_every_region(d, ref, qry)),
-                         ("after (good regions)", lambda: d.pairwise_similarity(ref, qry))):
+    for label, match in (("every region, 16 a product", lambda: cohog_every_region(d, ref, qry, 16)),
+                         ("good regions, 16 a product", lambda: sixteen.pairwise_similarity(ref, qry)),
+                         ("good regions, 1 a product", lambda: d.pairwise_similarity(ref, qry))):
         match()  # warm-up
         start = time.perf_counter()
         S = match()
         timings[label] = (time.perf_counter() - start, S)
     pairs = len(ref) * len(qry)
-    (t0, S0), (t1, S1) = timings.values()
-    print(f"CoHOG matching, {pairs} pairs: " + "; ".join(f"{k} {pairs / t:,.0f} pairs/s" for k, (t, _) in timings.items())
-          + f"; {t0 / t1:.2f}x; largest score difference {np.abs(S0 - S1).max():.1e}")
+    (t0, S0), *_ = timings.values()
+    print(f"CoHOG matching, {pairs} pairs: " + "; ".join(
+        f"{k} {pairs / t:,.0f} pairs/s ({t0 / t:.2f}x, scores within {np.abs(S - S0).max():.1e})"
+        for k, (t, S) in timings.items()))
 
 
 def densevlad_split(ds, images) -> None:

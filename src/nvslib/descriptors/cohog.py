@@ -79,9 +79,13 @@ class CoHOG(Descriptor):
     tags = ("vprbench",)
     summary = "CoHOG: entropy-selected HOG regions, best region-to-region matches (VPR-Bench), training-free"
     reference = "Zaffar et al., CoHOG, IEEE RA-L 2020; VPR-Bench CoHOG_Python"
-    defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 16}
-    cache_irrelevant = ("reference_chunk",)
-    version = 2  # 2: only the good regions matched (scores within a float32 rounding of version 1's)
+    # reference_chunk: references per matrix product; 1 keeps a product's output (good regions x 961) in the CPU's
+    # cache (1.6x 16's pairs/s here) and makes a score independent of how references are grouped (a block or a row).
+    # It moves the scores' last bits (the product's kernel differs with its size), so the caches are keyed by it
+    defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 1}
+    # 2: only the good regions matched (scores within a float32 rounding of version 1's); 3: one reference per
+    # product (scores within 2e-6 of version 2's: the product's kernel differs with its size)
+    version = 3
 
     @property
     def n_regions(self) -> int:
