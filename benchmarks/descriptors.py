@@ -4,9 +4,9 @@ descriptor, as a ratio to SAD, all measured in this one run (cold: no feature ca
 For DenseVLAD the time includes learning its vocabulary from the 111 references. CoHOG's region
 matching is batched over references (no Python loop over region pairs).
 
-Then CoHOG's matching in pairs per second: nvslib 0.1's loop (every region of a query, 16 references a product;
-kept in this file), a query's good regions only with 16 references a product (version 2) and with one (version 3,
-the default), all measured here; and where DenseVLAD's time per image goes.
+Then CoHOG's matching in pairs per second: nvslib 0.1's loop (every region of a query), the good regions only in
+one product per chunk of references (nvslib until 2026-12-22), and the good regions 96 at a time (today's), each
+kept in this file or the library and measured here; and where DenseVLAD's time per image goes.
 
 Run: .venv/bin/python benchmarks/descriptors.py
 """
@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 
 from nvslib import datasets, descriptors, experiment
+from nvslib.descriptors.cohog import REGION_BLOCK
 from nvslib.determinism import fixed_threads
 
 
@@ -41,14 +42,15 @@ def main():
               f"{t_m / sad_match:7.1f}x SAD | AUC {auc:.4f}")
 
 
-def cohog_every_region(d, reference_features, query_features, chunk: int = 16):
-    """CoHOG's scores as nvslib 0.1 computed them (the "before" of ``cohog_pairs``): every region of a query matched,
-    the zero-weight ones too, one product per ``chunk`` references."""
+def cohog_every_region(d, reference_features, query_features):
+    """CoHOG's scores as nvslib 0.1 computed them: every region of a query matched, the zero-weight ones too, one
+    product per chunk of references."""
     import numpy as np
 
     ref, _ = d._split(reference_features)
     qry, goodness = d._split(query_features)
     S = np.empty((len(ref), len(qry)))
+    chunk = d.config["reference_chunk"]
     with fixed_threads():
         for j in range(len(qry)):
             weights = goodness[j] if goodness[j].any() else np.ones_like(goodness[j])
@@ -59,28 +61,53 @@ def cohog_every_region(d, reference_features, query_features, chunk: int = 16):
     return S.astype(np.float32).astype(np.float64)
 
 
+def cohog_whole_products(d, reference_features, query_features):
+    """CoHOG's scores as nvslib computed them until 2026-12-22 (the "before" of the region blocks): a query's good
+    regions in one product per chunk of references (55 MB of output for 16 references)."""
+    import numpy as np
+
+    ref, _ = d._split(reference_features)
+    qry, goodness = d._split(query_features)
+    n_ref, k, dim = ref.shape
+    columns = np.ascontiguousarray(ref.reshape(-1, dim).T)
+    S = np.empty((n_ref, len(qry)))
+    chunk = d.config["reference_chunk"]
+    with fixed_threads():
+        for j in range(len(qry)):
+            weights = goodness[j] if goodness[j].any() else np.ones_like(goodness[j])
+            good = weights > 0
+            rows = np.ascontiguousarray(qry[j][good])
+            best = np.zeros((len(weights), chunk), np.float32)
+            for start in range(0, n_ref, chunk):
+                stop = min(start + chunk, n_ref)
+                dots = rows @ columns[:, start * k:stop * k]
+                best[good, :stop - start] = dots.reshape(len(rows), stop - start, k).max(axis=2)
+                S[start:stop, j] = (weights @ best[:, :stop - start]) / weights.sum()
+    return S.astype(np.float32).astype(np.float64)
+
+
 def cohog_pairs(ds, images) -> None:
-    """CoHOG's matching in pairs per second: every region (nvslib 0.1), a query's good regions only 16 references a
-    product (version 2), then one reference a product (version 3, the default); each ratio to the first, and how
-    far each one's scores are from the first's."""
+    """CoHOG's matching in pairs per second: every region (nvslib 0.1), the good regions in whole products (until
+    2026-12-22), the good regions in blocks (today's); each ratio to the whole products, and whether its scores
+    are theirs bit for bit."""
     import numpy as np
 
     d = descriptors.get("cohog").bind(ds)
     feats = d.describe(images)
     ref, qry = feats[: ds.n_reference], feats[ds.n_reference:]
-    sixteen = descriptors.get("cohog", reference_chunk=16).bind(ds)
     timings = {}
-    for label, match in (("every region, 16 a product", lambda: cohog_every_region(d, ref, qry, 16)),
-                         ("good regions, 16 a product", lambda: sixteen.pairwise_similarity(ref, qry)),
-                         ("good regions, 1 a product", lambda: d.pairwise_similarity(ref, qry))):
+    for label, match in (("every region", lambda: cohog_every_region(d, ref, qry)),
+                         ("good regions, whole products", lambda: cohog_whole_products(d, ref, qry)),
+                         (f"good regions, {REGION_BLOCK} a product", lambda: d.pairwise_similarity(ref, qry))):
         match()  # warm-up
         start = time.perf_counter()
         S = match()
         timings[label] = (time.perf_counter() - start, S)
     pairs = len(ref) * len(qry)
-    (t0, S0), *_ = timings.values()
+    t1, S1 = timings["good regions, whole products"]
     print(f"CoHOG matching, {pairs} pairs: " + "; ".join(
-        f"{k} {pairs / t:,.0f} pairs/s ({t0 / t:.2f}x, scores within {np.abs(S - S0).max():.1e})"
+        f"{k} {pairs / t:,.0f} pairs/s ({t1 / t:.2f}x, " + ("the same bits" if np.array_equal(S, S1) else
+                                                             f"scores within {np.abs(S - S1).max():.1e}") + ")"
         for k, (t, S) in timings.items()))
 
 

@@ -151,3 +151,30 @@ def test_hdc_pose_encoding_matches_upstream_loop():
         split = round(d2 / (d1 + d2) * 64)
         expected = np.concatenate((X[idx[0], :split], X[idx[1], split:]))
         np.testing.assert_array_equal(row, expected)
+
+
+def test_cohog_in_region_blocks_gives_the_whole_products_bits(corridor):
+    """CoHOG matches a query's good regions REGION_BLOCK at a time (its output stays in the CPU's cache): each
+    score is the one the whole product of all its good regions gives, bit for bit, also where the last block would
+    be one row (merged: a single row's product sums in another order) and where a query has no good region."""
+    from nvslib.descriptors.cohog import REGION_BLOCK, region_blocks
+    from nvslib.determinism import fixed_threads
+
+    assert region_blocks(2 * REGION_BLOCK + 1) == [(0, REGION_BLOCK), (REGION_BLOCK, 2 * REGION_BLOCK + 1)]
+    assert region_blocks(1) == [(0, 1)] and region_blocks(REGION_BLOCK) == [(0, REGION_BLOCK)]
+    d = descriptors.get("cohog").bind(corridor)
+    features = d.describe([corridor.reference_image(i) for i in range(5)] + [corridor.query_image(i) for i in range(4)])
+    reference, query = features[:5], features[5:].copy()
+    goodness = query[:, -d.n_regions:]
+    goodness[1, 2 * REGION_BLOCK + 1:] = 0  # two blocks and one row
+    goodness[2] = 0  # no good region: every region counts
+    ref, _ = d._split(reference)
+    qry, weights = d._split(query)
+    whole = np.empty((5, 4))
+    with fixed_threads():
+        for j in range(4):
+            w = weights[j] if weights[j].any() else np.ones_like(weights[j])
+            best = np.zeros((len(w), 5), np.float32)
+            best[w > 0] = (qry[j][w > 0] @ ref.reshape(-1, ref.shape[-1]).T).reshape(-1, 5, d.n_regions).max(axis=2)
+            whole[:, j] = (w @ best) / w.sum()
+    np.testing.assert_array_equal(d.pairwise_similarity(reference, query), whole.astype(np.float32).astype(np.float64))

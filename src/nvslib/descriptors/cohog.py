@@ -71,6 +71,20 @@ def cohog_regions(image: np.ndarray, size: int = 512, cell: int = 16, bins: int 
     return regions, (local >= entropy_threshold).astype(np.float32).ravel()
 
 
+# good regions per matrix product: a multiple of the row tiles of BLAS's single-precision kernels (4 to 48 rows on
+# common CPUs), so that each region's dot products are computed as in the whole product, bit for bit
+REGION_BLOCK = 96
+
+
+def region_blocks(n: int, size: int = REGION_BLOCK) -> list[tuple[int, int]]:
+    """``(start, stop)`` of ``n`` rows in blocks of ``size``; a last block of one row joins the one before (a
+    single row's product is a matrix-vector product, which sums in another order)."""
+    edges = [*range(0, n, size), n]
+    if len(edges) > 2 and edges[-1] - edges[-2] == 1:
+        del edges[-2]
+    return list(zip(edges[:-1], edges[1:]))
+
+
 @register
 class CoHOG(Descriptor):
     name = "cohog"
@@ -79,13 +93,9 @@ class CoHOG(Descriptor):
     tags = ("vprbench",)
     summary = "CoHOG: entropy-selected HOG regions, best region-to-region matches (VPR-Bench), training-free"
     reference = "Zaffar et al., CoHOG, IEEE RA-L 2020; VPR-Bench CoHOG_Python"
-    # reference_chunk: references per matrix product; 1 keeps a product's output (good regions x 961) in the CPU's
-    # cache (1.6x 16's pairs/s here) and makes a score independent of how references are grouped (a block or a row).
-    # It moves the scores' last bits (the product's kernel differs with its size), so the caches are keyed by it
-    defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 1}
-    # 2: only the good regions matched (scores within a float32 rounding of version 1's); 3: one reference per
-    # product (scores within 2e-6 of version 2's: the product's kernel differs with its size)
-    version = 3
+    defaults = {"size": 512, "cell": 16, "bins": 8, "entropy_threshold": 0.4, "reference_chunk": 16}
+    cache_irrelevant = ("reference_chunk",)
+    version = 2  # 2: only the good regions matched (scores within a float32 rounding of version 1's)
 
     @property
     def n_regions(self) -> int:
@@ -110,10 +120,12 @@ class CoHOG(Descriptor):
         """CoHOG scores, ``(n_reference, n_query)``: per query, each of its good regions (the others weigh 0 in its
         score) takes its best dot product with any region of the reference; the score is their mean.
 
-        Only the good regions are matched: one matrix product of a query's good regions with a chunk of references'
+        Only the good regions are matched: a matrix product of a query's good regions with a chunk of references'
         regions (transposed once for all queries), the best of each region per reference, then the weighted mean
         over all the query's regions as before (the zero-weight rows at 0). Scores within a float32 rounding of
-        matching every region (the product's blocking differs)."""
+        matching every region (the product's blocking differs). The product runs :data:`REGION_BLOCK` good regions
+        at a time, so that its output (5.9 MB for 16 references, not 55) is likelier in the CPU's cache when its maxima are taken: 1.58x
+        the pairs a second here, the same bits (``tests/test_descriptors.py``)."""
         ref, _ = self._split(reference_features)
         qry, goodness = self._split(query_features)
         n_ref, k, dim = ref.shape
@@ -124,11 +136,14 @@ class CoHOG(Descriptor):
             for j in range(len(qry)):
                 weights = goodness[j] if goodness[j].any() else np.ones_like(goodness[j])
                 good = weights > 0
+                good_index = np.flatnonzero(good)
                 rows = np.ascontiguousarray(qry[j][good])
                 best = np.zeros((len(weights), chunk), np.float32)
                 for start in range(0, n_ref, chunk):
                     stop = min(start + chunk, n_ref)
-                    dots = rows @ columns[:, start * k:stop * k]  # (good regions, B * regions)
-                    best[good, :stop - start] = dots.reshape(len(rows), stop - start, k).max(axis=2)
+                    block = columns[:, start * k:stop * k]
+                    for a, b in region_blocks(len(rows)):
+                        dots = rows[a:b] @ block  # (good regions a..b, B * regions)
+                        best[good_index[a:b], :stop - start] = dots.reshape(b - a, stop - start, k).max(axis=2)
                     S[start:stop, j] = (weights @ best[:, :stop - start]) / weights.sum()
         return S.astype(np.float32).astype(np.float64)  # VPR-Bench keeps the scores as float32
