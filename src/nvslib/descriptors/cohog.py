@@ -124,8 +124,8 @@ class CoHOG(Descriptor):
         regions (transposed once for all queries), the best of each region per reference, then the weighted mean
         over all the query's regions as before (the zero-weight rows at 0). Scores within a float32 rounding of
         matching every region (the product's blocking differs). The product runs :data:`REGION_BLOCK` good regions
-        at a time, so that its output (5.9 MB for 16 references, not 55) is likelier in the CPU's cache when its maxima are taken: 1.58x
-        the pairs a second here, the same bits (``tests/test_descriptors.py``)."""
+        at a time, so that its output (5.9 MB for 16 references, not 55) is likelier in the CPU's cache when its
+        maxima are taken: 1.58x the pairs a second here, the same bits (``tests/test_descriptors.py``)."""
         ref, _ = self._split(reference_features)
         qry, goodness = self._split(query_features)
         n_ref, k, dim = ref.shape
