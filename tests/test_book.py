@@ -262,6 +262,38 @@ def test_a_first_build_starts_the_plans_longest_chapter_first_and_a_later_build_
     assert build.launch_order({"x": 1, "y": 1}, {}, {}) == ["x", "y"]  # ties keep the spec's order
 
 
+def _sleeping_chapter_run(chapter, log_dir, threads):
+    """Stands in for papermill (as :func:`_fake_chapter_run`), taking a tenth of its seconds of real time."""
+    import os
+    import time
+
+    with open(os.environ["STARTED_LOG"], "a") as stream:
+        stream.write(chapter["name"] + "\n")
+    seconds = {"grid": 5.0, "uncertainty": 20.0, "controls": 3.0, "wide": 4.0}[chapter["name"]]
+    time.sleep(seconds / 10)
+    return {"chapter": chapter["name"], "ok": True, "seconds": seconds, "log": os.environ["STARTED_LOG"]}
+
+
+def test_the_build_starts_a_chapter_that_shares_work_with_a_running_one_after_one_that_does_not(tmp_path, monkeypatch):
+    """The build follows the plan's schedule (:func:`nvslib.scheduling.next_to_start`): with "controls" sharing work
+    with "uncertainty", "wide" takes the slot "grid" frees while "uncertainty" still runs."""
+    started = tmp_path / "started.txt"
+    monkeypatch.setenv("STARTED_LOG", str(started))
+    monkeypatch.setenv(build.ROOT_ENV, str(tmp_path))
+    (tmp_path / "notebooks").mkdir()
+    (tmp_path / "notebooks" / "02_inclusion.ipynb").write_bytes((REPO / "notebooks" / "02_inclusion.ipynb").read_bytes())
+    monkeypatch.setattr(build, "_run_one", _sleeping_chapter_run)
+    monkeypatch.setattr(build, "fetch_inputs", lambda *a, **k: {})
+    spec = tmp_path / "chapters.yml"
+    names = ["grid", "uncertainty", "controls", "wide"]
+    spec.write_text(yaml.safe_dump({"chapters": [{"name": n, "notebook": "notebooks/02_inclusion.ipynb", "output": f"results/{n}.ipynb",
+                                                  "parameters": {"datasets": []}} for n in names]}))
+    estimates = {"grid": 50.0, "uncertainty": 40.0, "controls": 30.0, "wide": 20.0}
+    shares = {"grid": set(), "uncertainty": {"controls"}, "controls": {"uncertainty"}, "wide": set()}
+    build.run_chapters(build.chapters_of(spec), jobs=2, estimates=estimates, shares=shares)
+    assert started.read_text().split() == ["grid", "uncertainty", "wide", "controls"]
+
+
 def test_a_newly_registered_descriptor_tagged_paper_is_in_the_paper_profiles_tables(monkeypatch):
     """The chapter specs read the registry: a descriptor registered with the ``paper`` tag (and no weights) joins
     every paper chapter that compares descriptors under the paper profile, with no file edited; untagged, it does not

@@ -128,6 +128,27 @@ def test_work_that_chapters_share_is_counted_once_for_the_chapter_that_starts_fi
         "wide": 0.0, "a": 5.0, "b": 5.0}
 
 
+def test_a_chapter_that_shares_work_with_a_running_one_waits_while_another_can_start():
+    """Two chapters that share a draw's work (not a base the build computes first) are kept apart: while one runs,
+    a later chapter in launch order starts in the other's place; with nothing else to start, a slot does not wait."""
+    from nvslib import plan, scheduling
+
+    base = ("base", "corridor", "h")
+    draw = lambda seed: ("features", "corridor", "warp", "w", "h", "query", "medium", seed)
+    line = lambda chapter, seed: plan.Line(chapter, "corridor", "sad", 232, 0, 1.0,
+                                           image_work=((base, 222),) + (((draw(seed), 10),) if seed is not None else ()))
+    lines = [line("grid", 1), line("uncertainty", 0), line("controls", 0), line("wide", None)]
+    lines = scheduling.shared_bases(lines) + lines  # the base: every chapter's, computed first, shared by none
+    assert scheduling.sharing(lines) == {"grid": set(), "uncertainty": {"controls"}, "controls": {"uncertainty"}, "wide": set()}
+    order, slots = ["grid", "uncertainty", "controls", "wide"], dict.fromkeys(["grid", "uncertainty", "controls", "wide"], 1)
+    seconds = {"grid": 50.0, "uncertainty": 200.0, "controls": 30.0, "wide": 40.0}
+    assert scheduling.schedule(order, seconds, slots, 2) == {"grid": 0.0, "uncertainty": 0.0, "controls": 50.0, "wide": 80.0}
+    apart = scheduling.schedule(order, seconds, slots, 2, scheduling.sharing(lines))
+    assert apart == {"grid": 0.0, "uncertainty": 0.0, "wide": 50.0, "controls": 90.0}  # no slot idles for it
+    assert scheduling.next_to_start(["controls", "wide"], ["uncertainty"], 1, slots, scheduling.sharing(lines)) == "wide"
+    assert scheduling.next_to_start(["controls"], ["uncertainty"], 1, slots, scheduling.sharing(lines)) == "controls"
+
+
 def test_a_base_two_chapters_need_is_computed_first_once_and_read_back_by_both(corridor):
     """The build's first step computes each base that several chapters need (features and matrix, into the
     caches) before any chapter; the plan counts it there and as shared in both chapters."""

@@ -1,5 +1,6 @@
 """The order a book build launches its chapters in, and what they share: each chapter's slots (its own worker
-processes), the launch order (:func:`launch_order`), when each would start (:func:`schedule`) and the plan's lines
+processes), the launch order (:func:`launch_order`), when each would start (:func:`schedule`: chapters that share
+work apart where another can run instead, :func:`sharing`) and the plan's lines
 with the work that chapters share counted once (:func:`shared_once`). The costs themselves are :mod:`nvslib.plan`'s."""
 
 from __future__ import annotations
@@ -7,6 +8,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 from .plan import Line, chapter_seconds, html_line, packed_seconds
+
+SHARED_BASES = "(shared bases)"  # the build's first step: the bases several chapters need, on every slot
 
 
 def slots_of(chapter: dict, jobs: int) -> int:
@@ -29,19 +32,51 @@ def launch_order(slots: dict[str, int], measured: dict[str, float], estimates: d
     return sorted(slots, key=lambda name: (-slots[name], -seconds(name)))
 
 
-def schedule(order: list[str], seconds: dict[str, float], slots: dict[str, int], jobs: int) -> dict[str, float]:
+def sharing(lines: list[Line]) -> dict[str, set[str]]:
+    """Per chapter, the chapters it shares work with that the build does not compute before any chapter: a key of
+    both chapters' lines' ``image_work`` or ``pair_work`` (a draw's views, their features, a scored block) that is not
+    a :data:`SHARED_BASES` line's. Two such chapters side by side would both compute what they share, or the later
+    one would find it half done (:func:`next_to_start` keeps them apart where it can)."""
+    first = {key for line in lines if line.chapter == SHARED_BASES for key, _ in (*line.image_work, *line.pair_work)}
+    users: dict = {}
+    for line in lines:
+        if line.chapter != SHARED_BASES:
+            for key, count in (*line.image_work, *line.pair_work):
+                if count > 0 and key not in first:
+                    users.setdefault(key, set()).add(line.chapter)
+    out = {line.chapter: set() for line in lines if line.chapter != SHARED_BASES}
+    for chapters in users.values():
+        for name in chapters:
+            out[name] |= chapters - {name}
+    return out
+
+
+def next_to_start(queue: list[str], running, free: int, slots: dict[str, int],
+                  shares: dict[str, set[str]] | None = None) -> str | None:
+    """The chapter of ``queue`` (in launch order) to start now with ``free`` slots beside the ``running`` ones: the
+    first that fits (one that needs more slots than are free fits only when nothing runs), passing over one that
+    shares work with a running chapter (``shares``: :func:`sharing`) while a later one fits without; ``None`` when
+    none fits. A slot never waits for a sharing chapter to finish: with nothing else to start, the first that fits
+    starts."""
+    fits = [name for name in queue if slots.get(name, 1) <= free or not running]
+    apart = [name for name in fits if not (shares or {}).get(name, set()) & set(running)]
+    return (apart or fits or [None])[0]
+
+
+def schedule(order: list[str], seconds: dict[str, float], slots: dict[str, int], jobs: int,
+             shares: dict[str, set[str]] | None = None) -> dict[str, float]:
     """When each chapter of ``order`` starts (seconds from the build's start) if each takes ``seconds`` and the
     build launches them as :func:`nvslib.book.build.run_chapters` does: in order, each as soon as its ``slots`` are
-    free among ``jobs`` (one that needs more than are free waits, unless nothing runs)."""
+    free among ``jobs`` (one that needs more than are free waits, unless nothing runs), one that shares work with a
+    running chapter after those that do not (:func:`next_to_start`)."""
     starts: dict[str, float] = {}
     queue, running, now = list(order), {}, 0.0  # running: name -> finish time
     while queue:
         free = jobs - sum(slots.get(n, 1) for n in running)
-        for name in list(queue):
-            if slots.get(name, 1) <= free or not running:
-                starts[name], running[name] = now, now + seconds.get(name, 0.0)
-                free -= slots.get(name, 1)
-                queue.remove(name)
+        while (name := next_to_start(queue, running, free, slots, shares)) is not None:
+            starts[name], running[name] = now, now + seconds.get(name, 0.0)
+            free -= slots.get(name, 1)
+            queue.remove(name)
         if queue:
             now = min(running.values())
             running = {n: t for n, t in running.items() if t > now}
@@ -77,9 +112,6 @@ def shared_once(lines: list[Line], order: list[str], starts: dict[str, float] | 
         out[position[id(line)]] = replace(line, shared_images=min(shared_images, line.images - line.cached),
                                           shared_pairs=min(shared_pairs, line.pairs))
     return out
-
-
-SHARED_BASES = "(shared bases)"  # the build's first step: the bases several chapters need, on every slot
 
 
 def shared_bases(lines: list[Line]) -> list[Line]:
@@ -128,7 +160,7 @@ def wall_seconds(lines: list[Line], jobs: int) -> float:
     for line in lines:
         if line.chapter in chapters:
             slots[line.chapter] = max(slots.get(line.chapter, 1), min(max(jobs, 1), line.processes))
-    starts = schedule(launch_order(slots, {}, chapters), chapters, slots, max(jobs, 1))
+    starts = schedule(launch_order(slots, {}, chapters), chapters, slots, max(jobs, 1), sharing(lines))
     last_end = max((starts[name] + chapters[name] for name in chapters), default=0.0)
     return (packed_seconds([line for line in lines if line.chapter == SHARED_BASES], jobs) + last_end
             + sum(line.seconds for line in lines if line.chapter == steps[1]))

@@ -24,7 +24,7 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
-from ..scheduling import SHARED_BASES, after_bases, launch_order, slots_of, wall_seconds
+from ..scheduling import SHARED_BASES, after_bases, launch_order, next_to_start, sharing, slots_of, wall_seconds
 from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
@@ -118,7 +118,7 @@ def measured_seconds(record: dict | None = None) -> dict[str, float]:
 
 def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = False,
                  estimates: dict[str, float] | None = None, fetch: bool = True,
-                 order_by: dict[str, float] | None = None) -> list[dict]:
+                 order_by: dict[str, float] | None = None, shares: dict[str, set[str]] | None = None) -> list[dict]:
     """Execute the chapters (from :func:`chapters_of`) that changed since the last build, ``jobs`` at a time.
 
     A chapter is skipped when its notebook, parameters, the library's code, the
@@ -129,7 +129,9 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). The launch order
     (:func:`nvslib.scheduling.launch_order`) reads ``order_by`` (default ``estimates``): :func:`main` gives the plan's
     seconds of each chapter after the shared bases (:func:`nvslib.scheduling.after_bases`), the order its sharing
-    was counted in (:func:`nvslib.scheduling.shared_once`).
+    was counted in (:func:`nvslib.scheduling.shared_once`). With ``shares`` (:func:`nvslib.scheduling.sharing`: the
+    chapters each shares work with), a chapter that shares work with a running one waits while a later one can
+    start instead (:func:`nvslib.scheduling.next_to_start`, the rule the plan's schedule follows).
     ``fetch=False``: the caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before
     planning).
     """
@@ -169,16 +171,16 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
         # a chapter the plan has no line for (nothing to describe: inclusion, novel views, fidelity) counts its start
         planned = {c["name"]: estimates.get(c["name"], plan.CHAPTER_OVERHEAD_S) for c, _ in pending} if estimates else {}
         finished: dict[str, float] = {}
-        queue, running = list(pending), {}
+        waiting, running = {c["name"]: (c, f) for c, f in pending}, {}  # waiting: in launch order
+        need = {name: slots_of(c, jobs) for name, (c, _) in waiting.items()}
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            while queue or running:
-                free = jobs - sum(slots_of(c, jobs) for c, _ in running.values())
-                for item in list(queue):  # in launch order, each that fits the free slots
-                    need = slots_of(item[0], jobs)
-                    if need <= free or not running:
-                        running[pool.submit(_run_one, item[0], str(log_dir), threads)] = item
-                        free -= need
-                        queue.remove(item)
+            while waiting or running:
+                free = jobs - sum(need[c["name"]] for c, _ in running.values())
+                while (name := next_to_start(list(waiting), [c["name"] for c, _ in running.values()], free, need,
+                                             shares)) is not None:
+                    item = waiting.pop(name)
+                    running[pool.submit(_run_one, item[0], str(log_dir), threads)] = item
+                    free -= need[name]
                 finished_now, _ = wait(running, return_when=FIRST_COMPLETED)
                 future = next(iter(finished_now))
                 chapter, fingerprint = running.pop(future)
@@ -282,8 +284,8 @@ def main(argv: list[str] | None = None) -> int:
         print(plan.format_plan(lines, side_by_side, wall_seconds(lines, side_by_side)), flush=True)
         first_build_order = after_bases(lines)  # what orders the chapters without a measured time
         order = launch_order({c["name"]: slots_of(c, side_by_side) for c in chapters}, measured, first_build_order)
-        print("[plan] launch order (longest first, by the last build's times where recorded, else the plan's): "
-              + ", ".join(order), flush=True)
+        print("[plan] launch order (longest first, by the last build's times where recorded, else the plan's; a chapter "
+              "that shares work with a running one waits while another can start): " + ", ".join(order), flush=True)
         if args.scheduler:
             print(cluster_plan_line(args.scheduler, chapters, facts, lines, side_by_side), flush=True)
         if args.plan:
@@ -311,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"[book] {SHARED_BASES}: done in {steps_measured[SHARED_BASES]:.1f} s "
                       f"(plan {steps_planned[SHARED_BASES]:.0f} s on {side_by_side} processes)", flush=True)
         timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
-                               order_by=first_build_order)
+                               order_by=first_build_order, shares=sharing(lines))
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)
         return 2

@@ -58,11 +58,13 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     this process's); nothing is downloaded (the rendered street is made, once, as the build would). Work that
     chapters share is counted once, in the order the build will launch them (:func:`nvslib.scheduling.launch_order` by
     ``measured``, the last build's seconds, else the plan's), by the chapters that started before
-    (:func:`nvslib.scheduling.schedule`, :func:`nvslib.scheduling.shared_once`)."""
+    (:func:`nvslib.scheduling.schedule`, which keeps chapters that share work apart where it can,
+    :func:`nvslib.scheduling.shared_once`)."""
     from contextlib import nullcontext
 
     from .. import calibration, plan
-    from ..scheduling import SHARED_BASES, after_bases, launch_order, schedule, shared_bases, shared_once, slots_of
+    from ..scheduling import (SHARED_BASES, after_bases, launch_order, schedule, shared_bases, shared_once, sharing,
+                              slots_of)
 
     with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
         lines = _plan_lines(chapters)
@@ -73,7 +75,7 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     first = plan.chapter_seconds(shared_once(lines, order))  # in order only: each chapter's time, to schedule them
     if SHARED_BASES in first:
         first[SHARED_BASES] /= jobs or 1
-    return shared_once(lines, order, schedule(order, {**first, **(measured or {})}, slots, jobs or 1))
+    return shared_once(lines, order, schedule(order, {**first, **(measured or {})}, slots, jobs or 1, sharing(lines)))
 
 
 def compute_shared_bases(lines, jobs: int) -> float:
