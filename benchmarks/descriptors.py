@@ -6,7 +6,8 @@ matching is batched over references (no Python loop over region pairs).
 
 Then CoHOG's matching in pairs per second: nvslib 0.1's loop (every region of a query), the good regions only in
 one product per chunk of references (nvslib until 2026-12-22), and the good regions 96 at a time (today's), each
-kept in this file or the library and measured here; and where DenseVLAD's time per image goes.
+kept in this file or the library and measured here; and where DenseVLAD's time per image goes, with its dense SIFT
+against OpenCV's SIFT.compute on the same keypoints.
 
 Run: .venv/bin/python benchmarks/descriptors.py
 """
@@ -112,18 +113,21 @@ def cohog_pairs(ds, images) -> None:
 
 
 def densevlad_split(ds, images) -> None:
-    """Where DenseVLAD's time per image goes: dense SIFT (OpenCV, four scales), the assignment to words, the
-    aggregation."""
+    """Where DenseVLAD's time per image goes: dense SIFT (four scales), the assignment to words, the aggregation;
+    and its dense SIFT against OpenCV's ``SIFT.compute`` on the same keypoints (what it was until 2026-12-22), on
+    one OpenCV thread (as in a chapter beside another) and on OpenCV's default threads."""
+    import cv2
     import numpy as np
 
-    from nvslib.descriptors.densevlad import _sum_by_word, dense_rootsift
     from nvslib.descriptors.base import l2_normalize
+    from nvslib.descriptors.densevlad import _sum_by_word, dense_rootsift, dense_sift, opencv_dense_sift
 
     d = descriptors.get("densevlad").bind(ds)
     centroids = d._centroids
     c = d.config
+    n = min(40, len(images))
     sift = assign = aggregate = 0.0
-    for img in images[:40]:
+    for img in images[:n]:
         t0 = time.perf_counter()
         desc = dense_rootsift(img, c["step"], max_side=c["max_side"])
         t1 = time.perf_counter()
@@ -134,10 +138,26 @@ def densevlad_split(ds, images) -> None:
         l2_normalize(l2_normalize(residuals.astype(np.float32), axis=1).ravel())
         t3 = time.perf_counter()
         sift, assign, aggregate = sift + t1 - t0, assign + t2 - t1, aggregate + t3 - t2
-    n = min(40, len(images))
     total = (sift + assign + aggregate) / n
     print(f"DenseVLAD {total:.3f} s/image ({len(desc):,} local features an image): dense SIFT {sift / n:.3f} s "
           f"({sift / n / total:.0%}), assignment {assign / n:.3f} s, aggregation {aggregate / n:.3f} s")
+    greys = [cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2GRAY) for img in images[:n]]
+    default_threads = cv2.getNumThreads()
+    timings, differ = {}, 0
+    for label, threads, sift_of in (("OpenCV SIFT.compute, 1 thread", 1, opencv_dense_sift),
+                                    (f"OpenCV SIFT.compute, {default_threads} threads", default_threads, opencv_dense_sift),
+                                    ("compiled dense SIFT (1 thread)", default_threads, dense_sift)):
+        cv2.setNumThreads(threads)
+        sift_of(greys[0])  # warm-up (the compiled kernel's first call loads it)
+        start = time.perf_counter()
+        outputs = [sift_of(g) for g in greys]
+        timings[label] = (time.perf_counter() - start) / n
+        if sift_of is dense_sift:
+            differ = sum(int((a != opencv_dense_sift(g)).sum()) for a, g in zip(outputs, greys))
+    cv2.setNumThreads(default_threads)
+    before = timings["OpenCV SIFT.compute, 1 thread"]
+    print("Dense SIFT per image: " + "; ".join(f"{k} {t * 1000:.1f} ms ({before / t:.2f}x)" for k, t in timings.items())
+          + f"; {differ} of {n * len(desc) * 128:,} values differ from OpenCV's (by 1 of 255)")
 
 
 if __name__ == "__main__":

@@ -153,6 +153,28 @@ def test_hdc_pose_encoding_matches_upstream_loop():
         np.testing.assert_array_equal(row, expected)
 
 
+def test_densevlads_compiled_dense_sift_gives_opencvs_sift_compute(corridor):
+    """DenseVLAD's dense SIFT against OpenCV's ``SIFT.compute`` on the same upright keypoints (the upstream code
+    itself), from uint8 images: Corridor's, noise, a flat image and one too small for the largest windows. OpenCV's
+    magnitude of a keypoint's last few samples depends on how many samples the keypoint has (its vector code's
+    tail), so a value may differ by one of 255 where a sum lands on a rounding edge: a few in ten million."""
+    import cv2
+
+    from nvslib.descriptors.densevlad import dense_sift, opencv_dense_sift
+
+    rng = np.random.default_rng(0)
+    images = [cv2.cvtColor(corridor.reference_image(i), cv2.COLOR_RGB2GRAY) for i in range(0, corridor.n_reference, 10)]
+    images += [rng.integers(0, 256, (120, 160), dtype=np.uint8), np.full((60, 80), 7, np.uint8),
+               rng.integers(0, 256, (37, 53), dtype=np.uint8)]
+    differ = values = 0
+    for grey in images:
+        ours, theirs = dense_sift(grey), opencv_dense_sift(grey)
+        assert ours.shape == theirs.shape and ours.dtype == theirs.dtype
+        assert np.abs(ours - theirs).max(initial=0) <= 1
+        differ, values = differ + int((ours != theirs).sum()), values + ours.size
+    assert differ <= values * 1e-6, (differ, values)  # 88 of 345 million on all 222 Corridor images
+
+
 def test_cohog_in_region_blocks_gives_the_whole_products_bits(corridor):
     """CoHOG matches a query's good regions REGION_BLOCK at a time (its output stays in the CPU's cache): each
     score is the one the whole product of all its good regions gives, bit for bit, also where the last block would

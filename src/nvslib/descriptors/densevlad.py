@@ -1,8 +1,13 @@
 """DenseVLAD: dense multi-scale SIFT aggregated by VLAD (Torii et al., 24/7 place recognition, CVPR 2015).
 
-* Local features: upright SIFT (OpenCV) on a regular grid every ``step`` pixels
+* Local features: upright SIFT on a regular grid every ``step`` pixels
   of the greyscale image, at the four scales of VLFeat's ``vl_phow`` (spatial
   bins of 4, 6, 8 and 10 pixels), as RootSIFT (L1-normalised, square-rooted).
+  The SIFT is OpenCV's ``SIFT.compute`` arithmetic, compiled for a dense grid
+  (:func:`dense_sift`: each pixel's gradient once, not once per keypoint):
+  ``tests/test_descriptors.py`` holds it to OpenCV's own output, value for value
+  but for ±1 (of 255) in a few values in ten million, where OpenCV's magnitude
+  of a keypoint's last samples differs with the length of its sample list.
   Images larger than ``max_side`` pixels are first resized to it (Torii et al.
   work at 640 pixels).
 * Vocabulary: ``n_words`` visual words. Learned by seeded k-means (k-means++
@@ -16,8 +21,9 @@
 * Aggregation: hard assignment to the nearest word, residual sums per word,
   intra-normalisation (L2 per word), then L2 over the whole vector; cosine similarity.
 
-No upstream code is followed (Torii et al.'s is MATLAB, with a vocabulary and PCA trained elsewhere):
-this is written from the paper and VLFeat's ``vl_phow`` scales, and tested on its own properties.
+No upstream DenseVLAD code is followed (Torii et al.'s is MATLAB, with a vocabulary and PCA trained elsewhere):
+this is written from the paper and VLFeat's ``vl_phow`` scales, and tested on its own properties; its SIFT is
+tested against OpenCV's.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+from numba import njit
 
 from ..cache import ArrayCache, file_hash, stable_hash
 from ..determinism import fixed_threads
@@ -35,30 +42,155 @@ from .base import Descriptor, l2_normalize, register
 
 PHOW_BIN_SIZES = (4, 6, 8, 10)
 OPENCV_BIN_PER_SIZE = 1.5  # OpenCV's SIFT spatial bin is 3 * size / 2 pixels wide
+SIFT_WIDTH, SIFT_BINS = 4, 8  # OpenCV's descriptor: 4 x 4 spatial bins of 8 orientations
+HIST_STRIDE = (SIFT_WIDTH + 2) * (SIFT_BINS + 2)  # a spatial row of OpenCV's padded histogram
 
 
 def dense_rootsift(image: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_BIN_SIZES,
                    max_side: int = 640) -> np.ndarray:
-    """``(n, 128)`` float32 RootSIFT descriptors on a dense grid at every scale."""
+    """``(n, 128)`` float32 RootSIFT descriptors on a dense grid at every scale (:func:`dense_sift`)."""
     grey = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
     h, w = grey.shape
     if max(h, w) > max_side:
         scale = max_side / max(h, w)
         grey = cv2.resize(grey, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_AREA)
-        h, w = grey.shape
-    keypoints = []
-    for b in bin_sizes:
-        margin = 2 * b  # the descriptor spans 4 bins: keep it inside the image
-        ys, xs = np.mgrid[margin:h - margin:step, margin:w - margin:step]
-        keypoints += [cv2.KeyPoint(float(x), float(y), b / OPENCV_BIN_PER_SIZE, 0) for x, y in zip(xs.ravel(), ys.ravel())]
-    if not keypoints:
-        return np.zeros((0, 128), np.float32)
-    _, desc = cv2.SIFT_create().compute(grey, keypoints)  # one Gaussian pyramid for all scales
-    if desc is None:
-        return np.zeros((0, 128), np.float32)
-    desc = desc.astype(np.float32)
+    desc = dense_sift(grey, step, bin_sizes)
     desc /= np.maximum(desc.sum(axis=1, keepdims=True), 1e-12)
     return np.sqrt(desc)
+
+
+def dense_keypoints(shape: tuple[int, int], step: int, bin_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of one scale's grid: every ``step`` pixels, ``2 * bin_size`` from the border (the
+    descriptor spans 4 bins: it stays inside the image)."""
+    h, w = shape
+    margin = 2 * bin_size
+    ys, xs = np.meshgrid(np.arange(margin, h - margin, step), np.arange(margin, w - margin, step), indexing="ij")
+    return ys.ravel(), xs.ravel()  # none where the image is narrower than two margins
+
+
+def opencv_dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_BIN_SIZES) -> np.ndarray:
+    """What :func:`dense_sift` computes, by OpenCV's ``SIFT.compute`` on upright keypoints of size
+    ``bin / 1.5`` (OpenCV's spatial bin is 3 x size / 2 pixels wide): the reference it is tested against."""
+    keypoints = [cv2.KeyPoint(float(x), float(y), b / OPENCV_BIN_PER_SIZE, 0)
+                 for b in bin_sizes for y, x in zip(*dense_keypoints(grey.shape, step, b))]
+    if not keypoints:
+        return np.zeros((0, 128), np.float32)
+    desc = cv2.SIFT_create().compute(grey, keypoints)[1]
+    return np.zeros((0, 128), np.float32) if desc is None else desc.astype(np.float32)
+
+
+def _window(bin_size: int, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
+    """The samples of one scale's descriptor window as OpenCV's ``calcSIFTDescriptor`` takes them (upright: no
+    rotation), in its raster order: their (row, column) offsets, the padded histogram index of their lower
+    spatial bins, the fractions towards the upper ones and the Gaussian weights; float32 as OpenCV computes them."""
+    f32 = np.float32
+    hist_width = f32(3) * f32(f32(bin_size / OPENCV_BIN_PER_SIZE) * f32(0.5))  # SIFT_DESCR_SCL_FCTR x scale
+    radius = int(np.rint(hist_width * f32(1.4142135623730951) * f32(SIFT_WIDTH + 1) * f32(0.5)))
+    radius = min(radius, int(np.sqrt(float(shape[0]) ** 2 + float(shape[1]) ** 2)))  # OpenCV's clip to the diagonal
+    per_pixel = f32(1) / hist_width
+    i, j = (a.ravel() for a in np.mgrid[-radius:radius + 1, -radius:radius + 1])
+    r_rot, c_rot = i.astype(f32) * per_pixel, j.astype(f32) * per_pixel
+    rbin, cbin = r_rot + f32(SIFT_WIDTH // 2) - f32(0.5), c_rot + f32(SIFT_WIDTH // 2) - f32(0.5)
+    inside = (rbin > -1) & (rbin < SIFT_WIDTH) & (cbin > -1) & (cbin < SIFT_WIDTH)
+    exponent = (c_rot * c_rot + r_rot * r_rot) * (f32(-1) / f32(SIFT_WIDTH * SIFT_WIDTH * 0.5))
+    weight = cv2.exp(exponent[inside][None]).ravel()  # OpenCV's exp32f, as calcSIFTDescriptor calls it
+    rbin, cbin = rbin[inside], cbin[inside]
+    r0, c0 = np.floor(rbin), np.floor(cbin)
+    index = (((r0 + 1) * (SIFT_WIDTH + 2) + c0 + 1) * (SIFT_BINS + 2)).astype(np.int64)
+    return i[inside], j[inside], index, (rbin - r0).astype(f32), (cbin - c0).astype(f32), weight
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sift_histograms(magnitude, orientation_bin, orientation_frac, rows_at, cols_at, di, dj, index, rfrac, cfrac, weight,
+                     out):
+    """OpenCV's ``calcSIFTDescriptor`` (upright, float32, no fast-math) for every keypoint of one scale: each
+    sample's magnitude x weight spread trilinearly over (row, column, orientation) bins in the window's raster
+    order, so every histogram bin sums the same terms in the same order; then the orientation wrap, the 0.2
+    clip and the rescaling to 0..255. Each pixel's orientation bin and magnitude are computed once for the
+    image instead of once per keypoint and sample."""
+    rows, cols = magnitude.shape
+    n, stride = SIFT_BINS, HIST_STRIDE
+    hist = np.zeros(stride * (SIFT_WIDTH + 2), np.float32)
+    raw = np.zeros(SIFT_WIDTH * SIFT_WIDTH * n, np.float32)
+    lanes = np.zeros(8, np.float32)
+    magnitude, orientation_frac, orientation_bin = magnitude.ravel(), orientation_frac.ravel(), orientation_bin.ravel()
+    shift = di * cols + dj
+    for p in range(len(rows_at)):
+        hist[:] = 0
+        y, x = rows_at[p], cols_at[p]
+        inside = y + di.min() > 0 and y + di.max() < rows - 1 and x + dj.min() > 0 and x + dj.max() < cols - 1
+        for k in range(len(di)):
+            if not inside:  # OpenCV skips the samples on and beyond the image's outer pixels
+                r, c = y + di[k], x + dj[k]
+                if r <= 0 or r >= rows - 1 or c <= 0 or c >= cols - 1:
+                    continue
+            pixel = y * cols + x + shift[k]
+            mag = magnitude[pixel] * weight[k]
+            obin = orientation_frac[pixel]
+            v_r1 = mag * rfrac[k]
+            v_r0 = mag - v_r1
+            v_rc11 = v_r1 * cfrac[k]
+            v_rc10 = v_r1 - v_rc11
+            v_rc01 = v_r0 * cfrac[k]
+            v_rc00 = v_r0 - v_rc01
+            at = index[k] + orientation_bin[pixel]
+            v = v_rc00 * obin
+            hist[at] += v_rc00 - v
+            hist[at + 1] += v
+            v = v_rc01 * obin
+            hist[at + n + 2] += v_rc01 - v
+            hist[at + n + 3] += v
+            v = v_rc10 * obin
+            hist[at + stride] += v_rc10 - v
+            hist[at + stride + 1] += v
+            v = v_rc11 * obin
+            hist[at + stride + n + 2] += v_rc11 - v
+            hist[at + stride + n + 3] += v
+        for i in range(SIFT_WIDTH):
+            for j in range(SIFT_WIDTH):
+                at = ((i + 1) * (SIFT_WIDTH + 2) + j + 1) * (n + 2)
+                hist[at] += hist[at + n]
+                hist[at + 1] += hist[at + n + 1]
+                for o in range(n):
+                    raw[(i * SIFT_WIDTH + j) * n + o] = hist[at + o]
+        lanes[:] = 0  # the squared norm as OpenCV's 8-lane fused multiply-adds sum it, then its lane reduction
+        for k in range(0, len(raw), 8):
+            for lane in range(8):
+                lanes[lane] = np.float32(np.float64(raw[k + lane]) * np.float64(raw[k + lane]) + np.float64(lanes[lane]))
+        nrm2 = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]))
+        threshold = np.sqrt(nrm2) * np.float32(0.2)
+        nrm2 = np.float32(0)
+        for k in range(len(raw)):
+            raw[k] = min(raw[k], threshold)
+            nrm2 += raw[k] * raw[k]
+        scale = np.float32(512) / max(np.sqrt(nrm2), np.float32(1.1920929e-07))
+        for k in range(len(raw)):
+            out[p, k] = min(max(np.rint(raw[k] * scale), np.float32(0)), np.float32(255))
+
+
+def dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_BIN_SIZES) -> np.ndarray:
+    """``(n, 128)`` float32 SIFT descriptors (values 0..255) of a uint8 greyscale image on a dense grid every
+    ``step`` pixels at each spatial bin size, the scales in turn: the bits of OpenCV's ``SIFT.compute`` on
+    upright keypoints (:func:`opencv_dense_sift`; ``tests/test_descriptors.py``), which all read its first
+    pyramid level (the image blurred to sigma 1.6), about 1.8x as fast on one core."""
+    f32 = np.float32
+    sigma = float(np.sqrt(np.maximum(f32(1.6) * f32(1.6) - f32(0.5) * f32(0.5), f32(0.01))))  # createInitialImage
+    base = cv2.GaussianBlur(grey.astype(f32), (0, 0), sigma, sigma)
+    dx, dy = np.zeros_like(base), np.zeros_like(base)
+    dx[:, 1:-1] = base[:, 2:] - base[:, :-2]
+    dy[1:-1] = base[:-2] - base[2:]
+    orientation = cv2.phase(dx, dy, angleInDegrees=True) * (f32(SIFT_BINS) / f32(360))  # OpenCV's fastAtan2
+    lower = np.floor(orientation)
+    orientation_frac = orientation - lower
+    orientation_bin = lower.astype(np.int64) % SIFT_BINS  # the lower bin, wrapped as OpenCV wraps it
+    magnitude = cv2.magnitude(dx, dy)
+    parts = []
+    for b in bin_sizes:
+        ys, xs = dense_keypoints(grey.shape, step, b)
+        out = np.empty((len(ys), SIFT_WIDTH * SIFT_WIDTH * SIFT_BINS), f32)
+        _sift_histograms(magnitude, orientation_bin, orientation_frac, ys.astype(np.int64), xs.astype(np.int64), *_window(b, grey.shape), out)
+        parts.append(out)
+    return np.concatenate(parts) if parts else np.zeros((0, 128), f32)
 
 
 def _sum_by_word(data: np.ndarray, words: np.ndarray, k: int) -> np.ndarray:
@@ -129,6 +261,7 @@ class DenseVLAD(Descriptor):
     defaults = {"n_words": 128, "step": 2, "max_side": 640, "seed": 0, "training_images": 50,
                 "max_training_descriptors": 50_000, "vocabulary": None, "vocabulary_file": None}
     cache_irrelevant = ("vocabulary_file",)  # its content hash is in ``vocabulary``
+    version = 2  # 2: the compiled dense SIFT (OpenCV's values but for ±1 in a few in ten million)
 
     def __init__(self, **options):
         super().__init__(**options)
@@ -155,7 +288,7 @@ class DenseVLAD(Descriptor):
         recipe = {k: c[k] for k in ("n_words", "step", "max_side", "seed", "training_images", "max_training_descriptors")}
         paths = dataset.reference_paths
         chosen = [paths[i] for i in np.unique(np.linspace(0, len(paths) - 1, min(c["training_images"], len(paths))).round().astype(int))]
-        key = stable_hash({"references": [file_hash(p) for p in chosen], **recipe}, length=24)
+        key = stable_hash({"references": [file_hash(p) for p in chosen], "version": self.version, **recipe}, length=24)
         store = ArrayCache("vocabularies/densevlad")
         centroids = store.get(key)
         if centroids is None:
