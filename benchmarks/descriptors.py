@@ -127,6 +127,7 @@ def densevlad_split(ds, images) -> None:
     c = d.config
     n = min(40, len(images))
     sift = assign = aggregate = 0.0
+    dense_rootsift(images[0], c["step"], max_side=c["max_side"])  # warm-up: the compiled kernel's first call loads it
     for img in images[:n]:
         t0 = time.perf_counter()
         desc = dense_rootsift(img, c["step"], max_side=c["max_side"])

@@ -236,20 +236,27 @@ def _fake_chapter_run(chapter, log_dir, threads):
     return {"chapter": chapter["name"], "ok": True, "seconds": seconds, "log": os.environ["STARTED_LOG"]}
 
 
-def test_a_first_build_starts_the_plans_longest_chapter_first_and_a_later_build_the_measured(tmp_path, monkeypatch):
-    """No record of a previous build: chapters start in the plan's longest-first order, a chapter with its own
-    worker processes (``n_jobs``) first of all (it holds that many slots); once timed, by the measured seconds."""
+def _fake_build(tmp_path, monkeypatch, run_one, names, parameters=None):
+    """A spec of the chapters ``names`` (each the inclusion notebook, with ``parameters[name]`` added), whose runs
+    ``run_one`` stands in for, and the file those runs note their starts in."""
     started = tmp_path / "started.txt"
     monkeypatch.setenv("STARTED_LOG", str(started))
     monkeypatch.setenv(build.ROOT_ENV, str(tmp_path))
     (tmp_path / "notebooks").mkdir()
     (tmp_path / "notebooks" / "02_inclusion.ipynb").write_bytes((REPO / "notebooks" / "02_inclusion.ipynb").read_bytes())
-    monkeypatch.setattr(build, "_run_one", _fake_chapter_run)
+    monkeypatch.setattr(build, "_run_one", run_one)
     monkeypatch.setattr(build, "fetch_inputs", lambda *a, **k: {})
     spec = tmp_path / "chapters.yml"
     entries = [{"name": n, "notebook": "notebooks/02_inclusion.ipynb", "output": f"results/{n}.ipynb",
-                "parameters": {"datasets": []} | ({"n_jobs": 2} if n == "wide" else {})} for n in ["a", "b", "c", "wide"]]
+                "parameters": {"datasets": []} | (parameters or {}).get(n, {})} for n in names]
     spec.write_text(yaml.safe_dump({"chapters": entries}))
+    return spec, started
+
+
+def test_a_first_build_starts_the_plans_longest_chapter_first_and_a_later_build_the_measured(tmp_path, monkeypatch):
+    """No record of a previous build: chapters start in the plan's longest-first order, a chapter with its own
+    worker processes (``n_jobs``) first of all (it holds that many slots); once timed, by the measured seconds."""
+    spec, started = _fake_build(tmp_path, monkeypatch, _fake_chapter_run, ["a", "b", "c", "wide"], {"wide": {"n_jobs": 2}})
     estimates = {"a": 300.0, "b": 20.0, "c": 100.0, "wide": 50.0}
     build.run_chapters(build.chapters_of(spec), jobs=1, estimates=estimates)  # one slot: "wide" holds one too
     assert started.read_text().split() == ["a", "c", "wide", "b"]
@@ -277,17 +284,7 @@ def _sleeping_chapter_run(chapter, log_dir, threads):
 def test_the_build_starts_a_chapter_that_shares_work_with_a_running_one_after_one_that_does_not(tmp_path, monkeypatch):
     """The build follows the plan's schedule (:func:`nvslib.scheduling.next_to_start`): with "controls" sharing work
     with "uncertainty", "wide" takes the slot "grid" frees while "uncertainty" still runs."""
-    started = tmp_path / "started.txt"
-    monkeypatch.setenv("STARTED_LOG", str(started))
-    monkeypatch.setenv(build.ROOT_ENV, str(tmp_path))
-    (tmp_path / "notebooks").mkdir()
-    (tmp_path / "notebooks" / "02_inclusion.ipynb").write_bytes((REPO / "notebooks" / "02_inclusion.ipynb").read_bytes())
-    monkeypatch.setattr(build, "_run_one", _sleeping_chapter_run)
-    monkeypatch.setattr(build, "fetch_inputs", lambda *a, **k: {})
-    spec = tmp_path / "chapters.yml"
-    names = ["grid", "uncertainty", "controls", "wide"]
-    spec.write_text(yaml.safe_dump({"chapters": [{"name": n, "notebook": "notebooks/02_inclusion.ipynb", "output": f"results/{n}.ipynb",
-                                                  "parameters": {"datasets": []}} for n in names]}))
+    spec, started = _fake_build(tmp_path, monkeypatch, _sleeping_chapter_run, ["grid", "uncertainty", "controls", "wide"])
     estimates = {"grid": 50.0, "uncertainty": 40.0, "controls": 30.0, "wide": 20.0}
     shares = {"grid": set(), "uncertainty": {"controls"}, "controls": {"uncertainty"}, "wide": set()}
     build.run_chapters(build.chapters_of(spec), jobs=2, estimates=estimates, shares=shares)

@@ -170,9 +170,10 @@ def _sift_histograms(magnitude, orientation_bin, orientation_frac, rows_at, cols
 
 def dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_BIN_SIZES) -> np.ndarray:
     """``(n, 128)`` float32 SIFT descriptors (values 0..255) of a uint8 greyscale image on a dense grid every
-    ``step`` pixels at each spatial bin size, the scales in turn: the bits of OpenCV's ``SIFT.compute`` on
-    upright keypoints (:func:`opencv_dense_sift`; ``tests/test_descriptors.py``), which all read its first
-    pyramid level (the image blurred to sigma 1.6), about 1.8x as fast on one core."""
+    ``step`` pixels at each spatial bin size, the scales in turn: OpenCV's ``SIFT.compute`` on upright keypoints
+    (:func:`opencv_dense_sift`), which all read its first pyramid level (the image blurred to sigma 1.6), value for
+    value but for ±1 in a few in ten million (``tests/test_descriptors.py``); 2.1x as fast as OpenCV on one core
+    (``benchmarks/descriptors.py``)."""
     f32 = np.float32
     sigma = float(np.sqrt(np.maximum(f32(1.6) * f32(1.6) - f32(0.5) * f32(0.5), f32(0.01))))  # createInitialImage
     base = cv2.GaussianBlur(grey.astype(f32), (0, 0), sigma, sigma)
