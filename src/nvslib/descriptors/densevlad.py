@@ -21,9 +21,12 @@
 * Aggregation: hard assignment to the nearest word, residual sums per word,
   intra-normalisation (L2 per word), then L2 over the whole vector; cosine similarity.
 
-No upstream DenseVLAD code is followed (Torii et al.'s is MATLAB, with a vocabulary and PCA trained elsewhere):
-this is written from the paper and VLFeat's ``vl_phow`` scales, and tested on its own properties; its SIFT is
-tested against OpenCV's.
+No upstream code is followed for DenseVLAD itself (Torii et al.'s is MATLAB, with a vocabulary and PCA trained
+elsewhere): it is written from the paper and VLFeat's ``vl_phow`` scales, and tested on its own properties. Its
+SIFT follows OpenCV's ``calcSIFTDescriptor`` (``modules/features2d/src/sift.simd.hpp``, read at
+0274389b70cab89417988fc9f2ac15c28c563b2b) on the float32 first pyramid level of ``createInitialImage``
+(``sift.dispatch.cpp``, read at 0293a7df0f7fdb05eff3d1b1b48f37a2c5655440; the installed OpenCV 4.14's is float32),
+and is tested against the installed OpenCV's own ``SIFT.compute``.
 """
 
 from __future__ import annotations
