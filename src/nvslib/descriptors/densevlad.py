@@ -118,10 +118,11 @@ def _sift_histograms(magnitude, orientation_bin, orientation_frac, rows_at, cols
     lanes = np.zeros(8, np.float32)
     magnitude, orientation_frac, orientation_bin = magnitude.ravel(), orientation_frac.ravel(), orientation_bin.ravel()
     shift = di * cols + dj
+    up, down, left, right = di.min(), di.max(), dj.min(), dj.max()  # the window's extent, once per scale
     for p in range(len(rows_at)):
         hist[:] = 0
         y, x = rows_at[p], cols_at[p]
-        inside = y + di.min() > 0 and y + di.max() < rows - 1 and x + dj.min() > 0 and x + dj.max() < cols - 1
+        inside = y + up > 0 and y + down < rows - 1 and x + left > 0 and x + right < cols - 1
         for k in range(len(di)):
             if not inside:  # OpenCV skips the samples on and beyond the image's outer pixels
                 r, c = y + di[k], x + dj[k]
@@ -192,7 +193,8 @@ def dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_
     for b in bin_sizes:
         ys, xs = dense_keypoints(grey.shape, step, b)
         out = np.empty((len(ys), SIFT_WIDTH * SIFT_WIDTH * SIFT_BINS), f32)
-        _sift_histograms(magnitude, orientation_bin, orientation_frac, ys.astype(np.int64), xs.astype(np.int64), *_window(b, grey.shape), out)
+        _sift_histograms(magnitude, orientation_bin, orientation_frac, ys.astype(np.int64), xs.astype(np.int64),
+                         *_window(b, grey.shape), out)
         parts.append(out)
     return np.concatenate(parts) if parts else np.zeros((0, 128), f32)
 
