@@ -288,7 +288,9 @@ def test_the_build_starts_a_chapter_that_shares_work_with_a_running_one_after_on
     estimates = {"grid": 50.0, "uncertainty": 40.0, "controls": 30.0, "wide": 20.0}
     shares = {"grid": set(), "uncertainty": {"controls"}, "controls": {"uncertainty"}, "wide": set()}
     build.run_chapters(build.chapters_of(spec), jobs=2, estimates=estimates, shares=shares)
-    assert started.read_text().split() == ["grid", "uncertainty", "wide", "controls"]
+    order = started.read_text().split()
+    assert sorted(order[:2]) == ["grid", "uncertainty"]  # both start at once: which notes its start first is a race
+    assert order[2:] == ["wide", "controls"]
 
 
 def test_a_newly_registered_descriptor_tagged_paper_is_in_the_paper_profiles_tables(monkeypatch):
