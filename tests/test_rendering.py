@@ -381,3 +381,108 @@ def test_the_compiled_push_step_equals_numpys_arithmetic():
     alpha = np.minimum(level[..., 3:], 1.0)
     expected = level[..., :3] / np.maximum(level[..., 3:], 1e-6) * alpha + coarse * (1 - alpha)
     np.testing.assert_array_equal(raster.pull_push_blend(level, coarse), expected)
+
+
+def _town_views():
+    """Poses that see every material of the town (fronts with lit windows at dusk, side walls, roofs, backdrops'
+    window grids, cars and their glass, sign borders, trunks, crowns, poles, the ground's lines and kerbs) under
+    four lights, with their primary rays cast (pixel centres and the 2x2 supersampled rays of an image)."""
+    from nvslib.street import raycast, renderer
+    from nvslib.street.shading import condition
+
+    town_, scene = renderer.scene_of()
+    K = intrinsics(160, 120)
+    down = np.radians(40.0)  # the last camera: 22 m up, looking 40 degrees down (the roofs)
+    above = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(down), -np.sin(down)], [0.0, np.sin(down), np.cos(down)]])
+    for i, (lateral, yaw, strength) in enumerate([(0.0, 0.0, 0.0), (1.0, 3.0, 0.5), (-2.5, 35.0, 1.0), (2.0, -60.0, 0.25),
+                                                  (0.0, 90.0, 1.0), (3.5, -120.0, 0.75), (0.0, 0.0, 0.5)]):
+        pose = town.place_pose(11 + 37 * i, lateral, yaw)
+        if i == 6:
+            centre = -pose[:3, :3].T @ pose[:3, 3] + np.array([0.0, -22.0, 0.0])
+            pose[:3, :3] = above @ pose[:3, :3]
+            pose[:3, 3] = -pose[:3, :3] @ centre
+        centre, dirs, _ = renderer.camera_rays(pose, K * np.array([[2], [2], [1]]), (240, 320))
+        t, prim, face = raycast.trace(scene, np.broadcast_to(centre, dirs.shape), dirs)
+        yield town_, scene, centre, dirs, t, prim, face, condition(strength)
+
+
+def test_the_compiled_shading_gives_the_array_formulas_colours_bit_for_bit():
+    """``street.renderer.shade`` (the per-hit loops of :mod:`nvslib.street.surfaces`) gives the colours of the
+    whole-array numpy shader it replaced (``tests/street_shading_reference.py``), float64 for float64, on views that
+    reach every material, face and light the town has."""
+    import dataclasses
+
+    import street_shading_reference
+    from nvslib.street import renderer, surfaces
+
+    seen_materials, seen_lookups, lit_windows = set(), set(), 0
+    for town_, scene, centre, dirs, t, prim, face, light in _town_views():
+        compiled = renderer.shade(town_, scene, centre, dirs, t, prim, face, light)
+        np.testing.assert_array_equal(compiled, street_shading_reference.shade(town_, scene, centre, dirs, t, prim, face, light))
+        hit = np.flatnonzero(prim >= 0)
+        seen_materials |= set(town_.primitives.material[prim[hit]].tolist())
+        points, normal, u, v, length, need = surfaces.surfaces(centre, dirs, t, np.flatnonzero(prim != -1), prim, face,
+                                                               scene.kind, scene.planes, town_.primitives.centre,
+                                                               town_.primitives.corners, town_.primitives.material)
+        seen_lookups |= set(need.tolist())
+        if light.lit_windows:  # the windows lit at dusk are the only light the scene emits
+            dark = renderer.shade(town_, scene, centre, dirs, t, prim, face, dataclasses.replace(light, lit_windows=0.0))
+            lit_windows += int((compiled != dark).any(axis=1).sum())
+    assert seen_materials == set(np.unique(town_.primitives.material).tolist())
+    assert seen_lookups == set(range(7))  # the ground, fronts, walls, roofs, bark, crowns and the untextured
+    assert lit_windows > 0
+
+
+def test_the_compiled_shaders_helpers_give_numpys_and_scipys_numbers():
+    """The compiled shader's float ``divmod`` is numpy's (signs, zeros, exact multiples, huge quotients), its window
+    hash is the array formula's, its texture maps are numpy's, and its bilinear lookup is scipy's
+    ``map_coordinates(order=1, mode="nearest")`` inside the grid, on its last row and column and beyond them."""
+    import street_shading_reference
+    from nvslib.street import surfaces
+
+    rng = np.random.default_rng(0)
+    a = np.concatenate([rng.normal(0, 30, 2000), [0.0, -0.0, 3.0, -3.0, 6.6, -6.6, 1e300, -1e-300, 2.9999999999999996]])
+    b = np.concatenate([rng.choice([3.0, 3.3, 3.6, 8.0, -2.5, 0.1], 2000), [3.0, 3.0, 3.0, 3.0, 3.3, 3.3, 3.6, 3.3, 3.0]])
+    expected_q, expected_r = np.divmod(a, b)
+    got = np.array([surfaces.divmod_like_numpy(x, y) for x, y in zip(a, b)])
+    np.testing.assert_array_equal(got[:, 0], expected_q)
+    np.testing.assert_array_equal(got[:, 1], expected_r)
+    assert (np.signbit(got) == np.signbit(np.stack([expected_q, expected_r], 1))).all()
+    keys = rng.integers(-50, 50, (3, 500)).astype(float)
+    np.testing.assert_array_equal([surfaces.hash01(int(k[0]), k[1], k[2]) for k in keys.T],
+                                  street_shading_reference._hash01(keys[0].astype(int), keys[1], keys[2]))
+    u, v = rng.normal(0, 200, 3000), rng.normal(0, 200, 3000)
+    maps = surfaces.texture_maps(u, v, 1.5, 512.0, 1024)
+    assert maps.shape == (2, 3, 1024) and not maps.reshape(2, -1)[:, 3000:].any()
+    np.testing.assert_array_equal(maps[0].ravel()[:3000], (np.mod(u / 1.5, 1.0) * 512 - 0.5).astype(np.float32))
+    from scipy.ndimage import map_coordinates
+
+    grids = rng.normal(0, 100, (2, 40, 70)).astype(np.float32)
+    a = np.concatenate([rng.uniform(-3, 43, 5000), [0.0, 39.0, 39.0, 38.5, -1e-9, 40.0], np.arange(40.0)])
+    b = np.concatenate([rng.uniform(-3, 73, 5000), [0.0, 69.0, 12.25, 69.0, 69.0 + 1e-9, -0.5], np.full(40, 68.75)])
+    got = surfaces.bilinear_nearest(grids, a, b)
+    for g in range(2):
+        np.testing.assert_array_equal(got[g], map_coordinates(grids[g], [a, b], order=1, mode="nearest").astype(float))
+
+
+def test_the_ray_casters_bounding_boxes_change_no_hit():
+    """Every primitive's grown bounding box only spares the exact test where it would miss: primary and shadow
+    rays give the same distance, primitive and face with the boxes as with boxes that hold everything."""
+    import dataclasses
+
+    from nvslib.street import raycast
+
+    unbounded = None
+    for town_, scene, centre, dirs, t, prim, face, light in _town_views():
+        if unbounded is None:
+            unbounded = dataclasses.replace(scene, box_lo=np.full_like(scene.box_lo, -np.inf),
+                                            box_hi=np.full_like(scene.box_hi, np.inf))
+        origins = np.broadcast_to(centre, dirs.shape)
+        for a, b in zip((t, prim, face), raycast.trace(unbounded, origins, dirs)):
+            np.testing.assert_array_equal(a, b)
+        hit = np.flatnonzero(np.isfinite(t))
+        points = centre + t[hit, None] * dirs[hit] + 0.01 * np.array([0.0, -1.0, 0.0])
+        sun = np.broadcast_to(light.sun_direction, points.shape)
+        for a, b in zip(raycast.trace(scene, points, sun, any_hit=True, t_limit=250.0),
+                        raycast.trace(unbounded, points, sun, any_hit=True, t_limit=250.0)):
+            np.testing.assert_array_equal(a, b)

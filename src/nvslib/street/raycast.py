@@ -6,6 +6,12 @@ the nearest hit lies before the cell it is in: the result is the same as testing
 quadrilateral footprints extruded vertically: buildings, cars, signs) are clipped against their six planes
 (Cyrus-Beck), vertical cylinders (trunks, posts) and spheres (tree crowns) are solved exactly; the ground is the
 plane ``y = GROUND_Y``. Single-threaded, no fast-math: the same images on every machine.
+
+What spares work without changing a hit (``tests/test_rendering.py`` checks both against the plain walk): each
+primitive's bounding box, grown by :data:`BOX_MARGIN`, is tested first and the exact test runs only when the ray
+passes through it before the nearest hit so far; a shadow ray first tries the primitive that blocked the ray before
+it (a shadow ray needs any blocker, and neighbouring ones mostly share it). The walk is inlined into the loop over
+rays (numba counts references to each of its array arguments on every call: a fifth of the time).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from .layout import CYLINDER, GROUND_Y, PRISM, Primitives
 SKY, GROUND = -1, -2  # the "primitive" of a ray that hits nothing, and of one that hits the ground
 MAX_DISTANCE = 300.0
 CELL = 4.0  # metres
+BOX_MARGIN = 1e-6  # metres: far beyond the exact tests' rounding (about 1e-13 of a distance)
 
 
 @dataclass(frozen=True)
@@ -37,6 +44,8 @@ class Scene:
     cell_start: np.ndarray
     cell_items: np.ndarray
     cell_top: np.ndarray  # per cell, the top (smallest y) of its tallest primitive: a ray above it skips the cell
+    box_lo: np.ndarray  # (n, 3): each primitive's bounding box, grown by BOX_MARGIN: a ray that misses it is not
+    box_hi: np.ndarray  # tested exactly (the exact test would miss too)
 
 
 def _planes(corners: np.ndarray) -> np.ndarray:
@@ -68,9 +77,11 @@ def build_scene(p: Primitives) -> Scene:
     start = np.concatenate([[0], np.cumsum([len(c) for c in cells])]).astype(np.int64)
     items = np.array([i for c in cells for i in c], dtype=np.int64)
     top = np.array([min((p.y_top[i] for i in c), default=np.inf) for c in cells])
+    box_lo = np.stack([lo[:, 0], p.y_top, lo[:, 1]], -1) - BOX_MARGIN
+    box_hi = np.stack([hi[:, 0], p.y_bottom, hi[:, 1]], -1) + BOX_MARGIN
     return Scene(p.kind.astype(np.int64), _planes(p.corners), p.centre.astype(float), p.radius.astype(float),
                  p.y_top.astype(float), p.y_bottom.astype(float), origin.astype(float), (int(shape[0]), int(shape[1])),
-                 start, items, top)
+                 start, items, top, box_lo.astype(float), box_hi.astype(float))
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -142,8 +153,28 @@ def _hit(i, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, d
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _misses_box(i, box_lo, box_hi, ox, oy, oz, ix, iy, iz, t_min, t_max):
+    """True when the ray (inverse direction ``ix, iy, iz``; ``inf`` along an axis it does not move on) passes no
+    point of primitive ``i``'s grown bounding box between ``t_min`` and ``t_max``."""
+    near, far = t_min, t_max
+    for o, inv, lo, hi in ((ox, ix, box_lo[i, 0], box_hi[i, 0]), (oy, iy, box_lo[i, 1], box_hi[i, 1]),
+                           (oz, iz, box_lo[i, 2], box_hi[i, 2])):
+        if inv == np.inf:  # parallel to the slab: inside it or never
+            if o < lo or o > hi:
+                return True
+            continue
+        a, b = (lo - o) * inv, (hi - o) * inv
+        if a > b:
+            a, b = b, a
+        near, far = max(near, a), min(far, b)
+        if near > far:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top, top,
-          mailbox, ray, any_hit, t_limit, t_min):
+          box_lo, box_hi, mailbox, ray, any_hit, t_limit, t_min):
     """The nearest hit along one ray (``any_hit``: the first one found before ``t_limit``): (t, primitive, face)."""
     ox, oy, oz, dx, dy, dz = o[0], o[1], o[2], d[0], d[1], d[2]
     if dy < -1e-12:  # rising: above the tallest primitive nothing is left to hit
@@ -158,6 +189,9 @@ def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, c
     step_x = 1 if dx > 0 else -1
     step_z = 1 if dz > 0 else -1
     inf = np.inf
+    ix = 1.0 / dx if dx != 0.0 else inf
+    iy = 1.0 / dy if dy != 0.0 else inf
+    iz = 1.0 / dz if dz != 0.0 else inf
     t_dx = CELL / abs(dx) if abs(dx) > 1e-12 else inf
     t_dz = CELL / abs(dz) if abs(dz) > 1e-12 else inf
     t_x = ((cx + (step_x > 0)) - gx) * CELL / dx if abs(dx) > 1e-12 else inf
@@ -172,6 +206,8 @@ def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, c
                 if mailbox[i] == ray:
                     continue
                 mailbox[i] = ray
+                if _misses_box(i, box_lo, box_hi, ox, oy, oz, ix, iy, iz, t_min, best):
+                    continue
                 t, f = _hit(i, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, dz, t_min)
                 if t < best:
                     best, prim, face = t, i, f
@@ -192,24 +228,43 @@ def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, c
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def cast(origins, dirs, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top,
-         any_hit, t_limit, t_min):
+         box_lo, box_hi, any_hit, t_limit, t_min):
     """Every ray's nearest hit: distance (``inf`` for the sky), primitive (:data:`SKY`, :data:`GROUND` or an index)
-    and face. With ``any_hit`` (shadow rays): whether anything lies before ``t_limit``."""
-    n = origins.shape[0]
+    and face. With ``any_hit`` (shadow rays): whether anything lies before ``t_limit``, and one such hit (the
+    primitive that blocked the ray before is tried first: neighbouring shadow rays are mostly blocked by the same)."""
+    n = max(origins.shape[0], dirs.shape[0])  # one origin (or one direction) is every ray's
     t = np.empty(n)
     prim = np.empty(n, np.int64)
     face = np.empty(n, np.int64)
     mailbox = np.full(kind.shape[0], -1, np.int64)
     top = y_top.min()
+    blocker = -1
     for r in range(n):
-        t[r], prim[r], face[r] = _walk(origins[r], dirs[r], kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz,
-                                       cell_start, cell_items, cell_top, top, mailbox, r, any_hit, t_limit, t_min)
+        o, d = origins[r if origins.shape[0] > 1 else 0], dirs[r if dirs.shape[0] > 1 else 0]
+        if any_hit and blocker >= 0:
+            limit = min(t_limit, (top - o[1]) / d[1]) if d[1] < -1e-12 else t_limit
+            t_hit, f = _hit(blocker, kind, planes, centre, radius, y_top, y_bottom, o[0], o[1], o[2], d[0], d[1], d[2], t_min)
+            if t_hit < limit:
+                t[r], prim[r], face[r] = t_hit, blocker, f
+                continue
+        t[r], prim[r], face[r] = _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz,
+                                       cell_start, cell_items, cell_top, top, box_lo, box_hi, mailbox, r, any_hit, t_limit,
+                                       t_min)
+        if any_hit and prim[r] >= 0:
+            blocker = prim[r]
     return t, prim, face
+
+
+def _rows(a: np.ndarray) -> np.ndarray:
+    """``a`` as contiguous float rows; a row broadcast to many (stride 0) as that one row."""
+    a = np.asarray(a, float)
+    return np.ascontiguousarray(a[:1] if len(a) > 1 and a.strides[0] == 0 else a)
 
 
 def trace(scene: Scene, origins: np.ndarray, dirs: np.ndarray, any_hit: bool = False, t_limit: float = MAX_DISTANCE,
           t_min: float = 1e-6):
-    """:func:`cast` on ``scene``: ``(t, primitive, face)`` per ray."""
-    return cast(np.ascontiguousarray(origins, float), np.ascontiguousarray(dirs, float), scene.kind, scene.planes,
+    """:func:`cast` on ``scene``: ``(t, primitive, face)`` per ray. ``origins`` and ``dirs`` are ``(n, 3)``, or
+    either broadcast from one row (``np.broadcast_to``), which the kernel then reads as that one row."""
+    return cast(_rows(origins), _rows(dirs), scene.kind, scene.planes,
                 scene.centre, scene.radius, scene.y_top, scene.y_bottom, scene.origin, scene.shape[0], scene.shape[1],
-                scene.cell_start, scene.cell_items, scene.cell_top, any_hit, t_limit, t_min)
+                scene.cell_start, scene.cell_items, scene.cell_top, scene.box_lo, scene.box_hi, any_hit, t_limit, t_min)

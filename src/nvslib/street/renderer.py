@@ -7,9 +7,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import raycast, shading
-from .layout import (BACKDROP, CANOPY, CAR, CYLINDER, FACADE, GROUND_Y, POLE, PRISM, SIGN, SPHERE, TRUNK, Town, TownSpec,
-                     town as lay_out)
+from . import raycast, shading, surfaces
+from .layout import Town, TownSpec, town as lay_out
 from .shading import DAY, Condition
 
 SKY_DEPTH = 60.0  # the depth written for sky pixels (a far backdrop), metres
@@ -23,10 +22,10 @@ def scene_of(spec: TownSpec = TownSpec()) -> tuple[Town, raycast.Scene]:
 
 @lru_cache(maxsize=8)
 def _rays_in_camera(K: tuple, shape: tuple[int, int]) -> np.ndarray:
-    """Camera-frame directions of the pixel-centre rays, ``(3, h*w)`` (one per intrinsics and size)."""
+    """Camera-frame directions of the pixel-centre rays, ``(h*w, 3)`` (one per intrinsics and size)."""
     h, w = shape
     v, u = np.mgrid[0:h, 0:w].astype(float)
-    rays = np.linalg.inv(np.array(K).reshape(3, 3)) @ np.stack([u.ravel(), v.ravel(), np.ones(h * w)])
+    rays = np.ascontiguousarray((np.linalg.inv(np.array(K).reshape(3, 3)) @ np.stack([u.ravel(), v.ravel(), np.ones(h * w)])).T)
     rays.flags.writeable = False
     return rays
 
@@ -35,99 +34,65 @@ def camera_rays(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> tupl
     """The camera's centre, the world directions of its pixel-centre rays ``(h*w, 3)`` and their camera z."""
     R, t = pose[:3, :3], pose[:3, 3]
     rays_cam = _rays_in_camera(tuple(np.asarray(K, float).ravel()), tuple(shape))
-    return -R.T @ t, rays_cam.T @ R, rays_cam[2]
+    return -R.T @ t, rays_cam @ R, rays_cam[:, 2]
 
 
-def _normals(town: Town, scene: raycast.Scene, prim: np.ndarray, face: np.ndarray, points: np.ndarray) -> np.ndarray:
-    n = np.zeros_like(points)
-    kind = town.primitives.kind[prim]
-    side = (kind == PRISM) & (face < 4)
-    n[side, 0], n[side, 2] = scene.planes[prim[side], face[side], 0], scene.planes[prim[side], face[side], 1]
-    n[(kind == PRISM) & (face == 4), 1] = -1.0
-    n[(kind == PRISM) & (face == 5), 1] = 1.0
-    cyl = (kind == CYLINDER) & (face == 0)
-    radial = points[cyl][:, [0, 2]] - town.primitives.centre[prim[cyl]][:, [0, 2]]
-    radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-12)
-    n[cyl, 0], n[cyl, 2] = radial[:, 0], radial[:, 1]
-    n[(kind == CYLINDER) & (face == 4), 1] = -1.0
-    sph = kind == SPHERE
-    d = points[sph] - town.primitives.centre[prim[sph]]
-    n[sph] = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-    return n
-
-
-def _albedo(town: Town, prim: np.ndarray, face: np.ndarray, points: np.ndarray, light: Condition):
-    """Albedo and emitted light of primitive hits."""
-    p = town.primitives
-    material = p.material[prim]
-    albedo = p.tint[prim] * 0.8
-    emitted = np.zeros_like(albedo)
-    v = GROUND_Y - points[:, 1]
-    corners = p.corners[prim]
-    k = np.clip(face, 0, 3)
-    a = corners[np.arange(len(prim)), k]
-    b = corners[np.arange(len(prim)), (k + 1) % 4]
-    edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    u = ((points[:, [0, 2]] - a) * edge).sum(1) / np.maximum(length, 1e-12)
-    front = (material == FACADE) & (face == 0)
-    if front.any():
-        albedo[front], emitted[front] = shading.facade(town, p.index[prim[front]], u[front], v[front], light.lit_windows)
-    walls = ((material == FACADE) & (face > 0)) | (material == BACKDROP)
-    if walls.any():
-        albedo[walls] = shading.plain(p.tint[prim[walls]], u[walls], v[walls], dark=0.75)
-        roof = walls & (face == 4)
-        albedo[roof] = shading.plain(np.full((int(roof.sum()), 3), 0.42), points[roof, 0], points[roof, 2], dark=1.0)
-        grid = walls & (material == BACKDROP) & (face < 4) & (np.mod(u, 3.0) < 1.2) & (np.mod(v, 3.3) > 1.0) & (np.mod(v, 3.3) < 2.3)
-        albedo[grid] = np.array([0.2, 0.25, 0.32])
-    car = material == CAR
-    if car.any():
-        glass = car & (face < 4) & (v > 0.95)
-        albedo[car] = p.tint[prim[car]] * 0.75
-        albedo[glass] = np.array([0.12, 0.15, 0.18])
-        albedo[car & (face == 4)] *= 0.9
-    sign = (material == SIGN) & (face < 4)
-    border = sign & ((u < 0.06) | (u > length - 0.06) | (v < 2.46) | (v > 2.94))
-    albedo[border] = 0.9
-    for mat, scale, base in ((TRUNK, 0.6, 0.8), (CANOPY, 1.2, 1.0)):
-        on = material == mat
-        if on.any():
-            q = points[on]
-            texture = shading.sample(shading.photo("gravel"), q[:, 0] + q[:, 1], q[:, 2] - q[:, 1], scale)
-            albedo[on] = p.tint[prim[on]] * (base * (0.55 + 0.9 * (texture - 0.5) + 0.45))[:, None]
-    albedo[material == POLE] = p.tint[prim[material == POLE]]
-    return albedo, emitted
+def _lookups(town: Town, points: np.ndarray, u: np.ndarray, v: np.ndarray, need: np.ndarray) -> np.ndarray:
+    """The texture values (and for the ground its town coordinates) that each hit's material reads, ``(m, 4)``
+    (columns per :data:`surfaces.GROUND`... kind). Each lookup is one call on the points that need it, in ray
+    order: OpenCV's ``remap`` gives a point's value by where it sits in the call's array."""
+    lookups = np.zeros((len(need), 4))
+    gravel, brick = shading.photo("gravel"), shading.photo("brick")
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    ground = np.flatnonzero(need == surfaces.GROUND)
+    if len(ground):
+        s, lateral = shading.town_coordinates(town, x[ground], z[ground])
+        lookups[ground, 0] = shading.sample(gravel, x[ground], z[ground], 1.5)
+        lookups[ground, 1] = shading.sample(brick, s, lateral, 1.2)
+        lookups[ground, 2], lookups[ground, 3] = s, lateral
+    front = np.flatnonzero(need == surfaces.FRONT)
+    if len(front):
+        lookups[front, 0] = shading.sample(brick, u[front], v[front], 2.0)
+        lookups[front, 1] = shading.sample(gravel, u[front], v[front], 3.0)
+    walls = np.flatnonzero((need == surfaces.WALL) | (need == surfaces.ROOF))
+    if len(walls):
+        lookups[walls, 0] = shading.sample(gravel, u[walls], v[walls], 3.0)
+        roof = np.flatnonzero(need == surfaces.ROOF)
+        lookups[roof, 1] = shading.sample(gravel, x[roof], z[roof], 3.0)
+    for kind, metres in ((surfaces.BARK, 0.6), (surfaces.CROWN, 1.2)):
+        on = np.flatnonzero(need == kind)
+        if len(on):
+            lookups[on, 0] = shading.sample(gravel, x[on] + y[on], z[on] - y[on], metres)
+    return lookups
 
 
 def shade(town: Town, scene: raycast.Scene, centre: np.ndarray, dirs: np.ndarray, t: np.ndarray, prim: np.ndarray,
           face: np.ndarray, light: Condition) -> np.ndarray:
     """Linear RGB of every ray: the sky where it hits nothing, else albedo x (sky light + sunlight where the sun
-    is not occluded) + emitted light, times the exposure."""
+    is not occluded) + emitted light, times the exposure (:mod:`nvslib.street.surfaces` computes each hit's)."""
     colour = np.empty((len(t), 3))
     sky = prim == raycast.SKY
-    colour[sky] = shading.sky(dirs[sky], light)
-    hit = ~sky
-    points = centre + t[hit, None] * dirs[hit]
-    normal = np.zeros_like(points)
-    albedo = np.empty_like(points)
-    emitted = np.zeros_like(points)
-    on_ground = prim[hit] == raycast.GROUND
-    normal[on_ground, 1] = -1.0
-    albedo[on_ground] = shading.ground(town, points[on_ground, 0], points[on_ground, 2])
-    objects = ~on_ground
-    normal[objects] = _normals(town, scene, prim[hit][objects], face[hit][objects], points[objects])
-    albedo[objects], emitted[objects] = _albedo(town, prim[hit][objects], face[hit][objects], points[objects], light)
+    colour[sky] = shading.sky(dirs[sky], light) * light.exposure
+    hit = np.flatnonzero(~sky)
+    p = town.primitives
+    points, normal, u, v, length, need = surfaces.surfaces(np.asarray(centre, float), dirs, t, hit, prim, face,
+                                                           scene.kind, scene.planes, p.centre, p.corners, p.material)
+    lookups = _lookups(town, points, u, v, need)
     sun = light.sun_direction
     facing = normal @ sun
     lit = np.clip(facing, 0.0, None)
     candidates = np.flatnonzero(facing > 0)
     if len(candidates):
-        origins = points[candidates] + 0.01 * normal[candidates]
+        origins = surfaces.lifted(points, normal, candidates, 0.01)
         blocked = raycast.trace(scene, origins, np.broadcast_to(sun, origins.shape), any_hit=True, t_limit=250.0)[1]
         lit[candidates[blocked != raycast.SKY]] = 0.0
-    radiance = albedo * (np.array(light.ambient) + lit[:, None] * np.array(light.sun)) + emitted
-    colour[hit] = radiance
-    return colour * light.exposure
+    b, route = town.buildings, town.route
+    buildings = (b["tint"], b["material"], b["floor"], b["spacing"], b["window"], b["offset"], b["door"], b["lit"])
+    surfaces.radiance(colour, hit, prim, face, u, v, length, need, lookups, lit, p.material, p.tint, p.index, buildings,
+                      float(light.lit_windows), route.half_road, float(route.step), len(route.xz) - 1.000001,
+                      np.asarray(town.junctions, float), float(town.spec.sidewalk), np.array(light.ambient),
+                      np.array(light.sun), float(light.exposure))
+    return colour
 
 
 def render(pose: np.ndarray, K: np.ndarray, shape: tuple[int, int], light: Condition = DAY, spec: TownSpec = TownSpec(),

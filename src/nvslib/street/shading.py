@@ -4,7 +4,9 @@ and light (a sun that casts exact shadows, sky light, exposure and colour temper
 A condition's ``strength`` runs from 0 (the reference traverse's light: a clear late morning, the sun high) to 1
 (dusk: the sun low in the west, warm light, long shadows, a darker exposure, a third of the windows lit); a
 chapter can sweep it. Every colour here is a function of the hit point alone, so a pose renders the same image
-wherever and whenever it is asked for.
+wherever and whenever it is asked for. Each material's formulas are evaluated per hit in
+:mod:`nvslib.street.surfaces`; this module holds the light, the photographs, the texture and town-coordinate
+look-ups and the sky.
 """
 
 from __future__ import annotations
@@ -80,76 +82,15 @@ def sample(texture: np.ndarray, a: np.ndarray, b: np.ndarray, metres: float) -> 
     """Bilinear, wrapped lookup of ``texture`` at surface coordinates ``(a, b)`` (one tile = ``metres``)."""
     import cv2
 
-    n, count = texture.shape[0], a.size
+    from .surfaces import texture_maps
+
+    count = a.size
     if count == 0:
         return np.zeros(0)
-    width = 1024  # cv2.remap takes 2-D maps of fewer than 32767 columns: fold the points into rows
-    rows = -(-count // width)
-    maps = np.zeros((2, rows * width), np.float32)
-    maps[0, :count], maps[1, :count] = np.mod(a / metres, 1.0) * n - 0.5, np.mod(b / metres, 1.0) * n - 0.5
-    out = cv2.remap(texture, maps[0].reshape(rows, width), maps[1].reshape(rows, width), cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_WRAP)
+    # cv2.remap takes 2-D maps of fewer than 32767 columns: the points are folded into rows of 1024
+    maps = texture_maps(np.ravel(a), np.ravel(b), float(metres), float(texture.shape[0]), 1024)
+    out = cv2.remap(texture, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     return out.ravel()[:count].astype(np.float64)
-
-
-def _hash01(*keys: np.ndarray) -> np.ndarray:
-    """A deterministic pseudo-random number in [0, 1) per integer key tuple (for which windows are lit)."""
-    h = np.zeros(np.broadcast(*keys).shape, np.uint64)
-    for k in keys:
-        h = (h ^ np.asarray(k).astype(np.int64).astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
-        h ^= h >> np.uint64(31)
-    return (h >> np.uint64(11)).astype(np.float64) / float(1 << 53)
-
-
-def facade(town: Town, index: np.ndarray, u: np.ndarray, v: np.ndarray, lit_share: float):
-    """Albedo and emitted light of building fronts at distance ``u`` along the front and height ``v``: brick or
-    plaster, windows on every floor above the ground floor at the building's spacing, a door, a plinth, a cornice."""
-    b = town.buildings
-    brick = sample(photo("brick"), u, v, 2.0)
-    plaster = 0.5 + 0.35 * (sample(photo("gravel"), u, v, 3.0) - 0.5)
-    texture = np.where(b["material"][index] == 0, brick, plaster)
-    albedo = b["tint"][index] * (0.55 + 0.9 * texture)[:, None]
-    floor, spacing = b["floor"][index], b["spacing"][index]
-    storey, height_in = np.divmod(v, floor)
-    slot, across = np.divmod(u - b["offset"][index] * spacing, spacing)
-    inside = u > 0.5
-    window = inside & (storey >= 1) & (height_in > 0.9) & (height_in < 2.4) & (across < b["window"][index])
-    frame = inside & (storey >= 1) & (height_in > 0.8) & (height_in < 2.5) & (across < b["window"][index] + 0.1) & ~window
-    glass = np.stack([0.16 + 0.12 * height_in / 2.4, 0.22 + 0.14 * height_in / 2.4, 0.29 + 0.16 * height_in / 2.4], -1)
-    albedo = np.where(frame[:, None], 0.92, albedo)
-    albedo = np.where(window[:, None], glass, albedo)
-    door = (np.abs(u - b["door"][index] * 8.0) < 0.6) & (v < 2.3)
-    albedo = np.where(door[:, None], np.array([0.27, 0.2, 0.15]) * (0.8 + 0.4 * texture[:, None]), albedo)
-    albedo = np.where(((v < 0.4) & ~door)[:, None], albedo * 0.55, albedo)
-    lit = window & (_hash01(b["lit"][index], storey, slot) < lit_share)
-    emitted = np.where(lit[:, None], np.array([1.0, 0.78, 0.42]), 0.0)
-    return albedo, emitted
-
-
-def plain(tint: np.ndarray, u: np.ndarray, v: np.ndarray, scale: float = 3.0, dark: float = 0.8) -> np.ndarray:
-    """A tinted plaster texture (side walls, backdrops, roofs)."""
-    return tint * (dark * (0.6 + 0.8 * (sample(photo("gravel"), u, v, scale) - 0.5)))[:, None]
-
-
-def ground(town: Town, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Albedo of the ground: asphalt with a dashed centre line and stop lines at junctions, kerbs, paved sidewalks,
-    and beyond them (a gap, a side street's verge) gravel."""
-    s, lateral = town_coordinates(town, x, z)
-    half = town.route.at(s)[2]
-    spec = town.spec
-    asphalt = 0.24 + 0.27 * (sample(photo("gravel"), x, z, 1.5) - 0.5)
-    albedo = np.stack([asphalt, asphalt + 0.008, asphalt + 0.024], -1)
-    near_junction = np.zeros_like(s, bool)
-    for j in town.junctions:
-        near_junction |= np.abs(s - j) < 5.0
-    dash = (np.abs(lateral) < 0.08) & (np.mod(s, 8.0) < 3.0) & ~near_junction
-    albedo = np.where(dash[:, None], 0.88, albedo)
-    paving = 0.6 + 0.6 * (sample(photo("brick"), s, lateral, 1.2) - 0.5)
-    walk = np.stack([0.7 * paving, 0.67 * paving, 0.63 * paving], -1)
-    kerb = np.abs(np.abs(lateral) - half) < 0.12
-    on_walk = (np.abs(lateral) >= half - 0.12) & (np.abs(lateral) < half + spec.sidewalk + 3.0) & ~near_junction
-    albedo = np.where(on_walk[:, None], np.where(kerb[:, None], 0.8, walk), albedo)
-    return albedo
 
 
 @lru_cache(maxsize=4)
@@ -171,7 +112,7 @@ def _coordinate_maps(spec, resolution: float = 0.5):
     if maps is None:
         maps = _nearest_centre_line(route, lo, route.xz.max(axis=0) + 60, resolution)
         store.put(key, maps)
-    return lo, resolution, maps[0], maps[1]
+    return lo, resolution, maps
 
 
 def _nearest_centre_line(route, lo: np.ndarray, hi: np.ndarray, resolution: float) -> np.ndarray:
@@ -192,13 +133,14 @@ def _nearest_centre_line(route, lo: np.ndarray, hi: np.ndarray, resolution: floa
 
 
 def town_coordinates(town: Town, x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc length along the route and signed distance right of it, for world points (x, z)."""
-    from scipy.ndimage import map_coordinates
+    """Arc length along the route and signed distance right of it, for world points (x, z): the raster of
+    :func:`_coordinate_maps` interpolated bilinearly (:func:`nvslib.street.surfaces.bilinear_nearest`, scipy's
+    ``map_coordinates(order=1, mode="nearest")`` bit for bit)."""
+    from .surfaces import bilinear_nearest
 
-    lo, res, s_map, lateral_map = _coordinate_maps(town.spec)
-    coords = [(x - lo[0]) / res, (z - lo[1]) / res]
-    return (map_coordinates(s_map, coords, order=1, mode="nearest").astype(float),
-            map_coordinates(lateral_map, coords, order=1, mode="nearest").astype(float))
+    lo, res, maps = _coordinate_maps(town.spec)
+    s, lateral = bilinear_nearest(maps, np.ravel((x - lo[0]) / res), np.ravel((z - lo[1]) / res))
+    return s, lateral
 
 
 @lru_cache(maxsize=1)
