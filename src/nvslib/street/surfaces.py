@@ -21,10 +21,10 @@ import numpy as np
 from numba import njit
 
 from .layout import BACKDROP, CANOPY, CAR, CYLINDER, FACADE, GROUND_Y, POLE, PRISM, SIGN, SPHERE, TRUNK
+from .raycast import GROUND as _GROUND_PRIMITIVE
 
 # what a hit needs from the texture lookups (the columns of the ``lookups`` array :func:`radiance` reads)
 GROUND, FRONT, WALL, ROOF, BARK, CROWN, UNTEXTURED = range(7)
-_GROUND_PRIMITIVE = -2  # raycast.GROUND
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
