@@ -53,9 +53,14 @@ class Route:
     half_road: np.ndarray
     segments: list = field(default_factory=list)  # (start s, length, curvature, half road) per piece
 
+    @property
+    def last_index(self) -> float:
+        """The largest fractional sample index :meth:`at` reads (just below the last sample, so ``lo + 1`` exists)."""
+        return len(self.xz) - 1.000001
+
     def at(self, s: float | np.ndarray):
         """Position (x, z), heading and road half-width at arc length ``s`` (linear between samples)."""
-        i = np.clip(np.asarray(s, float) / self.step, 0, len(self.xz) - 1.000001)
+        i = np.clip(np.asarray(s, float) / self.step, 0, self.last_index)
         lo = np.floor(i).astype(int)
         f = i - lo
         xz = self.xz[lo] * (1 - f)[..., None] + self.xz[lo + 1] * f[..., None]

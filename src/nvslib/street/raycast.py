@@ -172,14 +172,19 @@ def _misses_box(i, box_lo, box_hi, ox, oy, oz, ix, iy, iz, t_min, t_max):
     return False
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rising_limit(oy, dy, top, t_limit):
+    """``t_limit``, or for a rising ray where it passes the tallest primitive's top ``top`` if that is nearer:
+    above it nothing is left to hit."""
+    return min(t_limit, (top - oy) / dy) if dy < -1e-12 else t_limit
+
+
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top, top,
           box_lo, box_hi, mailbox, ray, any_hit, t_limit, t_min):
     """The nearest hit along one ray (``any_hit``: the first one found before ``t_limit``): (t, primitive, face)."""
     ox, oy, oz, dx, dy, dz = o[0], o[1], o[2], d[0], d[1], d[2]
-    if dy < -1e-12:  # rising: above the tallest primitive nothing is left to hit
-        t_limit = min(t_limit, (top - oy) / dy)
-    best, prim, face = t_limit, SKY, -1
+    best, prim, face = _rising_limit(oy, dy, top, t_limit), SKY, -1
     if not any_hit and dy > 1e-12:
         t = (GROUND_Y - oy) / dy
         if t > t_min and t < best:
@@ -242,7 +247,7 @@ def cast(origins, dirs, kind, planes, centre, radius, y_top, y_bottom, origin, n
     for r in range(n):
         o, d = origins[r if origins.shape[0] > 1 else 0], dirs[r if dirs.shape[0] > 1 else 0]
         if any_hit and blocker >= 0:
-            limit = min(t_limit, (top - o[1]) / d[1]) if d[1] < -1e-12 else t_limit
+            limit = _rising_limit(o[1], d[1], top, t_limit)
             t_hit, f = _hit(blocker, kind, planes, centre, radius, y_top, y_bottom, o[0], o[1], o[2], d[0], d[1], d[2], t_min)
             if t_hit < limit:
                 t[r], prim[r], face[r] = t_hit, blocker, f

@@ -89,7 +89,7 @@ def shade(town: Town, scene: raycast.Scene, centre: np.ndarray, dirs: np.ndarray
     b, route = town.buildings, town.route
     buildings = (b["tint"], b["material"], b["floor"], b["spacing"], b["window"], b["offset"], b["door"], b["lit"])
     surfaces.radiance(colour, hit, prim, face, u, v, length, need, lookups, lit, p.material, p.tint, p.index, buildings,
-                      float(light.lit_windows), route.half_road, float(route.step), len(route.xz) - 1.000001,
+                      float(light.lit_windows), route.half_road, float(route.step), route.last_index,
                       np.asarray(town.junctions, float), float(town.spec.sidewalk), np.array(light.ambient),
                       np.array(light.sun), float(light.exposure))
     return colour
