@@ -2,19 +2,38 @@
 the per-hit arithmetic was compiled (:mod:`nvslib.street.surfaces`).
 
 It evaluates each material's formulas as array operations over every hit, one boolean mask per material, with the
-texture lookups' maps and the town coordinates in numpy and scipy (``map_coordinates``), the photographs and the
-sky of :mod:`nvslib.street.shading`; unchanged except for its imports.
+texture lookups' maps, the town coordinates and the sky in numpy and scipy (``map_coordinates``), the photographs
+of :mod:`nvslib.street.shading`; unchanged except for its imports.
 ``test_rendering.py`` checks that the renderer gives the same colours, bit for bit;
 ``benchmarks/street_render.py`` times both.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from nvslib.street import raycast
 from nvslib.street.layout import BACKDROP, CANOPY, CAR, CYLINDER, FACADE, GROUND_Y, POLE, PRISM, SIGN, SPHERE, TRUNK, Town
-from nvslib.street.shading import Condition, _coordinate_maps, photo, sky as sky_colour
+from nvslib.street.shading import Condition, _clouds, _coordinate_maps, photo
+
+
+def sky_colour(directions: np.ndarray, light: Condition) -> np.ndarray:
+    """Sky colour of world ray directions ``(N, 3)``: the condition's gradient with soft clouds."""
+    from scipy.ndimage import map_coordinates
+
+    x, y, z = directions.T
+    elevation = np.arctan2(-y, np.hypot(x, z))
+    azimuth = np.arctan2(x, z)
+    t = np.clip(elevation / 1.2, 0.0, 1.0)[:, None]
+    colour = (1 - t) * np.array(light.horizon) + t * np.array(light.zenith)
+    field = _clouds()
+    cover = map_coordinates(field, [np.clip(elevation, 0, 1.5) / 1.5 * (field.shape[0] - 1),
+                                    (azimuth / (2 * math.pi) + 0.5) * field.shape[1]], order=1, mode="grid-wrap")
+    alpha = np.clip((cover - 0.5) / 0.2, 0.0, 1.0)[:, None] * 0.9
+    cloud = np.array(light.horizon) * 0.35 + 0.65 * np.array([0.94, 0.95, 0.965]) * (1 - 0.45 * light.strength)
+    return (1 - alpha) * colour + alpha * cloud
 
 
 def sample(texture: np.ndarray, a: np.ndarray, b: np.ndarray, metres: float) -> np.ndarray:

@@ -465,6 +465,50 @@ def test_the_compiled_shaders_helpers_give_numpys_and_scipys_numbers():
         np.testing.assert_array_equal(got[g], map_coordinates(grids[g], [a, b], order=1, mode="nearest").astype(float))
 
 
+def test_the_compiled_sky_gives_the_array_formulas_colours_and_scipys_grid_wrap():
+    """The compiled sky (:func:`nvslib.street.surfaces.sky`) gives the whole-array formula's colours bit for bit in
+    every direction, straight up and down, the horizon, behind the camera (azimuth +-pi) and under the dusk light;
+    its cloud look-up is scipy's ``map_coordinates(order=1, mode="grid-wrap")`` inside the grid, on its edges and
+    beyond them on both sides."""
+    from scipy.ndimage import map_coordinates
+
+    import street_shading_reference
+    from nvslib.street import shading, surfaces
+
+    rng = np.random.default_rng(1)
+    grid = rng.normal(0, 1, (9, 14))
+    a = np.concatenate([rng.uniform(-30, 40, 4000), [0.0, 8.0, 8.5, 9.0, -1e-20, -1.0, -9.0, 17.999999999999996]])
+    b = np.concatenate([rng.uniform(-40, 60, 4000), [0.0, 13.0, 14.0, 13.5, 14.0, -1e-20, -14.0, 0.5]])
+    np.testing.assert_array_equal([surfaces.bilinear_grid_wrap(grid, x, y) for x, y in zip(a, b)],
+                                  map_coordinates(grid, [a, b], order=1, mode="grid-wrap"))
+    directions = np.concatenate([rng.normal(0, 1, (6000, 3)),
+                                 [[0, -1, 0], [0, 1, 0], [1, 0, 0], [0, 0, -1], [-1e-300, -0.3, -1], [0, -0.5, 1e-17]]])
+    directions[:3000, 1] = -np.abs(directions[:3000, 1]) * 0.2  # near the horizon, where the views' skies are
+    for light in (shading.DAY, shading.condition(0.5), shading.DUSK):
+        np.testing.assert_array_equal(shading.sky(directions, light), street_shading_reference.sky_colour(directions, light))
+
+
+def test_the_shadow_rays_candidates_along_the_sun_give_the_walks_answers():
+    """``raycast.occluded`` (each ray's candidates from the grid across the sun's direction) answers what the walk
+    through the town's cells answers (``trace`` with ``any_hit``) for every lit-side hit of views that see every
+    material under four lights, and for rays straight up, level and falling; some rays are blocked, most not."""
+    from nvslib.street import raycast, surfaces
+
+    blocked_share = []
+    for town_, scene, centre, dirs, t, prim, face, light in _town_views():
+        p = town_.primitives
+        points, normal, *_ = surfaces.surfaces(centre, dirs, t, np.flatnonzero(prim != raycast.SKY), prim, face,
+                                               scene.kind, scene.planes, p.centre, p.corners, p.material)
+        for direction in (light.sun_direction, np.array([0.0, -1.0, 0.0]), np.array([0.6, 0.0, 0.8]),
+                          np.array([-0.48, 0.6, 0.64])):
+            origins = surfaces.lifted(points, normal, np.flatnonzero(normal @ direction > 0), 0.01)
+            walk = raycast.trace(scene, origins, np.broadcast_to(direction, origins.shape), any_hit=True, t_limit=250.0)[1]
+            along = raycast.occluded(scene, origins, direction, t_limit=250.0)
+            np.testing.assert_array_equal(along, walk != raycast.SKY)
+            blocked_share.append(along.mean())
+    assert 0.01 < np.median(blocked_share) < 0.5 and max(blocked_share) > 0.5
+
+
 def test_the_ray_casters_bounding_boxes_change_no_hit():
     """Every primitive's grown bounding box only spares the exact test where it would miss: primary and shadow
     rays give the same distance, primitive and face with the boxes as with boxes that hold everything."""

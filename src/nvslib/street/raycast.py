@@ -11,12 +11,19 @@ What spares work without changing a hit (``tests/test_rendering.py`` checks both
 primitive's bounding box, grown by :data:`BOX_MARGIN`, is tested first and the exact test runs only when the ray
 passes through it before the nearest hit so far; a shadow ray first tries the primitive that blocked the ray before
 it (a shadow ray needs any blocker, and neighbouring ones mostly share it). The walk is inlined into the loop over
-rays (numba counts references to each of its array arguments on every call: a fifth of the time).
+rays (numba counts references to each of its array arguments on every call: a fifth of the time), and each ray's
+origin and direction are read as six numbers rather than as two row views (each view is counted too).
+
+Shadow rays all run along the sun's direction, so :func:`occluded` needs no walk: a ray along a fixed direction is
+one point of the plane across it, and a grid over that plane (:func:`along_grid`, one per direction, kept with the
+scene) lists per cell every primitive whose grown box's shadow on the plane overlaps the cell. A ray tests its
+cell's candidates (boxes first, then the exact test) and stops at the first blocker: the same answer as the walk
+(``tests/test_rendering.py`` checks them against each other), three times faster by day.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -46,6 +53,21 @@ class Scene:
     cell_top: np.ndarray  # per cell, the top (smallest y) of its tallest primitive: a ray above it skips the cell
     box_lo: np.ndarray  # (n, 3): each primitive's bounding box, grown by BOX_MARGIN: a ray that misses it is not
     box_hi: np.ndarray  # tested exactly (the exact test would miss too)
+    along: dict = field(init=False, repr=False, compare=False, default_factory=dict)  # direction -> AlongGrid
+
+
+@dataclass(frozen=True)
+class AlongGrid:
+    """The primitives seen along one direction: a grid over the plane across it (axes ``u``, ``w``), each cell listing
+    the primitives whose grown bounding box's shadow on that plane overlaps it. Every ray along the direction is one
+    point of the plane, so its candidates are one cell's list."""
+
+    u: np.ndarray
+    w: np.ndarray
+    origin: np.ndarray  # the grid's (u, w) corner
+    shape: tuple[int, int]
+    cell_start: np.ndarray
+    cell_items: np.ndarray
 
 
 def _planes(corners: np.ndarray) -> np.ndarray:
@@ -62,26 +84,59 @@ def _planes(corners: np.ndarray) -> np.ndarray:
     return np.concatenate([normal, d[..., None]], -1)
 
 
+def _cell_lists(lo: np.ndarray, hi: np.ndarray, cell: float):
+    """A uniform 2-D grid (cells of ``cell`` metres, one spare cell around) over rectangles ``lo``-``hi`` ``(n, 2)``:
+    its corner, its shape and, per cell, the rectangles overlapping it in index order (``start``, ``items``: cell
+    ``c``'s are ``items[start[c]:start[c + 1]]``)."""
+    origin = lo.min(axis=0) - cell
+    shape = tuple(int(n) for n in np.ceil((hi.max(axis=0) + cell - origin) / cell).astype(int))
+    first, last = np.floor((lo - origin) / cell).astype(int), np.floor((hi - origin) / cell).astype(int)
+    cells = [(a * shape[1] + np.arange(first[i, 1], last[i, 1] + 1), i) for i in range(len(lo))
+             for a in range(first[i, 0], last[i, 0] + 1)]
+    index = np.concatenate([c for c, _ in cells])
+    items = np.concatenate([np.full(len(c), i) for c, i in cells])[np.argsort(index, kind="stable")]
+    start = np.concatenate([[0], np.cumsum(np.bincount(index, minlength=shape[0] * shape[1]))])
+    return origin.astype(float), shape, start.astype(np.int64), items.astype(np.int64)
+
+
 def build_scene(p: Primitives) -> Scene:
     """The kernels' arrays and the grid (cells of :data:`CELL` metres) of ``p``."""
     lo = np.where((p.kind == PRISM)[:, None], p.corners.min(axis=1), p.centre[:, [0, 2]] - p.radius[:, None])
     hi = np.where((p.kind == PRISM)[:, None], p.corners.max(axis=1), p.centre[:, [0, 2]] + p.radius[:, None])
-    origin = lo.min(axis=0) - CELL
-    shape = tuple((np.ceil((hi.max(axis=0) + CELL - origin) / CELL)).astype(int))
-    first, last = np.floor((lo - origin) / CELL).astype(int), np.floor((hi - origin) / CELL).astype(int)
-    cells = [[] for _ in range(shape[0] * shape[1])]
-    for i in range(len(p.kind)):
-        for cx in range(first[i, 0], last[i, 0] + 1):
-            for cz in range(first[i, 1], last[i, 1] + 1):
-                cells[cx * shape[1] + cz].append(i)
-    start = np.concatenate([[0], np.cumsum([len(c) for c in cells])]).astype(np.int64)
-    items = np.array([i for c in cells for i in c], dtype=np.int64)
-    top = np.array([min((p.y_top[i] for i in c), default=np.inf) for c in cells])
+    origin, shape, start, items = _cell_lists(lo, hi, CELL)
+    top = np.array([p.y_top[items[a:b]].min() if b > a else np.inf for a, b in zip(start[:-1], start[1:])])
     box_lo = np.stack([lo[:, 0], p.y_top, lo[:, 1]], -1) - BOX_MARGIN
     box_hi = np.stack([hi[:, 0], p.y_bottom, hi[:, 1]], -1) + BOX_MARGIN
     return Scene(p.kind.astype(np.int64), _planes(p.corners), p.centre.astype(float), p.radius.astype(float),
-                 p.y_top.astype(float), p.y_bottom.astype(float), origin.astype(float), (int(shape[0]), int(shape[1])),
-                 start, items, top, box_lo.astype(float), box_hi.astype(float))
+                 p.y_top.astype(float), p.y_bottom.astype(float), origin, shape, start, items, top,
+                 box_lo.astype(float), box_hi.astype(float))
+
+
+ALONG_CELL = 2.0  # metres, on the plane across the direction
+MAX_DIRECTIONS = 16  # the grids a scene keeps (one per light in use)
+
+
+def along_grid(scene: Scene, direction: np.ndarray) -> AlongGrid:
+    """``scene``'s :class:`AlongGrid` for ``direction`` (made once, kept in ``scene.along``): each primitive's grown
+    box's eight corners projected on the plane across the direction, grown again by :data:`BOX_MARGIN`, listed in
+    every cell of :data:`ALONG_CELL` metres their rectangle overlaps."""
+    d = np.asarray(direction, float)
+    key = tuple(d.tolist())
+    if key in scene.along:
+        return scene.along[key]
+    up = np.array([0.0, 1.0, 0.0]) if abs(d[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(d, up)
+    u /= np.linalg.norm(u)
+    w = np.cross(d, u)
+    corners = np.stack([np.where(np.array([(c >> k) & 1 for k in range(3)], bool), scene.box_hi, scene.box_lo)
+                        for c in range(8)], 1)  # (n, 8, 3)
+    plane = np.stack([corners @ u, corners @ w], -1)
+    origin, shape, start, items = _cell_lists(plane.min(axis=1) - BOX_MARGIN, plane.max(axis=1) + BOX_MARGIN, ALONG_CELL)
+    grid = AlongGrid(u, w, origin, shape, start, items)
+    if len(scene.along) >= MAX_DIRECTIONS:
+        scene.along.pop(next(iter(scene.along)))
+    scene.along[key] = grid
+    return grid
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -180,10 +235,9 @@ def _rising_limit(oy, dy, top, t_limit):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top, top,
+def _walk(ox, oy, oz, dx, dy, dz, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top, top,
           box_lo, box_hi, mailbox, ray, any_hit, t_limit, t_min):
     """The nearest hit along one ray (``any_hit``: the first one found before ``t_limit``): (t, primitive, face)."""
-    ox, oy, oz, dx, dy, dz = o[0], o[1], o[2], d[0], d[1], d[2]
     best, prim, face = _rising_limit(oy, dy, top, t_limit), SKY, -1
     if not any_hit and dy > 1e-12:
         t = (GROUND_Y - oy) / dy
@@ -245,19 +299,61 @@ def cast(origins, dirs, kind, planes, centre, radius, y_top, y_bottom, origin, n
     top = y_top.min()
     blocker = -1
     for r in range(n):
-        o, d = origins[r if origins.shape[0] > 1 else 0], dirs[r if dirs.shape[0] > 1 else 0]
+        ro, rd = r if origins.shape[0] > 1 else 0, r if dirs.shape[0] > 1 else 0
+        ox, oy, oz = origins[ro, 0], origins[ro, 1], origins[ro, 2]
+        dx, dy, dz = dirs[rd, 0], dirs[rd, 1], dirs[rd, 2]
         if any_hit and blocker >= 0:
-            limit = _rising_limit(o[1], d[1], top, t_limit)
-            t_hit, f = _hit(blocker, kind, planes, centre, radius, y_top, y_bottom, o[0], o[1], o[2], d[0], d[1], d[2], t_min)
+            limit = _rising_limit(oy, dy, top, t_limit)
+            t_hit, f = _hit(blocker, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, dz, t_min)
             if t_hit < limit:
                 t[r], prim[r], face[r] = t_hit, blocker, f
                 continue
-        t[r], prim[r], face[r] = _walk(o, d, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz,
+        t[r], prim[r], face[r] = _walk(ox, oy, oz, dx, dy, dz, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz,
                                        cell_start, cell_items, cell_top, top, box_lo, box_hi, mailbox, r, any_hit, t_limit,
                                        t_min)
         if any_hit and prim[r] >= 0:
             blocker = prim[r]
     return t, prim, face
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def occluded_along(origins, d, u, w, grid_origin, n0, n1, cell_start, cell_items, kind, planes, centre, radius, y_top,
+                   y_bottom, box_lo, box_hi, t_limit, t_min):
+    """Per ray from ``origins`` along ``d``: whether a primitive lies between ``t_min`` and ``t_limit`` (or where the
+    ray rises past the tallest primitive's top), from the candidates the :class:`AlongGrid` lists for its point on the
+    plane across ``d``; the primitive that blocked the ray before is tried first."""
+    n = origins.shape[0]
+    out = np.zeros(n, np.bool_)
+    top = y_top.min()
+    dx, dy, dz = d[0], d[1], d[2]
+    inf = np.inf
+    ix = 1.0 / dx if dx != 0.0 else inf
+    iy = 1.0 / dy if dy != 0.0 else inf
+    iz = 1.0 / dz if dz != 0.0 else inf
+    blocker = -1
+    for r in range(n):
+        ox, oy, oz = origins[r, 0], origins[r, 1], origins[r, 2]
+        limit = _rising_limit(oy, dy, top, t_limit)
+        if blocker >= 0:
+            t, f = _hit(blocker, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, dz, t_min)
+            if t < limit:
+                out[r] = True
+                continue
+        a = int(np.floor((ox * u[0] + oy * u[1] + oz * u[2] - grid_origin[0]) / ALONG_CELL))
+        b = int(np.floor((ox * w[0] + oy * w[1] + oz * w[2] - grid_origin[1]) / ALONG_CELL))
+        blocker = -1
+        if a < 0 or a >= n0 or b < 0 or b >= n1:
+            continue
+        cell = a * n1 + b
+        for j in range(cell_start[cell], cell_start[cell + 1]):
+            i = cell_items[j]
+            if _misses_box(i, box_lo, box_hi, ox, oy, oz, ix, iy, iz, t_min, limit):
+                continue
+            t, f = _hit(i, kind, planes, centre, radius, y_top, y_bottom, ox, oy, oz, dx, dy, dz, t_min)
+            if t < limit:
+                out[r], blocker = True, i
+                break
+    return out
 
 
 def _rows(a: np.ndarray) -> np.ndarray:
@@ -273,3 +369,15 @@ def trace(scene: Scene, origins: np.ndarray, dirs: np.ndarray, any_hit: bool = F
     return cast(_rows(origins), _rows(dirs), scene.kind, scene.planes,
                 scene.centre, scene.radius, scene.y_top, scene.y_bottom, scene.origin, scene.shape[0], scene.shape[1],
                 scene.cell_start, scene.cell_items, scene.cell_top, scene.box_lo, scene.box_hi, any_hit, t_limit, t_min)
+
+
+def occluded(scene: Scene, origins: np.ndarray, direction: np.ndarray, t_limit: float = MAX_DISTANCE,
+             t_min: float = 1e-6) -> np.ndarray:
+    """Whether anything lies along ``direction`` from each of ``origins`` ``(n, 3)`` before ``t_limit``: what
+    :func:`trace` with ``any_hit`` answers (a hit other than :data:`SKY`), from the primitives listed for the ray's
+    point on the plane across the direction (:func:`along_grid`) instead of a walk through the cells."""
+    grid = along_grid(scene, direction)
+    return occluded_along(np.ascontiguousarray(origins, float), np.asarray(direction, float), grid.u, grid.w,
+                          grid.origin, grid.shape[0], grid.shape[1], grid.cell_start, grid.cell_items, scene.kind,
+                          scene.planes, scene.centre, scene.radius, scene.y_top, scene.y_bottom, scene.box_lo,
+                          scene.box_hi, t_limit, t_min)

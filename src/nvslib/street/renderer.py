@@ -72,7 +72,7 @@ def shade(town: Town, scene: raycast.Scene, centre: np.ndarray, dirs: np.ndarray
     is not occluded) + emitted light, times the exposure (:mod:`nvslib.street.surfaces` computes each hit's)."""
     colour = np.empty((len(t), 3))
     sky = prim == raycast.SKY
-    colour[sky] = shading.sky(dirs[sky], light) * light.exposure
+    surfaces.sky(colour, dirs, np.flatnonzero(sky), *shading.sky_inputs(light), float(light.exposure))
     hit = np.flatnonzero(~sky)
     p = town.primitives
     points, normal, u, v, length, need = surfaces.surfaces(np.asarray(centre, float), dirs, t, hit, prim, face,
@@ -84,8 +84,7 @@ def shade(town: Town, scene: raycast.Scene, centre: np.ndarray, dirs: np.ndarray
     candidates = np.flatnonzero(facing > 0)
     if len(candidates):
         origins = surfaces.lifted(points, normal, candidates, 0.01)
-        blocked = raycast.trace(scene, origins, np.broadcast_to(sun, origins.shape), any_hit=True, t_limit=250.0)[1]
-        lit[candidates[blocked != raycast.SKY]] = 0.0
+        lit[candidates[raycast.occluded(scene, origins, sun, t_limit=250.0)]] = 0.0
     b, route = town.buildings, town.route
     buildings = (b["tint"], b["material"], b["floor"], b["spacing"], b["window"], b["offset"], b["door"], b["lit"])
     surfaces.radiance(colour, hit, prim, face, u, v, length, need, lookups, lit, p.material, p.tint, p.index, buildings,

@@ -152,21 +152,24 @@ def _clouds() -> np.ndarray:
     return (field - field.min()) / (field.max() - field.min())
 
 
-def sky(directions: np.ndarray, light: Condition) -> np.ndarray:
-    """Sky colour of world ray directions ``(N, 3)``: the condition's gradient with soft clouds."""
-    from scipy.ndimage import map_coordinates
-
-    x, y, z = directions.T
-    elevation = np.arctan2(-y, np.hypot(x, z))
-    azimuth = np.arctan2(x, z)
-    t = np.clip(elevation / 1.2, 0.0, 1.0)[:, None]
-    colour = (1 - t) * np.array(light.horizon) + t * np.array(light.zenith)
-    field = _clouds()
-    cover = map_coordinates(field, [np.clip(elevation, 0, 1.5) / 1.5 * (field.shape[0] - 1),
-                                    (azimuth / (2 * math.pi) + 0.5) * field.shape[1]], order=1, mode="grid-wrap")
-    alpha = np.clip((cover - 0.5) / 0.2, 0.0, 1.0)[:, None] * 0.9
+def sky_inputs(light: Condition) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`nvslib.street.surfaces.sky` reads for ``light``: the cloud field, the horizon's and the zenith's
+    colours, and the clouds' colour (the horizon's tinted towards white, greyer at dusk)."""
     cloud = np.array(light.horizon) * 0.35 + 0.65 * np.array([0.94, 0.95, 0.965]) * (1 - 0.45 * light.strength)
-    return (1 - alpha) * colour + alpha * cloud
+    return _clouds(), np.array(light.horizon), np.array(light.zenith), cloud
+
+
+def sky(directions: np.ndarray, light: Condition) -> np.ndarray:
+    """Sky colour of world ray directions ``(N, 3)``: the condition's gradient from the horizon to the zenith (over
+    the elevation up to 1.2 rad), with soft clouds where the smooth field of :func:`_clouds` (elevation up to 1.5 rad
+    x azimuth, bilinear, wrapped) passes 0.5 (opaque at 0.7, 90% at most); computed by
+    :func:`nvslib.street.surfaces.sky`."""
+    from .surfaces import sky as sky_kernel
+
+    directions = np.ascontiguousarray(directions, float)
+    colour = np.empty((len(directions), 3))
+    sky_kernel(colour, directions, np.arange(len(directions)), *sky_inputs(light), 1.0)
+    return colour
 
 
 MATERIAL_NAMES = {FACADE: "facade", SIDE_WALL: "side wall", ROOF: "roof", CAR: "car", TRUNK: "trunk", CANOPY: "canopy",

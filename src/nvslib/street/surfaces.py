@@ -8,9 +8,10 @@ Numpy evaluated these formulas one array operation at a time over every hit, wit
 operations in the same order (no fast-math, no fused multiply-adds), so every colour is the same float64
 (``tests/test_rendering.py`` holds the two to each other, bit for bit). So are the texture maps
 (:func:`texture_maps`: numpy's float remainder, :func:`divmod_like_numpy`) and the town coordinates
-(:func:`bilinear_nearest`: scipy's ``map_coordinates``). What stays outside: OpenCV's ``remap`` of the textures
-(its result for a point depends on where the point sits in the call's array, so each look-up is called on the same
-points in the same order as before), the sky, and the sun's visibility (a product with BLAS, then the shadow rays).
+(:func:`bilinear_nearest`: scipy's ``map_coordinates``), and the sky (:func:`sky`, its cloud cover by
+:func:`bilinear_grid_wrap`). What stays outside: OpenCV's ``remap`` of the textures (its result for a point depends
+on where the point sits in the call's array, so each look-up is called on the same points in the same order as
+before) and the sun's visibility (a product with BLAS, then the shadow rays).
 """
 
 from __future__ import annotations
@@ -88,6 +89,66 @@ def bilinear_nearest(grids, a, b):
             t += np.float64(grids[g, j0, j1]) * w01 * w11
             out[g, i] = np.float64(np.float32(t))
     return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _grid_wrap_index(i, n):
+    """scipy's ``map_coordinate(i, n, NI_EXTEND_GRID_WRAP)`` of a coordinate ``i`` (float64) on an axis of ``n``."""
+    if i < 0:
+        return i + n * (int((-1 - i) / n) + 1)
+    if i > n - 1:
+        return i - n * int(i / n)
+    return i
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def bilinear_grid_wrap(grid, a, b):
+    """``scipy.ndimage.map_coordinates(grid, [[a], [b]], order=1, mode="grid-wrap")[0]`` of a float64 grid at one
+    point, in scipy's arithmetic (the same sources as :func:`bilinear_nearest`): each coordinate wrapped, its
+    neighbour's index wrapped again past the last row or column, weights ``1 - x`` and ``1 - (1 - x)``, the four
+    products ``value * weight0 * weight1`` summed in row-major order."""
+    n0, n1 = grid.shape
+    c0, c1 = _grid_wrap_index(a, n0), _grid_wrap_index(b, n1)
+    f0, f1 = np.floor(c0), np.floor(c1)
+    w00 = 1.0 - (c0 - f0)
+    w10 = 1.0 - (c1 - f1)
+    w01, w11 = 1.0 - w00, 1.0 - w10
+    i0, j0 = int(_grid_wrap_index(f0, n0)), int(_grid_wrap_index(f0 + 1.0, n0))
+    i1, j1 = int(_grid_wrap_index(f1, n1)), int(_grid_wrap_index(f1 + 1.0, n1))
+    t = 0.0
+    t += grid[i0, i1] * w00 * w10
+    t += grid[i0, j1] * w00 * w11
+    t += grid[j0, i1] * w01 * w10
+    t += grid[j0, j1] * w01 * w11
+    return t
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _clip(x, lo, hi):
+    """``np.clip`` of a float64 scalar as numpy computes it: the larger of ``x`` and ``lo`` (``x`` only if greater),
+    then the smaller of that and ``hi``."""
+    x = x if x > lo else lo
+    return x if x < hi else hi
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def sky(colour, dirs, rays, clouds, horizon, zenith, cloud, exposure):
+    """The sky's colour of rays ``rays`` (indices into ``dirs``), times ``exposure``, written into ``colour``: the
+    gradient from ``horizon`` to ``zenith`` over the elevation, then the cloud colour ``cloud`` by the cover that
+    ``clouds`` (elevation x azimuth) gives, as :func:`nvslib.street.shading.sky` describes; elevation and azimuth from
+    the C library's ``atan2`` and ``hypot`` (what numpy calls for float64 on x86-64 without AVX-512)."""
+    n0, n1 = clouds.shape
+    for r in rays:
+        x, y, z = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        elevation = np.arctan2(-y, np.hypot(x, z))
+        azimuth = np.arctan2(x, z)
+        t = _clip(elevation / 1.2, 0.0, 1.0)
+        cover = bilinear_grid_wrap(clouds, _clip(elevation, 0.0, 1.5) / 1.5 * (n0 - 1),
+                                   (azimuth / (2 * math.pi) + 0.5) * n1)
+        alpha = _clip((cover - 0.5) / 0.2, 0.0, 1.0) * 0.9
+        for c in range(3):
+            gradient = (1 - t) * horizon[c] + t * zenith[c]
+            colour[r, c] = ((1 - alpha) * gradient + alpha * cloud[c]) * exposure
 
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
