@@ -235,8 +235,8 @@ def _rising_limit(oy, dy, top, t_limit):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _walk(ox, oy, oz, dx, dy, dz, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items, cell_top, top,
-          box_lo, box_hi, mailbox, ray, any_hit, t_limit, t_min):
+def _walk(ox, oy, oz, dx, dy, dz, kind, planes, centre, radius, y_top, y_bottom, origin, nx, nz, cell_start, cell_items,
+          cell_top, top, box_lo, box_hi, mailbox, ray, any_hit, t_limit, t_min):
     """The nearest hit along one ray (``any_hit``: the first one found before ``t_limit``): (t, primitive, face)."""
     best, prim, face = _rising_limit(oy, dy, top, t_limit), SKY, -1
     if not any_hit and dy > 1e-12:
