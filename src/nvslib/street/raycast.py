@@ -339,9 +339,9 @@ def occluded_along(origins, d, u, w, grid_origin, n0, n1, cell_start, cell_items
             if t < limit:
                 out[r] = True
                 continue
+            blocker = -1  # it missed: forget it until the next ray that is blocked
         a = int(np.floor((ox * u[0] + oy * u[1] + oz * u[2] - grid_origin[0]) / ALONG_CELL))
         b = int(np.floor((ox * w[0] + oy * w[1] + oz * w[2] - grid_origin[1]) / ALONG_CELL))
-        blocker = -1
         if a < 0 or a >= n0 or b < 0 or b >= n1:
             continue
         cell = a * n1 + b
