@@ -7,7 +7,8 @@ matching is batched over references (no Python loop over region pairs).
 Then CoHOG's matching in pairs per second: nvslib 0.1's loop (every region of a query), the good regions only in
 one product per chunk of references (nvslib until 2026-12-22), and the good regions 96 at a time (today's), each
 kept in this file or the library and measured here; and where DenseVLAD's time per image goes, with its dense SIFT
-against OpenCV's SIFT.compute on the same keypoints.
+against OpenCV's SIFT.compute on the same keypoints and against its own kernel of one keypoint at a time (nvslib
+until 2026-12-23, kept as tests/densevlad_reference.py).
 
 Run: .venv/bin/python benchmarks/descriptors.py
 """
@@ -115,9 +116,16 @@ def cohog_pairs(ds, images) -> None:
 def densevlad_split(ds, images) -> None:
     """Where DenseVLAD's time per image goes: dense SIFT (four scales), the assignment to words, the aggregation;
     and its dense SIFT against OpenCV's ``SIFT.compute`` on the same keypoints (what it was until 2026-12-22), on
-    one OpenCV thread (as in a chapter beside another) and on OpenCV's default threads."""
+    one OpenCV thread (as in a chapter beside another) and on OpenCV's default threads, and against its kernel of one
+    keypoint at a time (``tests/densevlad_reference.py``, what it was until 2026-12-23)."""
+    import sys
+    from pathlib import Path
+
     import cv2
     import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from densevlad_reference import dense_sift_one_keypoint_at_a_time
 
     from nvslib.descriptors.base import l2_normalize
     from nvslib.descriptors.densevlad import _sum_by_word, dense_rootsift, dense_sift, opencv_dense_sift
@@ -144,21 +152,26 @@ def densevlad_split(ds, images) -> None:
           f"({sift / n / total:.0%}), assignment {assign / n:.3f} s, aggregation {aggregate / n:.3f} s")
     greys = [cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2GRAY) for img in images[:n]]
     default_threads = cv2.getNumThreads()
-    timings, differ = {}, 0
+    timings, outputs = {}, {}
     for label, threads, sift_of in (("OpenCV SIFT.compute, 1 thread", 1, opencv_dense_sift),
                                     (f"OpenCV SIFT.compute, {default_threads} threads", default_threads, opencv_dense_sift),
-                                    ("compiled dense SIFT (1 thread)", default_threads, dense_sift)):
+                                    ("one keypoint at a time (1 thread)", default_threads, dense_sift_one_keypoint_at_a_time),
+                                    ("keypoints as SIMD lanes (today's, 1 thread)", default_threads, dense_sift)):
         cv2.setNumThreads(threads)
         sift_of(greys[0])  # warm-up (the compiled kernel's first call loads it)
         start = time.perf_counter()
-        outputs = [sift_of(g) for g in greys]
+        outputs[label] = [sift_of(g) for g in greys]
         timings[label] = (time.perf_counter() - start) / n
-        if sift_of is dense_sift:
-            differ = sum(int((a != opencv_dense_sift(g)).sum()) for a, g in zip(outputs, greys))
     cv2.setNumThreads(default_threads)
+    ours, scalar, opencv = (outputs[k] for k in ("keypoints as SIMD lanes (today's, 1 thread)",
+                                                  "one keypoint at a time (1 thread)", "OpenCV SIFT.compute, 1 thread"))
+    differ = sum(int((a != b).sum()) for a, b in zip(ours, opencv))
+    same = all(np.array_equal(a, b) for a, b in zip(ours, scalar))
     before = timings["OpenCV SIFT.compute, 1 thread"]
     print("Dense SIFT per image: " + "; ".join(f"{k} {t * 1000:.1f} ms ({before / t:.2f}x)" for k, t in timings.items())
-          + f"; {differ} of {n * len(desc) * 128:,} values differ from OpenCV's (by 1 of 255)")
+          + f"; the lanes {timings['one keypoint at a time (1 thread)'] / timings[next(reversed(timings))]:.2f}x "
+          f"one keypoint at a time, {'the same bits' if same else 'VALUES DIFFER'}; {differ} of "
+          f"{n * len(desc) * 128:,} values differ from OpenCV's (by 1 of 255)")
 
 
 if __name__ == "__main__":

@@ -175,6 +175,27 @@ def test_densevlads_compiled_dense_sift_gives_opencvs_sift_compute(corridor):
     assert differ <= values * 1e-6, (differ, values)  # 88 of 345 million on all 222 Corridor images
 
 
+def test_densevlads_keypoint_lanes_give_the_one_keypoint_at_a_time_kernels_bits(corridor):
+    """The dense SIFT describes a grid row's keypoints side by side as SIMD lanes, adding +0 where a lane's sample
+    does not reach a bin and reading +0 magnitude where OpenCV skips a sample: every value equals the scalar
+    kernel's that scatters each keypoint's samples on its own (``tests/densevlad_reference.py``), bit for bit, on
+    Corridor's images, noise of odd sizes (a last group of lanes part full, odd columns), a flat image and one
+    too small for the largest windows."""
+    import cv2
+
+    from densevlad_reference import dense_sift_one_keypoint_at_a_time
+    from nvslib.descriptors.densevlad import dense_sift
+
+    rng = np.random.default_rng(1)
+    images = [cv2.cvtColor(corridor.query_image(i), cv2.COLOR_RGB2GRAY) for i in range(0, corridor.n_query, 10)]
+    images += [rng.integers(0, 256, shape, dtype=np.uint8) for shape in ((120, 160), (97, 211), (37, 53), (44, 45))]
+    images += [np.full((60, 80), 7, np.uint8)]
+    for grey in images:
+        ours, scalar = dense_sift(grey), dense_sift_one_keypoint_at_a_time(grey)
+        assert ours.shape == scalar.shape and ours.dtype == scalar.dtype
+        np.testing.assert_array_equal(ours, scalar, err_msg=f"image {grey.shape}")
+
+
 def test_cohog_in_region_blocks_gives_the_whole_products_bits(corridor):
     """CoHOG matches a query's good regions REGION_BLOCK at a time (its output stays in the CPU's cache): each
     score is the one the whole product of all its good regions gives, bit for bit, also where the last block would

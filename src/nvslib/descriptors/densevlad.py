@@ -4,7 +4,8 @@
   of the greyscale image, at the four scales of VLFeat's ``vl_phow`` (spatial
   bins of 4, 6, 8 and 10 pixels), as RootSIFT (L1-normalised, square-rooted).
   The SIFT is OpenCV's ``SIFT.compute`` arithmetic, compiled for a dense grid
-  (:func:`dense_sift`: each pixel's gradient once, not once per keypoint):
+  (:func:`dense_sift`: each pixel's gradient once, not once per keypoint; a grid
+  row's keypoints side by side as SIMD lanes):
   ``tests/test_descriptors.py`` holds it to OpenCV's own output, value for value
   but for ±1 (of 255) in a few values in ten million, where OpenCV's magnitude
   of a keypoint's last samples differs with the length of its sample list.
@@ -103,81 +104,118 @@ def _window(bin_size: int, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
     return i[inside], j[inside], index, (rbin - r0).astype(f32), (cbin - c0).astype(f32), weight
 
 
+KEYPOINT_LANES = 16  # keypoints of a grid row described side by side, one SIMD lane each (16 measured fastest here)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def _sift_histograms(magnitude, orientation_bin, orientation_frac, rows_at, cols_at, di, dj, index, rfrac, cfrac, weight,
-                     out):
-    """OpenCV's ``calcSIFTDescriptor`` (upright, float32, no fast-math) for every keypoint of one scale: each
-    sample's magnitude x weight spread trilinearly over (row, column, orientation) bins in the window's raster
-    order, so every histogram bin sums the same terms in the same order; then the orientation wrap, the 0.2
-    clip and the rescaling to 0..255. Each pixel's orientation bin and magnitude are computed once for the
-    image instead of once per keypoint and sample."""
-    rows, cols = magnitude.shape
-    n, stride = SIFT_BINS, HIST_STRIDE
-    hist = np.zeros(stride * (SIFT_WIDTH + 2), np.float32)
+def _sift_histograms(magnitude, orientation_bin, orientation_frac, pad, keypoint_rows, keypoint_cols, di, dj, index,
+                     rfrac, cfrac, weight, out):
+    """OpenCV's ``calcSIFTDescriptor`` (upright, float32, no fast-math) for every keypoint of one scale, the
+    keypoints of a grid row :data:`KEYPOINT_LANES` at a time as SIMD lanes: each sample's magnitude x weight
+    spread trilinearly over (row, column, orientation) bins in the window's raster order, then the orientation
+    wrap, the 0.2 clip and the rescaling to 0..255.
+
+    Every lane adds the same window sample at once, so each histogram bin sums OpenCV's terms in OpenCV's order.
+    A lane's orientation bins differ from its neighbours', so every sample adds to all nine orientation slots of
+    its four spatial bins, ``+0`` to those it does not reach: adding ``+0`` leaves a float as it is, which keeps
+    every bin's value bit for bit. A sample OpenCV skips (on or beyond the image's outer pixels) is one of
+    magnitude ``+0`` here.
+
+    Parameters
+    ----------
+    magnitude, orientation_bin, orientation_frac : ndarray
+        ``(2, rows + 2 pad, columns)`` each pixel's gradient magnitude (``+0`` off the image's interior), lower
+        orientation bin and fraction towards the next, split by column parity (:func:`_by_column_parity`).
+    pad : int
+        The padding (even) added to every side of the image.
+    keypoint_rows, keypoint_cols : ndarray
+        The grid's rows and columns (every keypoint is a pair), in the image's coordinates.
+    di, dj, index, rfrac, cfrac, weight : ndarray
+        The window's samples (:func:`_window`).
+    out : ndarray
+        ``(len(keypoint_rows) * len(keypoint_cols), 128)`` float32, written row-major.
+    """
+    n, stride, lanes_n = SIFT_BINS, HIST_STRIDE, KEYPOINT_LANES
+    magnitudes, fractions, bins = magnitude.ravel(), orientation_frac.ravel(), orientation_bin.ravel()
+    hist = np.zeros(stride * (SIFT_WIDTH + 2) * lanes_n, np.float32)  # [padded bin][lane]
     raw = np.zeros(SIFT_WIDTH * SIFT_WIDTH * n, np.float32)
     lanes = np.zeros(8, np.float32)
-    magnitude, orientation_frac, orientation_bin = magnitude.ravel(), orientation_frac.ravel(), orientation_bin.ravel()
-    shift = di * cols + dj
-    up, down, left, right = di.min(), di.max(), dj.min(), dj.max()  # the window's extent, once per scale
-    for p in range(len(rows_at)):
-        hist[:] = 0
-        y, x = rows_at[p], cols_at[p]
-        inside = y + up > 0 and y + down < rows - 1 and x + left > 0 and x + right < cols - 1
-        for k in range(len(di)):
-            if not inside:  # OpenCV skips the samples on and beyond the image's outer pixels
-                r, c = y + di[k], x + dj[k]
-                if r <= 0 or r >= rows - 1 or c <= 0 or c >= cols - 1:
-                    continue
-            pixel = y * cols + x + shift[k]
-            mag = magnitude[pixel] * weight[k]
-            obin = orientation_frac[pixel]
-            v_r1 = mag * rfrac[k]
-            v_r0 = mag - v_r1
-            v_rc11 = v_r1 * cfrac[k]
-            v_rc10 = v_r1 - v_rc11
-            v_rc01 = v_r0 * cfrac[k]
-            v_rc00 = v_r0 - v_rc01
-            at = index[k] + orientation_bin[pixel]
-            v = v_rc00 * obin
-            hist[at] += v_rc00 - v
-            hist[at + 1] += v
-            v = v_rc01 * obin
-            hist[at + n + 2] += v_rc01 - v
-            hist[at + n + 3] += v
-            v = v_rc10 * obin
-            hist[at + stride] += v_rc10 - v
-            hist[at + stride + 1] += v
-            v = v_rc11 * obin
-            hist[at + stride + n + 2] += v_rc11 - v
-            hist[at + stride + n + 3] += v
-        for i in range(SIFT_WIDTH):
-            for j in range(SIFT_WIDTH):
-                at = ((i + 1) * (SIFT_WIDTH + 2) + j + 1) * (n + 2)
-                hist[at] += hist[at + n]
-                hist[at + 1] += hist[at + n + 1]
-                for o in range(n):
-                    raw[(i * SIFT_WIDTH + j) * n + o] = hist[at + o]
-        lanes[:] = 0  # the squared norm as OpenCV's 8-lane fused multiply-adds sum it, then its lane reduction
-        for k in range(0, len(raw), 8):
-            for lane in range(8):
-                lanes[lane] = np.float32(np.float64(raw[k + lane]) * np.float64(raw[k + lane]) + np.float64(lanes[lane]))
-        nrm2 = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]))
-        threshold = np.sqrt(nrm2) * np.float32(0.2)
-        nrm2 = np.float32(0)
-        for k in range(len(raw)):
-            raw[k] = min(raw[k], threshold)
-            nrm2 += raw[k] * raw[k]
-        scale = np.float32(512) / max(np.sqrt(nrm2), np.float32(1.1920929e-07))
-        for k in range(len(raw)):
-            out[p, k] = min(max(np.rint(raw[k] * scale), np.float32(0)), np.float32(255))
+    plane, width = magnitude.shape[1], magnitude.shape[2]
+    # unsigned indices: numba adds no negative-index wrap to them, which lets LLVM vectorise the lane loop
+    corner = (np.uint64(0), np.uint64((n + 2) * lanes_n), np.uint64(stride * lanes_n), np.uint64((stride + n + 2) * lanes_n))
+    p = 0
+    for y in keypoint_rows:
+        for first in range(0, len(keypoint_cols), lanes_n):
+            x = keypoint_cols[first]
+            hist[:] = 0
+            for k in range(len(di)):
+                column = x + dj[k] + pad
+                source = np.uint64(((column & 1) * plane + y + di[k] + pad) * width + (column >> 1))
+                target = np.uint64(index[k] * lanes_n)
+                w, rf, cf = weight[k], rfrac[k], cfrac[k]
+                for lane in range(lanes_n):
+                    at = source + np.uint64(lane)
+                    mag = magnitudes[at] * w
+                    obin = fractions[at]
+                    q = bins[at]
+                    v_r1 = mag * rf
+                    v_r0 = mag - v_r1
+                    v_rc11 = v_r1 * cf
+                    v_rc10 = v_r1 - v_rc11
+                    v_rc01 = v_r0 * cf
+                    v_rc00 = v_r0 - v_rc01
+                    up00, up01, up10, up11 = v_rc00 * obin, v_rc01 * obin, v_rc10 * obin, v_rc11 * obin
+                    low00, low01, low10, low11 = v_rc00 - up00, v_rc01 - up01, v_rc10 - up10, v_rc11 - up11
+                    slot = target + np.uint64(lane)
+                    for o in range(n + 1):  # the lower bin takes low, the next one up; 0 x a finite term is +0
+                        is_low, is_up = np.float32(q == np.int32(o)), np.float32(q == np.int32(o - 1))
+                        bin_at = slot + np.uint64(o * lanes_n)
+                        hist[bin_at + corner[0]] += is_low * low00 + is_up * up00
+                        hist[bin_at + corner[1]] += is_low * low01 + is_up * up01
+                        hist[bin_at + corner[2]] += is_low * low10 + is_up * up10
+                        hist[bin_at + corner[3]] += is_low * low11 + is_up * up11
+            for lane in range(min(lanes_n, len(keypoint_cols) - first)):
+                for i in range(SIFT_WIDTH):
+                    for j in range(SIFT_WIDTH):
+                        at = ((i + 1) * (SIFT_WIDTH + 2) + j + 1) * (n + 2)
+                        raw[(i * SIFT_WIDTH + j) * n] = hist[at * lanes_n + lane] + hist[(at + n) * lanes_n + lane]
+                        raw[(i * SIFT_WIDTH + j) * n + 1] = (hist[(at + 1) * lanes_n + lane]
+                                                             + hist[(at + n + 1) * lanes_n + lane])
+                        for o in range(2, n):
+                            raw[(i * SIFT_WIDTH + j) * n + o] = hist[(at + o) * lanes_n + lane]
+                lanes[:] = 0  # the squared norm as OpenCV's 8-lane fused multiply-adds sum it, then its lane reduction
+                for k in range(0, len(raw), 8):
+                    for v in range(8):
+                        lanes[v] = np.float32(np.float64(raw[k + v]) * np.float64(raw[k + v]) + np.float64(lanes[v]))
+                nrm2 = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]))
+                threshold = np.sqrt(nrm2) * np.float32(0.2)
+                nrm2 = np.float32(0)
+                for k in range(len(raw)):
+                    raw[k] = min(raw[k], threshold)
+                    nrm2 += raw[k] * raw[k]
+                scale = np.float32(512) / max(np.sqrt(nrm2), np.float32(1.1920929e-07))
+                for k in range(len(raw)):
+                    out[p, k] = min(max(np.rint(raw[k] * scale), np.float32(0)), np.float32(255))
+                p += 1
 
 
-def dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_BIN_SIZES) -> np.ndarray:
-    """``(n, 128)`` float32 SIFT descriptors (values 0..255) of a uint8 greyscale image on a dense grid every
-    ``step`` pixels at each spatial bin size, the scales in turn: OpenCV's ``SIFT.compute`` on upright keypoints
-    (:func:`opencv_dense_sift`), which all read its first pyramid level (the image blurred to sigma 1.6), value for
-    value but for ±1 in a few in ten million (``tests/test_descriptors.py``); 2.1x as fast as OpenCV on one core
-    (``benchmarks/descriptors.py``)."""
+def _by_column_parity(image: np.ndarray, pad: int, interior_only: bool = False) -> np.ndarray:
+    """``image`` padded by ``pad`` (even) with zeros on every side and :data:`KEYPOINT_LANES` more columns on the
+    right (the last group of lanes reads past the grid), split into its even and odd columns: ``(2, rows + 2 pad,
+    columns)``, so that keypoints every second column read consecutive values. ``interior_only``: zero on the
+    image's outer pixels too (the samples OpenCV skips)."""
+    rows, cols = image.shape
+    width = (cols + 2 * pad) // 2 + KEYPOINT_LANES + 1
+    full = np.zeros((rows + 2 * pad, 2 * width), image.dtype)
+    edge = 1 if interior_only else 0
+    full[pad + edge:pad + rows - edge, pad + edge:pad + cols - edge] = image[edge:rows - edge, edge:cols - edge]
+    return np.ascontiguousarray(np.stack([full[:, 0::2], full[:, 1::2]]))
+
+
+def sift_gradients(grey: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each pixel's gradient magnitude, lower orientation bin (int32, of :data:`SIFT_BINS`) and the fraction
+    towards the next bin, as ``calcSIFTDescriptor`` computes them on OpenCV's first pyramid level (the image blurred
+    to sigma 1.6, float32) but once per image instead of once per keypoint and sample."""
     f32 = np.float32
     sigma = float(np.sqrt(np.maximum(f32(1.6) * f32(1.6) - f32(0.5) * f32(0.5), f32(0.01))))  # createInitialImage
     base = cv2.GaussianBlur(grey.astype(f32), (0, 0), sigma, sigma)
@@ -186,15 +224,31 @@ def dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_
     dy[1:-1] = base[:-2] - base[2:]
     orientation = cv2.phase(dx, dy, angleInDegrees=True) * (f32(SIFT_BINS) / f32(360))  # OpenCV's fastAtan2
     lower = np.floor(orientation)
-    orientation_frac = orientation - lower
-    orientation_bin = lower.astype(np.int64) % SIFT_BINS  # the lower bin, wrapped as OpenCV wraps it
-    magnitude = cv2.magnitude(dx, dy)
+    orientation_bin = lower.astype(np.int32) % SIFT_BINS  # the lower bin, wrapped as OpenCV wraps it
+    return cv2.magnitude(dx, dy), orientation_bin, orientation - lower
+
+
+def dense_sift(grey: np.ndarray, step: int = 2, bin_sizes: Sequence[int] = PHOW_BIN_SIZES) -> np.ndarray:
+    """``(n, 128)`` float32 SIFT descriptors (values 0..255) of a uint8 greyscale image on a dense grid every
+    ``step`` pixels at each spatial bin size, the scales in turn: OpenCV's ``SIFT.compute`` on upright keypoints
+    (:func:`opencv_dense_sift`), which all read its first pyramid level (the image blurred to sigma 1.6), value for
+    value but for ±1 in a few in ten million (``tests/test_descriptors.py``); 3.7x as fast as OpenCV on one core,
+    and 2.0x the same kernel one keypoint at a time, which gives the same bits (``benchmarks/descriptors.py``)."""
+    f32 = np.float32
+    magnitude, orientation_bin, orientation_frac = sift_gradients(grey)
     parts = []
     for b in bin_sizes:
         ys, xs = dense_keypoints(grey.shape, step, b)
         out = np.empty((len(ys), SIFT_WIDTH * SIFT_WIDTH * SIFT_BINS), f32)
-        _sift_histograms(magnitude, orientation_bin, orientation_frac, ys.astype(np.int64), xs.astype(np.int64),
-                         *_window(b, grey.shape), out)
+        window = _window(b, grey.shape)
+        if len(ys) and len(window[0]):
+            pad = int(max(np.abs(window[0]).max(), np.abs(window[1]).max()))
+            pad += pad & 1  # even: the padding keeps each column's parity
+            _sift_histograms(_by_column_parity(magnitude, pad, interior_only=True),
+                             _by_column_parity(orientation_bin, pad), _by_column_parity(orientation_frac, pad), pad,
+                             np.unique(ys).astype(np.int64), np.unique(xs).astype(np.int64), *window, out)
+        else:
+            out[:] = 0  # OpenCV's descriptor of a window with no sample inside the image
         parts.append(out)
     return np.concatenate(parts) if parts else np.zeros((0, 128), f32)
 
