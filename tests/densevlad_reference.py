@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 from nvslib.descriptors.densevlad import (HIST_STRIDE, PHOW_BIN_SIZES, SIFT_BINS, SIFT_WIDTH, _window,
-                                          dense_keypoints, sift_gradients)
+                                          dense_keypoints, opencv_normalise, sift_gradients)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -52,19 +52,7 @@ def _one_keypoint_at_a_time(magnitude, orientation_bin, orientation_frac, rows_a
                 hist[at + 1] += hist[at + n + 1]
                 for o in range(n):
                     raw[(i * SIFT_WIDTH + j) * n + o] = hist[at + o]
-        lanes[:] = 0
-        for k in range(0, len(raw), 8):
-            for lane in range(8):
-                lanes[lane] = np.float32(np.float64(raw[k + lane]) * np.float64(raw[k + lane]) + np.float64(lanes[lane]))
-        nrm2 = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]))
-        threshold = np.sqrt(nrm2) * np.float32(0.2)
-        nrm2 = np.float32(0)
-        for k in range(len(raw)):
-            raw[k] = min(raw[k], threshold)
-            nrm2 += raw[k] * raw[k]
-        scale = np.float32(512) / max(np.sqrt(nrm2), np.float32(1.1920929e-07))
-        for k in range(len(raw)):
-            out[p, k] = min(max(np.rint(raw[k] * scale), np.float32(0)), np.float32(255))
+        opencv_normalise(raw, lanes, out[p])
 
 
 def dense_sift_one_keypoint_at_a_time(grey, step=2, bin_sizes=PHOW_BIN_SIZES):

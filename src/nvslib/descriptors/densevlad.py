@@ -104,6 +104,26 @@ def _window(bin_size: int, shape: tuple[int, int]) -> tuple[np.ndarray, ...]:
     return i[inside], j[inside], index, (rbin - r0).astype(f32), (cbin - c0).astype(f32), weight
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def opencv_normalise(raw, lanes, out):
+    """``calcSIFTDescriptor``'s end: the squared norm as OpenCV's 8-lane fused multiply-adds sum it (``lanes``: 8
+    float32 of scratch) and its lane reduction, the clip at 0.2 of the norm, and the rescaling of ``raw`` (128
+    float32) to 0..255 into ``out``."""
+    lanes[:] = 0
+    for k in range(0, len(raw), 8):
+        for v in range(8):
+            lanes[v] = np.float32(np.float64(raw[k + v]) * np.float64(raw[k + v]) + np.float64(lanes[v]))
+    nrm2 = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]))
+    threshold = np.sqrt(nrm2) * np.float32(0.2)
+    nrm2 = np.float32(0)
+    for k in range(len(raw)):
+        raw[k] = min(raw[k], threshold)
+        nrm2 += raw[k] * raw[k]
+    scale = np.float32(512) / max(np.sqrt(nrm2), np.float32(1.1920929e-07))
+    for k in range(len(raw)):
+        out[k] = min(max(np.rint(raw[k] * scale), np.float32(0)), np.float32(255))
+
+
 KEYPOINT_LANES = 16  # keypoints of a grid row described side by side, one SIMD lane each (16 measured fastest here)
 
 
@@ -113,7 +133,7 @@ def _sift_histograms(magnitude, orientation_bin, orientation_frac, pad, keypoint
     """OpenCV's ``calcSIFTDescriptor`` (upright, float32, no fast-math) for every keypoint of one scale, the
     keypoints of a grid row :data:`KEYPOINT_LANES` at a time as SIMD lanes: each sample's magnitude x weight
     spread trilinearly over (row, column, orientation) bins in the window's raster order, then the orientation
-    wrap, the 0.2 clip and the rescaling to 0..255.
+    wrap and :func:`opencv_normalise`.
 
     Every lane adds the same window sample at once, so each histogram bin sums OpenCV's terms in OpenCV's order.
     A lane's orientation bins differ from its neighbours', so every sample adds to all nine orientation slots of
@@ -139,7 +159,7 @@ def _sift_histograms(magnitude, orientation_bin, orientation_frac, pad, keypoint
     magnitudes, fractions, bins = magnitude.ravel(), orientation_frac.ravel(), orientation_bin.ravel()
     hist = np.zeros(stride * (SIFT_WIDTH + 2) * lanes_n, np.float32)  # [padded bin][lane]
     raw = np.zeros(SIFT_WIDTH * SIFT_WIDTH * n, np.float32)
-    lanes = np.zeros(8, np.float32)
+    lanes = np.zeros(8, np.float32)  # opencv_normalise's scratch
     plane, width = magnitude.shape[1], magnitude.shape[2]
     # unsigned indices: numba adds no negative-index wrap to them, which lets LLVM vectorise the lane loop
     corner = (np.uint64(0), np.uint64((n + 2) * lanes_n), np.uint64(stride * lanes_n), np.uint64((stride + n + 2) * lanes_n))
@@ -183,19 +203,7 @@ def _sift_histograms(magnitude, orientation_bin, orientation_frac, pad, keypoint
                                                              + hist[(at + n + 1) * lanes_n + lane])
                         for o in range(2, n):
                             raw[(i * SIFT_WIDTH + j) * n + o] = hist[(at + o) * lanes_n + lane]
-                lanes[:] = 0  # the squared norm as OpenCV's 8-lane fused multiply-adds sum it, then its lane reduction
-                for k in range(0, len(raw), 8):
-                    for v in range(8):
-                        lanes[v] = np.float32(np.float64(raw[k + v]) * np.float64(raw[k + v]) + np.float64(lanes[v]))
-                nrm2 = ((lanes[0] + lanes[4]) + (lanes[2] + lanes[6])) + ((lanes[1] + lanes[5]) + (lanes[3] + lanes[7]))
-                threshold = np.sqrt(nrm2) * np.float32(0.2)
-                nrm2 = np.float32(0)
-                for k in range(len(raw)):
-                    raw[k] = min(raw[k], threshold)
-                    nrm2 += raw[k] * raw[k]
-                scale = np.float32(512) / max(np.sqrt(nrm2), np.float32(1.1920929e-07))
-                for k in range(len(raw)):
-                    out[p, k] = min(max(np.rint(raw[k] * scale), np.float32(0)), np.float32(255))
+                opencv_normalise(raw, lanes, out[p])
                 p += 1
 
 
