@@ -56,11 +56,14 @@ def test_the_plan_counts_views_pairs_and_chapter_starts():
     grid = {"ks": [10, 50, 100], "levels": ["medium", "large"], "seeds": [0, 1, 2]}
     assert plan.injected_views("grid", grid, 200) == 3 * 2 * 100  # the largest k of each draw
     assert plan.injected_views("query_vs_reference", {"k": 10, "level": "small", "seeds": [0]}, 200) == 2 * 10
-    lines = [plan.Line("a", "corridor", "sad", 100, 40, 0.5, pairs=1000, seconds_per_pair=0.01),
-             plan.Line("a", "corridor", "hog", 10, 0, 1.0), plan.Line("b", "corridor", "sad", 0, 0, 0.5)]
-    assert lines[0].seconds == 60 * 0.5 + 10
-    assert plan.total_seconds(lines) == 30 + 10 + 10 + 2 * plan.CHAPTER_OVERHEAD_S
-    assert "pairs to score" in plan.format_plan(lines, 2)
+    start = lambda chapter: plan.Line(chapter, "-", plan.CHAPTER_START, 1, 0, 3.5, serial=True, processes=4)
+    lines = [start("a"), plan.Line("a", "corridor", "sad", 100, 40, 0.5, pairs=1000, seconds_per_pair=0.01),
+             plan.Line("a", "corridor", "hog", 10, 0, 1.0), start("b"), plan.Line("b", "corridor", "sad", 0, 0, 0.5)]
+    assert lines[1].seconds == 60 * 0.5 + 10 and lines[0].seconds == 3.5  # a start is the chapter's own process's
+    assert plan.total_seconds(lines) == 30 + 10 + 10 + 2 * 3.5
+    assert plan.chapter_seconds(lines) == {"a": 3.5 + 40 + 10, "b": 3.5}
+    text = plan.format_plan(lines, 2)
+    assert "pairs to score" in text and "at most 110 images to describe" in text  # a start is no image
 
 
 def test_the_extra_views_plan_counts_the_images_and_pairs_the_study_computes(corridor):
@@ -105,20 +108,21 @@ def test_work_that_chapters_share_is_counted_once_for_the_chapter_that_starts_fi
     base, draw = ("base", "corridor", "h"), ("features", "corridor", "warp", "w", "h", "query", "medium", 0)
     line = lambda chapter, k: plan.Line(chapter, "corridor", "sad", 222 + k, 0, 1.0, pairs=1000 + 10 * k, seconds_per_pair=0.01,
                                         image_work=((base, 222), (draw, k)), pair_work=((base, 1000), (draw + (k,), 10 * k)))
-    lines = [line("small", 10), line("large", 100)]
+    start = lambda chapter: plan.Line(chapter, "-", plan.CHAPTER_START, 1, 0, 3.0, serial=True)
+    lines = [start("small"), line("small", 10), start("large"), line("large", 100)]
     alone = scheduling.after_bases(lines)  # no shared bases: each chapter's own work
     assert alone == {"small": 3 + 232 + 11, "large": 3 + 322 + 20}
     figure = plan.Line("figure", "corridor", "sad", 222, 0, 1.0, pairs=1000, seconds_per_pair=0.01,
                        image_work=((base, 222),), pair_work=((base, 1000),))  # draws from the base alone
-    with_bases = scheduling.shared_bases([figure, *lines]) + [figure, *lines]
+    with_bases = scheduling.shared_bases([start("figure"), figure, *lines]) + [start("figure"), figure, *lines]
     after = scheduling.after_bases(with_bases)  # the base is the build's first step: the figure is short
     assert after == {"figure": 3.0, "small": 3 + 10 + 1, "large": 3 + 100 + 10}
     assert scheduling.launch_order({"figure": 1, "small": 1, "large": 1}, {}, after) == ["large", "small", "figure"]
     order = scheduling.launch_order({"small": 1, "large": 1}, {}, alone)
     assert order == ["large", "small"]
     shared = scheduling.shared_once(lines, order)
-    assert (shared[0].shared_images, shared[0].shared_pairs) == (222 + 10, 1000)  # its draw is the start of large's
-    assert (shared[1].shared_images, shared[1].shared_pairs) == (0, 0)
+    assert (shared[1].shared_images, shared[1].shared_pairs) == (222 + 10, 1000)  # its draw is the start of large's
+    assert (shared[3].shared_images, shared[3].shared_pairs) == (0, 0)
     assert plan.chapter_seconds(shared) == {"small": 3 + 0 + 1, "large": 3 + 322 + 20}
     starts = scheduling.schedule(order, plan.chapter_seconds(shared), {"small": 1, "large": 1}, 2)
     assert starts == {"large": 0.0, "small": 0.0}  # two slots: launched together
@@ -180,8 +184,9 @@ def test_a_base_two_chapters_need_is_computed_first_once_and_read_back_by_both(c
 def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far():
     from nvslib import plan, scheduling
 
-    lines = [plan.Line("a", "corridor", "sad", 100, 0, 0.5), plan.Line("b", "corridor", "sad", 0, 0, 0.5),
-             plan.Line("c", "corridor", "sad", 200, 0, 0.5)]
+    start = lambda chapter: plan.Line(chapter, "-", plan.CHAPTER_START, 1, 0, 3.0, serial=True)
+    lines = [start("a"), plan.Line("a", "corridor", "sad", 100, 0, 0.5), start("b"), plan.Line("b", "corridor", "sad", 0, 0, 0.5),
+             start("c"), plan.Line("c", "corridor", "sad", 200, 0, 0.5)]
     estimates = plan.chapter_seconds(lines)
     assert estimates == {"a": 53.0, "b": 3.0, "c": 103.0}
     assert plan.time_left(estimates, {}, 2).startswith("3 chapter(s) left, about 1 min on 2 at a time (the plan x 1.00")
@@ -201,8 +206,8 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
     assert plan.packed_seconds(bases, 2) == 90.0 and plan.packed_seconds(bases, 1) == 170.0
     # the wall: the bases (90 s on 2 slots), then a chapter on its 2 processes (100 s) holding both slots, then
     # 40 s and 30 s side by side (each + its 3 s start), then Jupyter Book (4 pages)
-    chapters = [plan.Line("pool", "d", "x", 200, 0, 1.0, processes=2), plan.Line("b", "d", "x", 40, 0, 1.0),
-                plan.Line("c", "d", "x", 30, 0, 1.0), plan.html_line(4)]
+    chapters = [start("pool"), plan.Line("pool", "d", "x", 200, 0, 1.0, processes=2), start("b"),
+                plan.Line("b", "d", "x", 40, 0, 1.0), start("c"), plan.Line("c", "d", "x", 30, 0, 1.0), plan.html_line(4)]
     expected = 90.0 + (100.0 + 3.0) + (40.0 + 3.0) + 4 * plan.JUPYTER_BOOK_S_PER_PAGE
     assert scheduling.wall_seconds([*bases, *chapters], 2) == pytest.approx(expected)
     assert scheduling.wall_seconds([*bases, *chapters], 2) > plan.total_seconds([*bases, *chapters]) / 2  # not total / jobs
@@ -258,6 +263,7 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     its exact renders, views and descriptors, and the HTML build is a line of its own."""
     from nvslib import plan, scheduling
     from nvslib.book import build
+    from nvslib.book import inputs
     from nvslib.book.inputs import plan_lines
     from nvslib.book.profiles import chapters_of
 
@@ -267,18 +273,24 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     monkeypatch.setattr(plan, "seconds_per_view_check", lambda ds: 1e-4)
     monkeypatch.setattr(plan, "seconds_of_fidelity_fixed_studies", lambda descriptors, angles: 5.0)
     monkeypatch.setattr(plan, "seconds_per_figure_panel", lambda: 0.1)
+    calls = []
+    monkeypatch.setattr(inputs, "seconds_of_chapter_start", lambda side_by_side: calls.append(side_by_side) or 7.0)
     spec = build.book_root() / "book" / "chapters.yml"
     for profile in ("quick", "paper"):
         chapters = chapters_of(spec, None, profile)
-        lines = plan_lines(chapters)
+        lines = plan_lines(chapters, 2)
         assert {c["name"] for c in chapters} == {line.chapter for line in lines} - {scheduling.SHARED_BASES}, profile
         assert any(line.chapter == scheduling.SHARED_BASES for line in lines), profile  # Corridor's base, several chapters
-    baseline = [line for line in lines if line.chapter == "baseline"]  # its matrices from the shared bases' features
+    starts = [line for line in lines if line.descriptor == plan.CHAPTER_START]
+    assert sorted(line.chapter for line in starts) == sorted(c["name"] for c in chapters)  # each chapter once
+    assert {line.seconds for line in starts} == {7.0}  # the calibrated start, not divided over a chapter's processes
+    assert calls == [2, 2]  # calibrated with the chapters that start side by side (both profiles)
+    baseline = [line for line in lines if line.chapter == "baseline" and line.descriptor != plan.CHAPTER_START]
     assert [line.images for line in baseline[1::2]] == [line.images for line in baseline[::2]]
     assert {line.descriptor for line in baseline[1::2]} == {"(features read back)"}
     drawn = {line.chapter for line in lines if line.descriptor == "(figures)" and line.images > 0}
     assert drawn == {c["name"] for c in chapters} & set(plan.FIGURE_PANELS), drawn  # Corridor and the town present
-    fidelity = [line for line in lines if line.chapter == "fidelity" and line.descriptor != "(figures)"]
+    fidelity = [line for line in lines if line.chapter == "fidelity" and line.descriptor not in ("(figures)", plan.CHAPTER_START)]
     p = next(c for c in chapters if c["name"] == "fidelity")["parameters"]
     viewpoints = 2 * len(p["angles"])
     assert fidelity[0].descriptor == "(views: exact)" and fidelity[0].images == len(p["positions"]) * (1 + viewpoints * plan.FIDELITY_PIVOTS)
@@ -379,3 +391,20 @@ def test_the_figure_lines_count_the_panels_the_figures_draw(corridor):
     plt.close("all")
     seconds = calibration.seconds_per_figure_panel()
     assert 0 < seconds < 2 and calibration.seconds_per_figure_panel() == seconds
+
+
+def test_a_chapters_start_is_measured_on_stub_chapters_run_side_by_side_as_the_build_runs_chapters(monkeypatch):
+    """The plan's start of a chapter is timed, not assumed: ``side_by_side`` stub chapters through the build's own
+    runner (papermill, a kernel each, at once), their mean; cached, so the next plan does not run them again."""
+    from nvslib import calibration
+    from nvslib.book import runner
+
+    with calibration.chapter_threads(1):
+        seconds = runner.seconds_of_chapter_start(2)
+        assert 0.3 < seconds < 60  # a kernel's start and the imports take real time
+
+        def not_again(*args):
+            raise AssertionError("the stub chapters ran again")
+
+        monkeypatch.setattr(runner, "_run_one", not_again)
+        assert runner.seconds_of_chapter_start(2) == seconds  # from the calibration cache

@@ -55,7 +55,12 @@ def chapter_threads(threads: int):
         cv2.setNumThreads(before)
 
 
-def _calibrated(stem: str, fields: dict, quantity: str, measure) -> float:
+def threads_calibrated_for() -> int | None:
+    """The thread count set by :func:`chapter_threads` (the chapters'), or ``None`` outside it."""
+    return _chapter_threads[-1] if _chapter_threads else None
+
+
+def calibrated(stem: str, fields: dict, quantity: str, measure) -> float:
     """``measure()`` once per (``fields``, thread count, :func:`where_measured`), cached in
     ``<cache>/calibration/<stem>-<key>.json``."""
     from .cache import atomic_write, stable_hash
@@ -104,8 +109,21 @@ def seconds_per_image(descriptor, shape: tuple[int, int], sample=None) -> float:
         return (time.perf_counter() - start) / CALIBRATION_IMAGES
 
     fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape),
-              **({"sample": [file_hash(f) for f in files]} if files else {})}
-    return _calibrated(descriptor.name, fields, "seconds_per_image", measure)
+              "code": _code_of(descriptor), **({"sample": [file_hash(f) for f in files]} if files else {})}
+    return calibrated(descriptor.name, fields, "seconds_per_image", measure)
+
+
+def _code_of(descriptor) -> str:
+    """The hash of the file that defines ``descriptor``'s class: a faster (or slower) version of its code is
+    measured again, though its features (and its cache key) stay the same."""
+    import inspect
+
+    from .cache import file_hash
+
+    try:
+        return file_hash(inspect.getsourcefile(type(descriptor)))[:16]
+    except (TypeError, OSError):  # defined where no source file is (an interactive session)
+        return ""
 
 
 MATCH_BLOCK = 24  # calibration features tiled to a 24 x 24 block: per-pair cost without per-call overhead
@@ -137,7 +155,7 @@ def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
 
     fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK,
               "timing": "median"}
-    return _calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
+    return calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
 
 
 def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int) -> float:
@@ -156,7 +174,7 @@ def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int) -> fl
 
     fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "rows": MATCH_BLOCK,
               "queries": int(n_query), "timing": "median"}
-    return _calibrated(f"rows-{descriptor.name}", fields, "seconds_per_pair", measure)
+    return calibrated(f"rows-{descriptor.name}", fields, "seconds_per_pair", measure)
 
 
 def seconds_per_grid_row(dataset) -> float:
@@ -173,7 +191,7 @@ def seconds_per_grid_row(dataset) -> float:
             scores(S, dataset)
         return (time.perf_counter() - start) / CALIBRATION_IMAGES
 
-    return _calibrated("grid-row", {"dataset": dataset.name, "shape": [dataset.n_reference, dataset.n_query]},
+    return calibrated("grid-row", {"dataset": dataset.name, "shape": [dataset.n_reference, dataset.n_query]},
                        "seconds_per_pair", measure)
 
 
@@ -204,7 +222,7 @@ def seconds_per_feature_read(descriptor, shape: tuple[int, int]) -> float:
             return (time.perf_counter() - start) / len(features)
 
     fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape)}
-    return _calibrated(f"read-{descriptor.name}", fields, "seconds_per_image", measure)
+    return calibrated(f"read-{descriptor.name}", fields, "seconds_per_image", measure)
 
 
 @contextmanager
@@ -237,7 +255,7 @@ def seconds_per_view(synthesizer, dataset) -> float:
             return (time.perf_counter() - start) / CALIBRATION_IMAGES
 
     fields = {"synthesizer": synthesizer.config_hash, "dataset": dataset.name, "n": dataset.n_query, "written": "png"}
-    return _calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
+    return calibrated(f"view-{synthesizer.name}", fields, "seconds_per_view", measure)
 
 
 def seconds_per_view_check(dataset) -> float:
@@ -254,7 +272,7 @@ def seconds_per_view_check(dataset) -> float:
         calls = [(i % dataset.n_reference, motions[i % dataset.n_reference][0]) for i in range(100)]
         return _median_call(lambda: [source.view_file(dataset, i, m, 0, make=False) for i, m in calls]) / len(calls)
 
-    return _calibrated("view-check", {"dataset": dataset.name, "n_reference": dataset.n_reference}, "seconds_per_call",
+    return calibrated("view-check", {"dataset": dataset.name, "n_reference": dataset.n_reference}, "seconds_per_call",
                        measure)
 
 
@@ -275,7 +293,7 @@ def seconds_of_fidelity_fixed_studies(descriptors, angles) -> float:
         return time.perf_counter() - start
 
     fields = {"descriptors": sorted(f"{d.name}-{d.config_hash}" for d in descriptors), "angles": list(angles)}
-    return _calibrated("fidelity-fixed", fields, "seconds", measure)
+    return calibrated("fidelity-fixed", fields, "seconds", measure)
 
 
 EXACT_VIEW_USES = ("moved", "traverse", "orbit")
@@ -334,7 +352,7 @@ def seconds_per_exact_view(use: str = "moved") -> float:
     fields = {"shape": list(street.SHAPE), "street": street.VERSION, "written": "png"}
     if use != "moved":  # the oracle's calibration kept its key
         fields["use"] = use
-    return _calibrated("view-exact", fields, "seconds_per_view", {"moved": moved, "traverse": traverse, "orbit": orbit}[use])
+    return calibrated("view-exact", fields, "seconds_per_view", {"moved": moved, "traverse": traverse, "orbit": orbit}[use])
 
 
 FIGURE_PANEL_VERSION = 2  # the calibration figure below; a change of it re-measures
@@ -369,5 +387,6 @@ def seconds_per_figure_panel() -> float:
             ax.legend(fontsize=8)
         fig.savefig(io.BytesIO(), format="png", bbox_inches="tight")
 
-    return _calibrated("figure-panel", {"version": FIGURE_PANEL_VERSION, "matplotlib": matplotlib.__version__},
+    return calibrated("figure-panel", {"version": FIGURE_PANEL_VERSION, "matplotlib": matplotlib.__version__},
                        "seconds_per_panel", lambda: _median_call(draw, budget_s=2.0, rounds=3) / 3)
+

@@ -22,7 +22,7 @@ from .calibration import (seconds_of_fidelity_fixed_studies, seconds_per_exact_v
 from .chapter_work import CONTROL_ARMS, FEATURES_READ_BACK, FIGURE_PANELS, INJECTED_SETS
 
 
-CHAPTER_OVERHEAD_S = 3.0  # a kernel's start and imports: a chapter with nothing to compute took 2.8-2.9 s here
+CHAPTER_START = "(chapter start)"  # a chapter's own line for its kernel's start and imports (calibrated)
 
 
 @dataclass(frozen=True)
@@ -293,13 +293,15 @@ def cached_count(descriptor, paths) -> int:
     return sum(store.path(file_hash(p)).is_file() for p in paths)
 
 
-def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
-    """One :class:`Line` per (chapter, dataset present, descriptor usable)."""
+def build_plan(chapters: list[dict], loaded: dict, usable: dict, start_s: float = 0.0) -> list[Line]:
+    """One :class:`Line` per (chapter, dataset present, descriptor usable), and each chapter's start, ``start_s``
+    seconds in its own process (the build's is a stub chapter's, :func:`nvslib.book.runner.seconds_of_chapter_start`)."""
     from .images import load_image
 
     lines = []
     for chapter in chapters:
         p = chapter.get("parameters", {})
+        lines.append(Line(chapter["name"], "-", CHAPTER_START, 1, 0, start_s, serial=True))
         if "query_offsets" in p and "rendered" in loaded:
             lines += street_lines(chapter["name"], p, loaded["rendered"], usable)
         if "positions" in p and "angles" in p:
@@ -335,8 +337,6 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict) -> list[Line]:
             p, sum(n in loaded for n in names), sum(d in usable for d in used))
         if panels:
             lines.append(Line(chapter["name"], "-", "(figures)", panels, 0, seconds_per_figure_panel()))
-        if not any(line.chapter == chapter["name"] for line in lines):  # nothing to describe: its start only
-            lines.append(Line(chapter["name"], "-", "(chapter start)", 0, 0, 0.0))
     # a chapter with its own worker processes makes, describes and scores on all of them (the extra-views study)
     processes = {c["name"]: max(1, int(c.get("parameters", {}).get("n_jobs", 1) or 1)) for c in chapters}
     return [replace(line, processes=processes.get(line.chapter, 1)) if processes.get(line.chapter, 1) > 1 else line
@@ -362,15 +362,15 @@ def toc_pages(toc) -> int:
 
 
 def total_seconds(lines: list[Line]) -> float:
-    """Describing, views and matching of every line, and each chapter's start."""
-    return sum(line.seconds for line in lines) + CHAPTER_OVERHEAD_S * len({line.chapter for line in lines})
+    """Describing, views and matching of every line, and each chapter's start (its own line)."""
+    return sum(line.seconds for line in lines)
 
 
 def chapter_seconds(lines: list[Line]) -> dict[str, float]:
-    """The plan's estimate per chapter: its lines and its start."""
+    """The plan's estimate per chapter: the sum of its lines, its start included."""
     out: dict[str, float] = {}
     for line in lines:
-        out[line.chapter] = out.get(line.chapter, CHAPTER_OVERHEAD_S) + line.seconds
+        out[line.chapter] = out.get(line.chapter, 0.0) + line.seconds
     return out
 
 
@@ -427,6 +427,7 @@ def format_plan(lines: list[Line], jobs: int, wall_s: float | None = None) -> st
                            "cached": l.cached, "shared": l.shared_images, "s/image": l.seconds_per_image,
                            "pairs": l.pairs - l.shared_pairs, "match (min)": (l.pairs - l.shared_pairs) * l.seconds_per_pair / l.processes / 60,
                            "estimate (min)": l.seconds / 60} for l in lines])
+    frame.loc[frame.descriptor == CHAPTER_START, "images"] = 0  # a start is no image: its line shows its seconds only
     # a descriptor's line describes; a "(views: ...)" or "(traverses: ...)" line makes images; the other lines in
     # parentheses are their own work (feature read-backs, look-ups, grid rows, a chapter's start or fixed studies)
     described = frame[~frame.descriptor.str.startswith("(")]

@@ -25,78 +25,16 @@ from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
 from ..scheduling import SHARED_BASES, after_bases, launch_order, next_to_start, sharing, slots_of, wall_seconds
-from .chapter import OVERRIDES_ENV, UNAVAILABLE_ENV
+from .chapter import UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
                      plan_lines, write_build_summary, write_registry_tables, write_town_strip)
 from .parameters import parse_overrides, with_overrides
 from .profiles import PROFILE_ENV, PROFILES, chapters_of, inputs_of
+from .runner import ROOT_ENV, _run_one, _tag_cells, book_root
 
-ROOT_ENV = "NVSLIB_BOOK_ROOT"  # the book folder (``_toc.yml``, ``book/``, ``notebooks/``); chapters' kernels inherit it
 BUDGET_ENV = "NVSLIB_BUDGET_MIN"
 DEFAULT_BUDGET_MIN = 120.0
-
-
-def book_root() -> Path:
-    """The book folder: ``$NVSLIB_BOOK_ROOT`` (``--root``), else this source checkout, else the working directory."""
-    if os.environ.get(ROOT_ENV):
-        return Path(os.environ[ROOT_ENV]).expanduser().resolve()
-    checkout = Path(__file__).resolve().parents[3]
-    return checkout if (checkout / "_toc.yml").is_file() else Path.cwd()
-
-
-def _tag_cells(path: Path, title: str | None = None) -> None:
-    """Hide papermill's injected-parameters cell and all code (one click shows it);
-    drop the notebook's default-parameters cell (the injected cell says what ran); with ``title`` (the
-    chapter's ``title`` in ``book/chapters.yml``: one notebook serving two pages), make it the page's heading."""
-    nb = json.loads(path.read_text())
-    if title:
-        first = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
-        lines = "".join(first["source"]).split("\n")
-        first["source"] = "\n".join([f"# {title}"] + (lines[1:] if lines[0].startswith("# ") else lines))
-    for cell in nb["cells"]:
-        tags = cell.setdefault("metadata", {}).setdefault("tags", [])
-        if cell["cell_type"] == "code" and "hide-input" not in tags:
-            tags.append("hide-input")
-        if "injected-parameters" in tags and "hide-cell" not in tags:
-            tags.append("hide-cell")
-        if "parameters" in tags and "remove-cell" not in tags:
-            tags.append("remove-cell")
-        for output in cell.get("outputs", []):  # a rich output's placeholder text ("<IPython.core.display.HTML object>")
-            data = output.get("data", {})
-            plain = data.get("text/plain", "")
-            plain = "".join(plain) if isinstance(plain, list) else str(plain)
-            if len(data) > 1 and plain.startswith(("<IPython.core.display", "<Figure", "<Styler")):
-                del data["text/plain"]
-    path.write_text(json.dumps(nb, indent=1))
-
-
-def _run_one(chapter: dict, log_dir: str, threads: int) -> dict:
-    """Execute one chapter with papermill (in a worker process); its log goes to a file."""
-    import papermill
-
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)  # chapters run side by side: no oversubscription
-    os.environ["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"  # figures into the page, whatever the shell set
-    log = Path(log_dir) / f"{chapter['name']}.log"
-    log.write_text("")
-    os.environ["NVSLIB_BUILD_LOG"] = str(log)
-    os.environ[OVERRIDES_ENV] = json.dumps(chapter.get("overrides", {}))  # the provenance box names them
-    with open(log, "a") as stream:  # the kernel's own stderr chatter goes to the chapter's log, not the console
-        os.dup2(stream.fileno(), 2)
-    source, output = book_root() / chapter["notebook"], book_root() / chapter["output"]
-    output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = output.with_name(f".{output.stem}.running.ipynb")
-    start = time.perf_counter()
-    try:
-        papermill.execute_notebook(str(source), str(tmp), parameters=chapter.get("parameters", {}), kernel_name="python3",
-                                   progress_bar=False, log_output=False, cwd=str(book_root()))
-    except papermill.PapermillExecutionError as exc:
-        return {"chapter": chapter["name"], "ok": False, "seconds": time.perf_counter() - start,
-                "error": f"{exc.ename}: {exc.evalue} (cell {exc.exec_count})", "log": str(log)}
-    _tag_cells(tmp, chapter.get("title"))
-    os.replace(tmp, output)
-    return {"chapter": chapter["name"], "ok": True, "seconds": time.perf_counter() - start, "log": str(log)}
 
 
 def unavailable_record() -> Path:
@@ -168,8 +106,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     failures = []
     if pending:
         print(f"[book] running {len(pending)} chapters, {jobs} at a time (logs in {log_dir})", flush=True)
-        # a chapter the plan has no line for (nothing to describe: inclusion, novel views, fidelity) counts its start
-        planned = {c["name"]: estimates.get(c["name"], plan.CHAPTER_OVERHEAD_S) for c, _ in pending} if estimates else {}
+        planned = {c["name"]: estimates[c["name"]] for c, _ in pending if c["name"] in (estimates or {})}
         finished: dict[str, float] = {}
         waiting, running = {c["name"]: (c, f) for c, f in pending}, {}  # waiting: in launch order
         need = {name: slots_of(c, jobs) for name, (c, _) in waiting.items()}
@@ -192,7 +129,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
                     record_path.write_text(json.dumps(record, indent=1, sort_keys=True))
                     finished[chapter["name"]] = result["seconds"]
                     eta = f"; {plan.time_left(planned, finished, jobs)}" if planned else ""
-                    against = f" (plan {planned[chapter['name']]:.0f} s)" if planned else ""
+                    against = f" (plan {planned[chapter['name']]:.0f} s)" if chapter["name"] in planned else ""
                     print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s{against}{eta}", flush=True)
                 else:
                     failures.append(result)

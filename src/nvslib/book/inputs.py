@@ -12,6 +12,7 @@ from .. import descriptors as descriptors_module
 from ..errors import NvslibError
 from .chapter import load_datasets, load_descriptors
 from .profiles import PROFILE_ORDER, PROFILES, chapters_of, inputs_of
+from .runner import seconds_of_chapter_start
 
 
 def fetch_inputs(dataset_names, descriptor_names, record: Path) -> dict[str, str]:
@@ -67,7 +68,7 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
                               slots_of)
 
     with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
-        lines = _plan_lines(chapters)
+        lines = _plan_lines(chapters, min(jobs or 1, len(chapters) or 1))
     slots = {c["name"]: slots_of(c, jobs or 1) for c in chapters}
     lines = shared_bases(lines) + lines  # computed first, on every slot
     order = launch_order(slots, measured or {}, after_bases(lines))
@@ -109,7 +110,7 @@ def _compute_base(dataset: str, descriptor: str, threads: int) -> None:
         base_similarity(ds, usable.bind(ds), progress=False)
 
 
-def _plan_lines(chapters: list[dict]):
+def _plan_lines(chapters: list[dict], side_by_side: int = 1):
     from .. import plan
 
     names, used = inputs_of(chapters)
@@ -118,7 +119,8 @@ def _plan_lines(chapters: list[dict]):
     if set(names) & set(generated) or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
         loaded += load_datasets(generated)[0]
     usable, _ = load_descriptors(used)
-    return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable})
+    start_s = seconds_of_chapter_start(side_by_side) if chapters else 0.0
+    return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable}, start_s)
 
 
 def cluster_needs(chapters: list[dict]) -> dict:
