@@ -192,7 +192,7 @@ def seconds_per_grid_row(dataset) -> float:
         return (time.perf_counter() - start) / CALIBRATION_IMAGES
 
     return calibrated("grid-row", {"dataset": dataset.name, "shape": [dataset.n_reference, dataset.n_query]},
-                       "seconds_per_pair", measure)
+                      "seconds_per_pair", measure)
 
 
 def seconds_per_feature_read(descriptor, shape: tuple[int, int]) -> float:
@@ -273,7 +273,7 @@ def seconds_per_view_check(dataset) -> float:
         return _median_call(lambda: [source.view_file(dataset, i, m, 0, make=False) for i, m in calls]) / len(calls)
 
     return calibrated("view-check", {"dataset": dataset.name, "n_reference": dataset.n_reference}, "seconds_per_call",
-                       measure)
+                      measure)
 
 
 def seconds_of_fidelity_fixed_studies(descriptors, angles) -> float:
@@ -388,5 +388,5 @@ def seconds_per_figure_panel() -> float:
         fig.savefig(io.BytesIO(), format="png", bbox_inches="tight")
 
     return calibrated("figure-panel", {"version": FIGURE_PANEL_VERSION, "matplotlib": matplotlib.__version__},
-                       "seconds_per_panel", lambda: _median_call(draw, budget_s=2.0, rounds=3) / 3)
+                      "seconds_per_panel", lambda: _median_call(draw, budget_s=2.0, rounds=3) / 3)
 
