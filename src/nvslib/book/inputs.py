@@ -53,14 +53,18 @@ def chapter_thread_count(jobs: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, jobs))
 
 
-def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str, float] | None = None):
+def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str, float] | None = None,
+               start_s: float | None = None):
     """The cost plan's lines (:func:`nvslib.plan.build_plan`) of ``chapters``, calibrating descriptors as needed
     with the threads each chapter will have when ``jobs`` run side by side (:func:`chapter_thread_count`; ``None``:
     this process's); nothing is downloaded (the rendered street is made, once, as the build would). Work that
     chapters share is counted once, in the order the build will launch them (:func:`nvslib.scheduling.launch_order` by
     ``measured``, the last build's seconds, else the plan's), by the chapters that started before
     (:func:`nvslib.scheduling.schedule`, which keeps chapters that share work apart where it can,
-    :func:`nvslib.scheduling.shared_once`)."""
+    :func:`nvslib.scheduling.shared_once`). ``start_s``: a chapter's start in seconds, measured by the caller
+    (:func:`nvslib.book.runner.seconds_of_chapter_start`, a cost of the machine that runs the chapters); ``None``
+    measures it here, which a dask worker cannot (its nanny makes it a daemonic process, which may not start the
+    stub chapters' processes): :func:`cluster_plan_line` passes the building machine's."""
     from contextlib import nullcontext
 
     from .. import calibration, plan
@@ -68,7 +72,7 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
                               slots_of)
 
     with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
-        lines = _plan_lines(chapters, min(jobs or 1, len(chapters) or 1))
+        lines = _plan_lines(chapters, min(jobs or 1, len(chapters) or 1), start_s)
     slots = {c["name"]: slots_of(c, jobs or 1) for c in chapters}
     lines = shared_bases(lines) + lines  # computed first, on every slot
     order = launch_order(slots, measured or {}, after_bases(lines))
@@ -110,7 +114,7 @@ def _compute_base(dataset: str, descriptor: str, threads: int) -> None:
         base_similarity(ds, usable.bind(ds), progress=False)
 
 
-def _plan_lines(chapters: list[dict], side_by_side: int = 1):
+def _plan_lines(chapters: list[dict], side_by_side: int = 1, start_s: float | None = None):
     from .. import plan
 
     names, used = inputs_of(chapters)
@@ -119,7 +123,8 @@ def _plan_lines(chapters: list[dict], side_by_side: int = 1):
     if set(names) & set(generated) or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
         loaded += load_datasets(generated)[0]
     usable, _ = load_descriptors(used)
-    start_s = seconds_of_chapter_start(side_by_side) if chapters else 0.0
+    if start_s is None:
+        start_s = seconds_of_chapter_start(side_by_side) if chapters else 0.0
     return plan.build_plan(chapters, {d.name: d for d in loaded}, {d.name: d for d in usable}, start_s)
 
 
@@ -147,12 +152,15 @@ def check_cluster(address: str, chapters: list[dict] | None = None) -> dict:
 def cluster_plan_line(address: str, chapters: list[dict], facts: dict, local_lines, jobs: int) -> str:
     """The plan on the cluster beside the local one: the same lines calibrated on a worker (there, once, cached in
     the shared cache), spread over the workers' threads (a task per thread), against this machine's ``jobs``
-    chapters at a time."""
+    chapters at a time. What depends on the worker (per image, view, pair) is measured there; a chapter's start is a
+    cost of this machine, which runs the chapters, so its measure here is sent along (a worker under a nanny is a
+    daemonic process and may not start processes of its own)."""
     from .. import plan
     from ..cluster import connect
 
     client = connect(address)
-    remote = client.submit(plan_lines, chapters, pure=False).result()
+    start_s = seconds_of_chapter_start(min(jobs, len(chapters) or 1)) if chapters else 0.0
+    remote = client.submit(plan_lines, chapters, start_s=start_s, pure=False).result()
     cluster_min = plan.total_seconds(remote) / 60 / max(1, facts["threads"])
     local_min = plan.total_seconds(local_lines) / 60 / max(1, jobs)
     return (f"[plan] on the cluster {address} ({facts['workers']} workers, {facts['threads']} threads, {facts['gpus']} GPUs): "

@@ -94,9 +94,15 @@ def seconds_of_chapter_start(side_by_side: int = 1) -> float:
     (:func:`_run_one`: its own process, papermill, a fresh kernel, the chapters' thread count), as chapters start
     beside each other; the mean of their times in a second round (the first warms the files up), measured once
     and cached (:mod:`nvslib.calibration`). The plan adds it to every chapter (:func:`nvslib.plan.build_plan`)."""
+    import multiprocessing
+
     import nbformat
     import papermill
 
+    if multiprocessing.current_process().daemon:
+        raise NvslibError("a chapter's start is measured by the machine that runs the chapters (it starts stub chapters' "
+                          "processes), not in a daemonic process such as a dask worker under its nanny: pass the "
+                          "building machine's measure (nvslib.book.inputs.plan_lines(..., start_s=...))")
     copies = max(1, int(side_by_side))
     threads = threads_calibrated_for() or max(1, (os.cpu_count() or 1) // copies)
 
