@@ -347,3 +347,45 @@ def test_a_chapters_start_is_refused_in_a_daemonic_process_with_one_line():
     kind, text = answers.get(timeout=60)
     process.join(timeout=60)
     assert kind == "refused" and "daemonic" in text and "start_s" in text, text
+
+
+def test_a_build_stopped_by_sigterm_cancels_its_tasks_and_leaves_the_workers_running(cluster, tmp_path):
+    def _chapter_tasks(dask_scheduler=None, prefixes=TASK_KEYS) -> dict[str, int]:
+        """The chapters' tasks the scheduler holds, by state (a function of the test, sent by value)."""
+        states: dict[str, int] = {}
+        for ts in dask_scheduler.tasks.values():
+            if str(ts.key).startswith(prefixes):
+                states[ts.state] = states.get(ts.state, 0) + 1
+        return states
+
+    cluster.start_worker("w1")
+    cluster.start_worker("w2")
+    cluster.wait_for(2)
+    root = book_root(tmp_path / "book-root")
+    command = [sys.executable, "-m", "nvslib.book", "--root", str(root), "--profile", "quick", "--no-html", "--jobs", "2",
+               "--scheduler", cluster.address]
+    process = subprocess.Popen(command, env=cluster.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
+    try:
+        with cluster.client() as client:
+            deadline = time.time() + 600
+            while not client.run_on_scheduler(_chapter_tasks).get("processing"):
+                assert process.poll() is None and time.time() < deadline, process.stdout.read()[-3000:]
+                time.sleep(0.1)
+            start = time.perf_counter()
+            process.send_signal(signal.SIGTERM)
+            status = process.wait(timeout=60)
+            seconds = time.perf_counter() - start
+            output = process.stdout.read()
+            deadline = time.time() + 30
+            while client.run_on_scheduler(_chapter_tasks) and time.time() < deadline:
+                time.sleep(0.2)
+            left = client.run_on_scheduler(_chapter_tasks)
+    finally:
+        stop_group(process)
+    print(f"--scheduler, SIGTERM: exit status {status} after {seconds:.1f} s; tasks left on the scheduler: {left}")
+    assert status == 143 and seconds < 10 and "Traceback" not in output, output[-5000:]
+    assert not left
+    assert all(worker.poll() is None for worker in cluster.workers.values()) and len(cluster.worker_pids()) == 2
+    logs = "".join(p.read_text() for p in (root / "_build" / "logs").glob("*.log"))
+    assert re.search(r"stopped: [1-9]\d* .* tasks cancelled on the dask scheduler", logs), logs[-3000:]

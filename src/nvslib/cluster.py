@@ -180,6 +180,12 @@ def gather(client, futures, since: float, desc: str, progress: bool):
     try:
         for future in tqdm(as_completed(futures), total=len(futures), desc=desc, unit="task", disable=not progress):
             done[future.key] = future.result()
+    except KeyboardInterrupt:  # Ctrl-C, or the build stopped (it interrupts its kernels): the cluster's tasks go too
+        pending = [f for f in futures if f.key not in done]
+        client.cancel(pending)
+        log.warning(f"stopped: {len(pending)} {desc} tasks cancelled on the dask scheduler {client.scheduler.address} "
+                    f"({len(done)} had finished; they are in the cache)")
+        raise
     except OSError as exc:  # the comm to the scheduler closed
         raise NvslibError(f"the dask scheduler at {client.scheduler.address} was lost ({type(exc).__name__}); what finished "
                           "is in the cache: start it again and rerun to resume") from None

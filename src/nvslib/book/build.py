@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -24,6 +25,7 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
+from ..stopping import Stopped, end_descendants, ignore_stop_signals, process_pool, stop_on_signals
 from ..scheduling import SHARED_BASES, after_bases, launch_order, next_to_start, sharing, slots_of, wall_seconds
 from .chapter import UNAVAILABLE_ENV
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
@@ -73,8 +75,9 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     ``fetch=False``: the caller has already fetched the inputs (:func:`fetch_inputs`, as :func:`main` does before
     planning).
     """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
     from .. import plan
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     from ..descriptors.weights import WEIGHTS, is_present
 
@@ -110,33 +113,38 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
         finished: dict[str, float] = {}
         waiting, running = {c["name"]: (c, f) for c, f in pending}, {}  # waiting: in launch order
         need = {name: slots_of(c, jobs) for name, (c, _) in waiting.items()}
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            while waiting or running:
-                free = jobs - sum(need[c["name"]] for c, _ in running.values())
-                while (name := next_to_start(list(waiting), [c["name"] for c, _ in running.values()], free, need,
-                                             shares)) is not None:
-                    item = waiting.pop(name)
-                    running[pool.submit(_run_one, item[0], str(log_dir), threads)] = item
-                    free -= need[name]
-                finished_now, _ = wait(running, return_when=FIRST_COMPLETED)
-                future = next(iter(finished_now))
-                chapter, fingerprint = running.pop(future)
-                result = future.result()
-                done.append(result)
-                if result["ok"]:
-                    record[chapter["name"]] = {"fingerprint": fingerprint, "seconds": round(result["seconds"], 1)}
-                    record_path.parent.mkdir(parents=True, exist_ok=True)
-                    record_path.write_text(json.dumps(record, indent=1, sort_keys=True))
-                    finished[chapter["name"]] = result["seconds"]
-                    eta = f"; {plan.time_left(planned, finished, jobs)}" if planned else ""
-                    against = f" (plan {planned[chapter['name']]:.0f} s)" if chapter["name"] in planned else ""
-                    print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s{against}{eta}", flush=True)
-                else:
-                    failures.append(result)
-                    print(f"[book] {chapter['name']}: FAILED after {result['seconds']:.1f} s: {result['error']}", flush=True)
-                    tail = Path(result["log"]).read_text().splitlines()[-15:]
-                    if tail:
-                        print("\n".join(f"    {line}" for line in tail), flush=True)
+        try:  # what this build finishes is kept at once; a chapter still running when it stops is run again next time
+            with process_pool(jobs) as pool:
+                while waiting or running:
+                    free = jobs - sum(need[c["name"]] for c, _ in running.values())
+                    while (name := next_to_start(list(waiting), [c["name"] for c, _ in running.values()], free, need,
+                                                 shares)) is not None:
+                        item = waiting.pop(name)
+                        running[pool.submit(_run_one, item[0], str(log_dir), threads)] = item
+                        free -= need[name]
+                    finished_now, _ = wait(running, return_when=FIRST_COMPLETED)
+                    future = next(iter(finished_now))
+                    chapter, fingerprint = running.pop(future)
+                    result = future.result()
+                    done.append(result)
+                    if result["ok"]:
+                        record[chapter["name"]] = {"fingerprint": fingerprint, "seconds": round(result["seconds"], 1)}
+                        record_path.parent.mkdir(parents=True, exist_ok=True)
+                        record_path.write_text(json.dumps(record, indent=1, sort_keys=True))
+                        finished[chapter["name"]] = result["seconds"]
+                        eta = f"; {plan.time_left(planned, finished, jobs)}" if planned else ""
+                        against = f" (plan {planned[chapter['name']]:.0f} s)" if chapter["name"] in planned else ""
+                        print(f"[book] {chapter['name']}: done in {result['seconds']:.1f} s{against}{eta}", flush=True)
+                    else:
+                        failures.append(result)
+                        print(f"[book] {chapter['name']}: FAILED after {result['seconds']:.1f} s: {result['error']}", flush=True)
+                        tail = Path(result["log"]).read_text().splitlines()[-15:]
+                        if tail:
+                            print("\n".join(f"    {line}" for line in tail), flush=True)
+        except Stopped as stop:
+            stop.kept = [d["chapter"] for d in done if d["ok"]]
+            stop.interrupted = [c["name"] for c, _ in running.values()]
+            raise
         if planned and finished:
             print("[book] the plan against the measured times:\n" + plan.against_measured(planned, finished), flush=True)
     if failures:
@@ -146,6 +154,34 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m nvslib.book``: build the book (:func:`build`). Ctrl-C, SIGTERM and SIGHUP stop it cleanly
+    (:func:`stopped`): exit status 130, 143 or 129."""
+    with stop_on_signals():
+        try:
+            return build_book(argv)
+        except Stopped as stop:
+            return stopped(stop)
+
+
+def stopped(stop: Stopped) -> int:
+    """After a stop signal: end every process the build started (:func:`nvslib.stopping.end_descendants`), remove
+    what the interrupted chapters had half-written, and say in one line what was kept; returns the exit status."""
+    for s in (signal.SIGTERM, signal.SIGHUP):  # already acted on; a second Ctrl-C during the clean-up ends it at once
+        signal.signal(s, signal.SIG_IGN)
+    end_descendants()
+    ignore_stop_signals()
+    for partial in (book_root() / "book" / "results").glob(".*.running.ipynb"):
+        partial.unlink(missing_ok=True)
+    kept, interrupted = getattr(stop, "kept", []), getattr(stop, "interrupted", [])
+    parts = [f"kept: {', '.join(kept)} (finished)" if kept else "no chapter finished"]
+    if interrupted:
+        parts.append(f"stopped: {', '.join(interrupted)} (not kept: the next build runs it again)")
+    print(f"[book] stopped by {stop.name}; {'; '.join(parts)}. `make book` resumes from the cache.", flush=True)
+    return stop.exit_status
+
+
+def build_book(argv: list[str] | None = None) -> int:
+    """The build itself, as :func:`main` runs it (without its handling of stop signals)."""
     parser = argparse.ArgumentParser(description="Execute the chapters and build the HTML book")
     parser.add_argument("--root", default=None, help="the book folder (default: this checkout, else the working directory)")
     parser.add_argument("--spec", default=None, help="the chapter list (default: <root>/book/chapters.yml)")

@@ -9,12 +9,12 @@ import os
 import platform
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from .. import __version__
 from ..calibration import calibrated, threads_calibrated_for
 from ..errors import NvslibError
+from ..stopping import process_pool
 from .chapter import OVERRIDES_ENV
 
 ROOT_ENV = "NVSLIB_BOOK_ROOT"  # the book folder (``_toc.yml``, ``book/``, ``notebooks/``); chapters' kernels inherit it
@@ -116,7 +116,7 @@ def seconds_of_chapter_start(side_by_side: int = 1) -> float:
                                                                              "display_name": "Python 3"}}), stub)
             chapters = [{"name": f"chapter-start-{i}", "notebook": str(stub), "output": str(Path(folder) / f"out{i}.ipynb"),
                          "parameters": {"datasets": []}} for i in range(copies)]
-            with ProcessPoolExecutor(max_workers=copies) as pool:
+            with process_pool(copies) as pool:
                 for _ in range(2):  # the first round untimed, as every calibration: a first kernel reads cold files
                     results = list(pool.map(_run_one, chapters, [folder] * copies, [threads] * copies))
             failed = [r for r in results if not r["ok"]]
