@@ -169,3 +169,31 @@ def test_the_grid_command_checks_everything_first(args, message):
     out = nvslib("grid", *args)
     assert out.returncode == 2 and message and out.stderr.count("\n") == 1, out.stderr
     assert __import__("re").search(message, out.stderr), out.stderr
+
+
+def test_a_folder_is_labelled_by_its_nvslib_yml_name_or_its_own_and_two_of_one_label_are_one_error(tmp_path, corridor,
+                                                                                                     vpr_methods_folder,
+                                                                                                     monkeypatch):
+    """What a book build does with --dataset FOLDER (datasets.name_folder): the label its rows carry; a clash is one
+    error naming both folders; a table asked for the folder's path finds the rows its results carry."""
+    from nvslib import tables
+    from nvslib.datasets.registry import FOLDERS_ENV
+    from nvslib.errors import ConfigError
+
+    monkeypatch.setenv(FOLDERS_ENV, "{}")  # what name_folder writes goes when the test ends
+    named = yaml_folder(tmp_path / "a", corridor, {"name": "my-campus", "reference": "ref", "query": "qry",
+                                                    "ground_truth": {"frame-for-frame": {}}})
+    assert datasets.folder_label(named) == "my-campus" and datasets.folder_label(vpr_methods_folder) == "corridor-utm"
+    assert datasets.name_folder(vpr_methods_folder) == "corridor-utm" == datasets.name_folder(vpr_methods_folder)
+    loaded = datasets.load("corridor-utm")
+    assert loaded.name == "corridor-utm" and loaded.n_reference == corridor.n_reference
+    twin = tmp_path / "elsewhere" / "corridor-utm"
+    shutil.copytree(vpr_methods_folder, twin)
+    with pytest.raises(ConfigError, match=r"two dataset folders are labelled 'corridor-utm': .* and .*elsewhere/corridor-utm; give one another"):
+        datasets.name_folder(twin)
+    clash = tmp_path / "corridor"
+    shutil.copytree(vpr_methods_folder, clash)
+    with pytest.raises(ConfigError, match="the name of a registered dataset"):
+        datasets.name_folder(clash)
+    results = pd.DataFrame([{"dataset": "corridor-utm", "descriptor": "sad", "auc": 0.5}])
+    assert tables.pivot(results, datasets=[str(vpr_methods_folder)], descriptors=["sad"]).loc["corridor-utm", "sad"] == 0.5

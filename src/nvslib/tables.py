@@ -97,7 +97,11 @@ def pivot(results: pd.DataFrame, value: str = "auc", datasets=None, descriptors=
         table = pd.DataFrame(dtype=float)
     else:
         table = results.pivot_table(index="dataset", columns="descriptor", values=value, aggfunc="mean")
-    rows = list(datasets) if datasets is not None else dataset_order(table.index)
+    if datasets is not None:  # a chapter's own list: names, folders' paths or labels, as its results name them
+        from .datasets import name_of
+
+        datasets = [name_of(d) for d in datasets]
+    rows = list(dict.fromkeys(datasets)) if datasets is not None else dataset_order(table.index)
     cols = list(descriptors) if descriptors is not None else descriptor_order(table.columns)
     return table.reindex(index=rows, columns=cols)
 

@@ -32,7 +32,7 @@ from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerpr
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
                      plan_lines, write_build_summary, write_registry_tables, write_town_strip)
 from .parameters import parse_overrides, with_overrides
-from .profiles import PROFILE_ENV, PROFILES, chapters_of, inputs_of
+from .profiles import DATASET_LISTS, PROFILE_ENV, PROFILES, chapters_of, inputs_of
 from .runner import ROOT_ENV, _run_one, _tag_cells, book_root
 
 BUDGET_ENV = "NVSLIB_BUDGET_MIN"
@@ -153,6 +153,14 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     return done
 
 
+def labelled(names: list) -> list[str]:
+    """``names`` (datasets: registered names and folders) checked, each folder named by its label
+    (:func:`nvslib.datasets.name_folder`, which the chapters' kernels inherit)."""
+    for name in names:
+        datasets_module.key_of(name)
+    return [datasets_module.name_folder(n) if datasets_module.is_folder(n) else n for n in names]
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m nvslib.book``: build the book (:func:`build`). Ctrl-C, SIGTERM and SIGHUP stop it cleanly
     (:func:`stopped`): exit status 130, 143 or 129."""
@@ -223,10 +231,11 @@ def build_book(argv: list[str] | None = None) -> int:
 
         jobs = max(1, args.jobs or os.cpu_count() or 1)
         profile = args.profile
-        added = {"descriptors": args.descriptor, "datasets": args.dataset}
-        for name in args.dataset:
-            datasets_module.key_of(name)  # checked before any work
-        overrides = parse_overrides(args.param)
+        # a dataset folder goes to the chapters by its label (the pages show it, never this machine's path); every
+        # name and folder checked before any work
+        added = {"descriptors": args.descriptor, "datasets": labelled(args.dataset)}
+        overrides = {key: labelled(value) if key in DATASET_LISTS and isinstance(value, list) else value
+                     for key, value in parse_overrides(args.param).items()}
         with_overrides(chapters_of(spec, args.only, "full" if profile == "auto" else profile, **added), overrides, book_root())
         if args.scheduler:  # the workers' version and folders, before any work
             os.environ[SCHEDULER_ENV] = args.scheduler  # the chapters' kernels inherit it: their runners send tasks there

@@ -194,6 +194,9 @@ def what_made_this(loaded, missing_datasets, used_descriptors, missing_descripto
         if spec is not None and not spec.in_paper:
             body += (f" <i>{escape(spec.title)}</i> is not a paper dataset ({escape(spec.citation)}); it stays out of "
                      "every comparison with the paper.")
+        elif spec is None:  # a dataset folder
+            body += (f" <i>{escape(d.name)}</i> is your dataset folder, not in the paper; it stays out of the paper's "
+                     "averages and of every comparison with the paper.")
     overrides = json.loads(os.environ.get(OVERRIDES_ENV) or "{}")
     if overrides:
         body += (" <b>Parameters overridden for this build</b> (<code>--param</code>): "

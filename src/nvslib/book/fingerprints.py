@@ -33,7 +33,7 @@ def data_fingerprint(names) -> dict[str, str]:
     out = {}
     for name in names:
         if datasets_module.is_folder(name):
-            folder = Path(name).expanduser().resolve()
+            folder = datasets_module.folder_of(name)
             key, present = str(folder), folder.is_dir()
         else:
             spec = datasets_module.spec(name)

@@ -198,6 +198,20 @@ def choose_profile(spec: Path, only: list[str] | None, jobs: int, budget_min: fl
     return PROFILE_ORDER[-1], estimates
 
 
+def shown_path(path: Path) -> str:
+    """How a page shows a folder of the builder's machine: relative to the book's root or as ``~/...`` where it lies
+    below either, else only its name (a published book shows no one's file system)."""
+    from .runner import book_root
+
+    path = Path(path)
+    for base, prefix in ((book_root(), ""), (Path.home(), "~/")):
+        try:
+            return prefix + str(path.relative_to(base))
+        except ValueError:
+            continue
+    return f".../{path.name}"
+
+
 def write_build_summary(chapters: list[dict], profile: str, out: Path) -> None:
     """``book/results/build.md``, included by the first page: the profile, and which datasets and descriptors
     this build computed."""
@@ -217,7 +231,8 @@ def write_build_summary(chapters: list[dict], profile: str, out: Path) -> None:
         else:
             where = f"from `{ds.path()}`"
         rows.append(f"| {ds.title} | {where} |")
-    rows += [f"| {Path(n).name} | your folder `{n}`, not in the paper |" for n in sorted(names) if datasets_module.is_folder(n)]
+    rows += [f"| {datasets_module.name_of(n)} | your dataset folder `{shown_path(datasets_module.folder_of(n))}`, not in "
+             "the paper |" for n in sorted(names) if datasets_module.is_folder(n)]
     order = [n for n in descriptors_module.available() if n in used]
     computed = [n for n in order if descriptors_module.get(n).weights_present()]
     absent = [n for n in order if n not in computed]

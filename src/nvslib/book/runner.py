@@ -29,10 +29,15 @@ def book_root() -> Path:
 
 
 def _tag_cells(path: Path, title: str | None = None) -> None:
-    """Hide papermill's injected-parameters cell and all code (one click shows it);
+    """Hide papermill's injected-parameters cell and all code (one click shows it); papermill's record of the
+    notebook's paths made relative to the book's root;
     drop the notebook's default-parameters cell (the injected cell says what ran); with ``title`` (the
     chapter's ``title`` in ``book/chapters.yml``: one notebook serving two pages), make it the page's heading."""
     nb = json.loads(path.read_text())
+    record = nb.get("metadata", {}).get("papermill", {})
+    for key in ("input_path", "output_path"):  # the book's own paths, not the builder's file system (pages can be published)
+        if record.get(key):
+            record[key] = os.path.relpath(record[key], book_root()) if Path(record[key]).is_absolute() else record[key]
     if title:
         first = next(c for c in nb["cells"] if c["cell_type"] == "markdown")
         lines = "".join(first["source"]).split("\n")

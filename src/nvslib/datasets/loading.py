@@ -10,7 +10,7 @@ from ..errors import ConfigError, DatasetError
 from ..images import check_headers, list_images
 from ..paths import data_root, mirrored, offline
 from .dataset import Dataset
-from .registry import DATASETS, DatasetSpec, is_folder, spec
+from .registry import DATASETS, DatasetSpec, folder_of, is_folder, spec
 
 
 def load(name: str | os.PathLike, root: str | os.PathLike | None = None, download: bool = True, **options) -> Dataset:
@@ -42,7 +42,7 @@ def load(name: str | os.PathLike, root: str | os.PathLike | None = None, downloa
     if is_folder(name):
         from .folders import load_folder
 
-        return load_folder(name, **options)
+        return load_folder(folder_of(name), **options)
     if options:
         raise ConfigError(f"options {', '.join(sorted(options))} are for dataset folders; {name!r} is a registered dataset")
     s = spec(str(name))

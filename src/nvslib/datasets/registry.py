@@ -3,6 +3,7 @@ rule and scene prior, declared once and read by the loaders, the CLI, the tables
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from importlib import resources
@@ -249,10 +250,84 @@ def _register_plugin(name: str, found, origin: str) -> None:
     DATASETS[entry.name] = entry
 
 
+FOLDERS_ENV = "NVSLIB_DATASET_FOLDERS"  # JSON {label: folder}: dataset folders named by their label (name_folder)
+
+
+def named_folders() -> dict[str, str]:
+    """The dataset folders this process knows by their label (:func:`name_folder`, inherited by the processes it
+    starts: a book build's chapters)."""
+    return json.loads(os.environ.get(FOLDERS_ENV) or "{}")
+
+
+def folder_of(name) -> Path:
+    """The folder that ``name`` (a dataset folder's path, or the label :func:`name_folder` gave it) stands for."""
+    return Path(named_folders().get(str(name), name)).expanduser().resolve()
+
+
+def folder_label(path) -> str:
+    """A dataset folder's label, the name its results carry: its ``nvslib.yml``'s ``name``, else the folder's name."""
+    from .folders import SPEC_FILE, layout_of
+
+    folder = checked_folder(path)
+    if layout_of(folder) == SPEC_FILE:
+        import yaml
+
+        spec = yaml.safe_load((folder / SPEC_FILE).read_text()) or {}
+        if isinstance(spec, dict) and spec.get("name"):
+            return str(spec["name"])
+    return folder.name
+
+
+def checked_folder(name) -> Path:
+    """The resolved folder of ``name``, checked to be in a layout nvslib reads (one clear error if not)."""
+    from .folders import layout_of
+
+    path = folder_of(name)
+    if not path.is_dir() or layout_of(path) is None:
+        from ..errors import DatasetError
+
+        raise DatasetError(f"{path} is not a dataset folder: it needs an nvslib.yml, or VPR-methods-evaluation's "
+                           "database/ and queries/ (see nvslib.datasets.folders)")
+    return path
+
+
+def name_folder(path) -> str:
+    """Name the dataset folder ``path`` by its label (:func:`folder_label`) in this process and the processes it
+    starts, and return the label: a book build's ``--dataset FOLDER`` gives the chapters the label, so that their
+    parameters, tables and pages show it and never the builder's path. Two folders with one label, or a folder
+    labelled as a registered dataset, are one error saying how to tell them apart."""
+    folder = checked_folder(path)
+    label = folder_label(folder)
+    if _registered_key(label) in registered():
+        raise ConfigError(f"the dataset folder {folder} is labelled {label!r}, the name of a registered dataset: give it "
+                          "another (`name:` in its nvslib.yml, or rename the folder)")
+    named = named_folders()
+    if named.get(label, str(folder)) != str(folder):
+        raise ConfigError(f"two dataset folders are labelled {label!r}: {named[label]} and {folder}; give one another "
+                          "label (`name:` in its nvslib.yml, or rename the folder)")
+    named[label] = str(folder)
+    os.environ[FOLDERS_ENV] = json.dumps(named, sort_keys=True)
+    return label
+
+
+def name_of(name) -> str:
+    """The name a dataset's results carry (their ``dataset`` column): a registered dataset's canonical name, a dataset
+    folder's label (:func:`folder_label`); anything else as given."""
+    if is_folder(name):
+        return folder_label(name)
+    try:
+        return spec(str(name)).name
+    except ConfigError:
+        return str(name)
+
+
 def is_folder(name) -> bool:
-    """True when ``name`` is the path of a folder rather than a registered name (a registered name wins; a path
-    that names a folder that does not exist is a folder too, so that its error says so)."""
+    """True when ``name`` is the path of a folder, or a folder's label (:func:`name_folder`), rather than a
+    registered name (a registered name wins; a path that names a folder that does not exist is a folder too, so that
+    its error says so)."""
     text = str(name)
+    if text in named_folders():
+        return True
     if isinstance(name, os.PathLike) or any(c in text for c in "/\\") or text.startswith((".", "~")):
         return True
     return _registered_key(text) not in registered() and Path(text).is_dir()
@@ -284,13 +359,5 @@ def key_of(name) -> str:
     """The canonical name of a registered dataset, or the resolved path of a dataset folder (checked: an unknown
     name, or a folder in neither layout, is one clear error)."""
     if is_folder(name):
-        from .folders import layout_of
-
-        path = Path(name).expanduser().resolve()
-        if not path.is_dir() or layout_of(path) is None:
-            from ..errors import DatasetError
-
-            raise DatasetError(f"{path} is not a dataset folder: it needs an nvslib.yml, or VPR-methods-evaluation's "
-                               "database/ and queries/ (see nvslib.datasets.folders)")
-        return str(path)
+        return str(checked_folder(name))
     return spec(name).name

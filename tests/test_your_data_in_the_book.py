@@ -1,0 +1,162 @@
+"""Your dataset and your descriptor in every table of the book: a dataset folder made by the test (VPR-methods-evaluation's
+layout, Corridor's images under UTM names) given with ``--dataset`` and a descriptor plugin installed as a distribution
+by the test (the example plugin, ``pip install --target``) given with ``--descriptor``, through every chapter that runs
+a list of datasets (the quick profile, cut to Corridor beside the folder). The folder's row is in every table that
+shows Corridor's, except the comparisons with the paper; the plugin's column is in every table that shows SAD's, except
+those; Table I and Table IV hold the values ``nvslib evaluate`` and ``nvslib grid`` give for the same folder; no page
+shows the test's temporary path."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO
+
+pytest.importorskip("papermill")
+bs4 = pytest.importorskip("bs4")
+
+LABEL = "campus-walk"  # the folder's name: the label its rows carry
+PLUGIN_LABEL = "GradThumb"  # the plugin descriptor's label (its class says so; this process does not load it)
+PLUGIN = REPO / "examples" / "nvslib-example-plugin"
+GRID = {"ks": [10], "levels": ["large"], "seeds": [0]}
+
+
+def utm_name(i: int) -> str:
+    return f"@{500000 + 10 * i:.2f}@{4100000:.2f}@33@S@{i:03d}@.jpg"
+
+
+def cell_texts(table) -> tuple[list[str], list[str]]:
+    """A table's headings and its body's cells (row headings and values: a tidy table names its datasets in a
+    column), as shown."""
+    heads = [th.get_text(strip=True) for th in table.select("thead th")]
+    cells = [cell.get_text(strip=True) for cell in table.select("tbody th, tbody td")]
+    return heads, cells
+
+
+def page_tables(notebook: Path) -> list:
+    nb = json.loads(notebook.read_text())
+    html = ["".join(o["data"]["text/html"]) for c in nb["cells"] for o in c.get("outputs", []) if "text/html" in o.get("data", {})]
+    return [t for h in html for t in bs4.BeautifulSoup(h, "html.parser").find_all("table")]
+
+
+def run(*args, env, timeout=1200) -> subprocess.CompletedProcess:
+    out = subprocess.run([*args], env=env, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return out
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory, rendered_town):
+    """The book of every chapter with a dataset list, built from a cold cache with the folder and the plugin."""
+    import yaml
+
+    from nvslib import datasets
+
+    work = tmp_path_factory.mktemp("your-data")
+    corridor = datasets.load("corridor", download=False)
+    folder = work / "data of mine" / LABEL
+    for side, paths in (("database", corridor.reference_paths), ("queries", corridor.query_paths)):
+        for i, path in enumerate(paths):
+            target = folder / side / utm_name(i)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(path, target)
+    site = work / "site-packages"  # the plugin installed as a distribution (its dist-info and entry point)
+    run(sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", "--target",
+        str(site), str(PLUGIN), env=os.environ)
+    root = work / "book-root"
+    for part in ("book", "notebooks"):
+        shutil.copytree(REPO / part, root / part, ignore=shutil.ignore_patterns("results"))
+    for part in ("_config.yml", "_toc.yml"):
+        shutil.copy(REPO / part, root / part)
+    spec = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
+    chapters = [c | {"parameters": c["parameters"] | {"datasets": ["corridor"]} | ({k: GRID[k] for k in GRID if k in c["parameters"]}
+                                                                                   if c["name"] in ("grid", "reference_grid") else {})}
+                for c in spec["chapters"] if "datasets" in c["parameters"]]
+    (root / "book" / "chapters.yml").write_text(yaml.safe_dump({"chapters": chapters}))
+    cache = work / "cache"
+    (cache / "datasets").mkdir(parents=True)
+    (cache / "datasets" / rendered_town.name).symlink_to(rendered_town, target_is_directory=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("NVSLIB_SCHEDULER", "NVSLIB_BOOK_ROOT")} | {
+        "NVSLIB_CACHE": str(cache), "NVSLIB_DATA": str(work / "data"), "NVSLIB_OFFLINE": "1", "HF_HUB_OFFLINE": "1",
+        "MPLBACKEND": "Agg", "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
+    out = run(sys.executable, "-m", "nvslib.book", "--root", str(root), "--profile", "quick", "--jobs", "2",
+              "--descriptor", "gradient-thumbnail", "--dataset", str(folder), env=env, timeout=1800)
+    return {"root": root, "folder": folder, "env": env, "work": work, "chapters": [c["name"] for c in chapters],
+            "log": out.stdout}
+
+
+def test_every_table_with_corridors_row_has_the_folders_and_with_sads_column_the_plugins(built):
+    from nvslib.tables import dataset_label, descriptor_label
+
+    corridor, sad, plugin = dataset_label("corridor"), descriptor_label("sad"), PLUGIN_LABEL
+    outputs = {c["name"]: c["output"] for c in __import__("yaml").safe_load((built["root"] / "book" / "chapters.yml").read_text())["chapters"]}
+    seen = {}
+    for name in built["chapters"]:
+        checked = {"folder rows": 0, "plugin columns": 0}
+        for table in page_tables(built["root"] / outputs[name]):
+            heads, cells = cell_texts(table)
+            shown = heads + cells
+            caption = table.find("caption").get_text(strip=True) if table.find("caption") else ""
+            with_paper = "paper" in heads
+            if corridor in shown or "corridor" in shown:  # a table of the datasets (labels, or a tidy table's names)
+                assert (LABEL in shown) != with_paper, (name, "the folder's row", with_paper, shown[:40])
+                checked["folder rows"] += not with_paper
+            elif caption.startswith(f"{LABEL}:"):  # a table of its own, as Corridor has
+                checked["folder rows"] += 1
+            if sad in shown or "sad" in shown:
+                assert {plugin, "gradient-thumbnail"} & set(shown) or with_paper, (name, "the plugin's column", shown[:40])
+                checked["plugin columns"] += not with_paper
+        seen[name] = checked
+    print(json.dumps(seen))
+    every_dataset_chapter = [n for n in built["chapters"] if n not in ("fidelity", "reproduction", "pr_curves")]
+    assert all(seen[n]["folder rows"] for n in every_dataset_chapter), seen  # a table of its own in each
+    assert sum(c["plugin columns"] for c in seen.values()) >= 10, seen
+
+
+def shown_value(notebook: Path, caption_start: str, row: str, column: str) -> str:
+    for table in page_tables(notebook):
+        caption = table.find("caption")
+        if caption is not None and caption.get_text(strip=True).startswith(caption_start):
+            columns = [th.get_text(strip=True) for th in table.select_one("thead tr").find_all(["th", "td"])]
+            body = [[cell.get_text(strip=True) for cell in tr.find_all(["th", "td"])] for tr in table.select("tbody tr")]
+            return next(cells for cells in body if cells[0] == row)[columns.index(column)]
+    raise AssertionError(f"no table captioned {caption_start!r} in {notebook.name}")
+
+
+def test_table_one_and_table_four_hold_what_the_command_line_gives_for_the_folder(built):
+    from nvslib.tables import descriptor_label
+
+    env, folder, results = built["env"], str(built["folder"]), built["root"] / "book" / "results"
+    for descriptor in ("sad", "gradient-thumbnail"):
+        evaluated = json.loads(run(sys.executable, "-m", "nvslib.cli", "evaluate", "--dataset", folder, "--descriptor",
+                                   descriptor, "--json", env=env).stdout.strip().splitlines()[-1])
+        shown = shown_value(results / "01_baseline.ipynb", "AUC on the unaltered datasets", LABEL,
+                            PLUGIN_LABEL if descriptor == "gradient-thumbnail" else descriptor_label(descriptor))
+        assert shown == f"{evaluated['auc']:.3f}", (descriptor, shown, evaluated)
+    csv = built["work"] / "grid.csv"
+    run(sys.executable, "-m", "nvslib.cli", "grid", "--dataset", folder, "--descriptor", "sad", "--synthesizer", "warp",
+        "--target", "query", "--k", "10", "--level", "large", "--seed", "0", "--out", str(csv), env=env)
+    import pandas as pd
+
+    row = pd.read_csv(csv).iloc[0]
+    shown = shown_value(results / "04_grid.ipynb", "10 generated query views, large viewpoint", LABEL, descriptor_label("sad"))
+    assert shown == f"{row.auc:.3f}", (shown, row.to_dict())
+    print(f"Table I, {LABEL}, SAD: {evaluated['auc']:.3f} (gradient-thumbnail); Table IV, 10 query views, large: {shown}")
+
+
+def test_no_page_shows_the_builders_path_and_the_first_page_names_the_folder_by_its_label(built):
+    secret = str(built["work"])
+    pages = [*(built["root"] / "book" / "results").glob("*.ipynb"), *(built["root"] / "_build" / "html").rglob("*.html"),
+             *(built["root"] / "_build" / "html").rglob("*.ipynb")]
+    assert len(pages) > 20
+    leaks = [str(p.relative_to(built["root"])) for p in pages if secret in p.read_text(errors="replace")]
+    assert not leaks, leaks
+    first = (built["root"] / "_build" / "html" / "book" / "intro.html").read_text()
+    assert "your dataset folder" in first and ".../campus-walk" in first
