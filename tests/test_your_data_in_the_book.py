@@ -134,12 +134,14 @@ def test_table_one_and_table_four_hold_what_the_command_line_gives_for_the_folde
     from nvslib.tables import descriptor_label
 
     env, folder, results = built["env"], str(built["folder"]), built["root"] / "book" / "results"
+    found = {}
     for descriptor in ("sad", "gradient-thumbnail"):
         evaluated = json.loads(run(sys.executable, "-m", "nvslib.cli", "evaluate", "--dataset", folder, "--descriptor",
                                    descriptor, "--json", env=env).stdout.strip().splitlines()[-1])
         shown = shown_value(results / "01_baseline.ipynb", "AUC on the unaltered datasets", LABEL,
                             PLUGIN_LABEL if descriptor == "gradient-thumbnail" else descriptor_label(descriptor))
         assert shown == f"{evaluated['auc']:.3f}", (descriptor, shown, evaluated)
+        found[descriptor] = shown
     csv = built["work"] / "grid.csv"
     run(sys.executable, "-m", "nvslib.cli", "grid", "--dataset", folder, "--descriptor", "sad", "--synthesizer", "warp",
         "--target", "query", "--k", "10", "--level", "large", "--seed", "0", "--out", str(csv), env=env)
@@ -148,7 +150,8 @@ def test_table_one_and_table_four_hold_what_the_command_line_gives_for_the_folde
     row = pd.read_csv(csv).iloc[0]
     shown = shown_value(results / "04_grid.ipynb", "10 generated query views, large viewpoint", LABEL, descriptor_label("sad"))
     assert shown == f"{row.auc:.3f}", (shown, row.to_dict())
-    print(f"Table I, {LABEL}, SAD: {evaluated['auc']:.3f} (gradient-thumbnail); Table IV, 10 query views, large: {shown}")
+    print(f"Table I, {LABEL}: SAD {found['sad']}, gradient-thumbnail {found['gradient-thumbnail']} (as nvslib evaluate); "
+          f"Table IV, 10 query views, large, SAD: {shown} (as nvslib grid)")
 
 
 def test_no_page_shows_the_builders_path_and_the_first_page_names_the_folder_by_its_label(built):
