@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -191,3 +192,12 @@ def run_installed(wheel_venv, *args, env=None, program=None, timeout=600):
                           cwd=wheel_venv["cwd"], env=environment)
 
 
+def executed_tables(root: Path) -> dict:
+    """Every HTML table of a book folder's executed chapters (``book/results/*.ipynb``), in page order, by chapter
+    (the provenance box, which names the machine and cluster, is not a table)."""
+    out = {}
+    for name in sorted((root / "book" / "results").glob("*.ipynb")):
+        nb = json.loads(name.read_text())
+        out[name.stem] = ["".join(o["data"]["text/html"]) for c in nb["cells"] for o in c.get("outputs", [])
+                          if "<table" in "".join(o.get("data", {}).get("text/html", ""))]
+    return out

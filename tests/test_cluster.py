@@ -7,7 +7,6 @@ folder stops the build before any work."""
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import shutil
@@ -22,6 +21,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
+from conftest import executed_tables as tables
 
 pytest.importorskip("distributed")
 pytest.importorskip("papermill")
@@ -69,17 +69,6 @@ def build(root: Path, env: dict, *extra: str) -> subprocess.CompletedProcess:
     command = [sys.executable, "-m", "nvslib.book", "--root", str(root), "--profile", "quick", "--no-html", "--jobs", "2",
                *extra]
     return subprocess.run(command, env=env, capture_output=True, text=True, timeout=1500)
-
-
-def tables(root: Path) -> dict:
-    """Every HTML table of the executed chapters, in page order (the provenance box, which names the cluster, is not
-    a table)."""
-    out = {}
-    for name in sorted((root / "book" / "results").glob("*.ipynb")):
-        nb = json.loads(name.read_text())
-        out[name.stem] = ["".join(o["data"]["text/html"]) for c in nb["cells"] for o in c.get("outputs", [])
-                          if "<table" in "".join(o.get("data", {}).get("text/html", ""))]
-    return out
 
 
 def free_port() -> int:

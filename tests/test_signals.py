@@ -7,7 +7,6 @@ and the next build runs the interrupted chapter again and gives the tables of an
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -20,6 +19,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO
+from conftest import executed_tables as tables
 
 psutil = pytest.importorskip("psutil")
 pytest.importorskip("papermill")
@@ -54,9 +54,10 @@ def build_command(root: Path) -> list[str]:
 
 class Running:
     """A command started in a session of its own, as a terminal runs a job (SIGINT at its default), its output read
-    as it comes."""
+    as it comes; as a context, whatever it left is ended when the block ends."""
 
     def __init__(self, command: list[str], env: dict):
+        self.cache = Path(env["NVSLIB_CACHE"])
         self.process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                         start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         self.lines: list[str] = []
@@ -82,6 +83,21 @@ class Running:
         seconds = time.perf_counter() - start
         self.reader.join(timeout=10)
         return status, seconds
+
+    def stop_and_count(self, signum: int, group: bool) -> tuple[int, float, list[str]]:
+        """:meth:`stop`, then the processes carrying the command's cache folder a second after it exited."""
+        status, seconds = self.stop(signum, group)
+        time.sleep(1.0)
+        return status, seconds, left_running(self.cache)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+        end_left_running(self.cache)
 
     @property
     def output(self) -> str:
@@ -109,15 +125,6 @@ def end_left_running(cache: Path) -> None:
             pass
 
 
-def tables(root: Path) -> dict:
-    out = {}
-    for name in sorted((root / "book" / "results").glob("*.ipynb")):
-        nb = json.loads(name.read_text())
-        out[name.stem] = ["".join(o["data"]["text/html"]) for c in nb["cells"] for o in c.get("outputs", [])
-                          if "<table" in "".join(o.get("data", {}).get("text/html", ""))]
-    return out
-
-
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     """The two chapters built without a stop, from a cold cache."""
@@ -134,15 +141,10 @@ def test_a_stopped_build_ends_its_processes_says_one_line_and_the_next_build_res
     signum, group, status = SIGNALS[name]
     root, cache = book_root(tmp_path / "root"), tmp_path / "cache"
     env = environment(cache)
-    build = Running(build_command(root), env)
-    try:
+    with Running(build_command(root), env) as build:
         build.wait_for("[book] inclusion: done in")  # the first chapter finished; the grid still runs
         assert not any("[book] grid: done" in line for line in build.lines), build.output
-        exit_status, seconds = build.stop(signum, group)
-        time.sleep(1.0)
-        left = left_running(cache)
-    finally:
-        end_left_running(cache)
+        exit_status, seconds, left = build.stop_and_count(signum, group)
     print(f"{name}: exit status {exit_status} after {seconds:.1f} s; {len(left)} processes left")
     assert (exit_status, left) == (status, []), build.output[-3000:]
     assert seconds < 10, seconds
@@ -169,18 +171,16 @@ def test_a_stopped_grid_command_ends_its_worker_pool_with_one_line(tmp_path, nam
     command = [str(Path(sys.executable).parent / "nvslib"), "grid", "--dataset", "corridor", "--descriptor", "sad",
                "--descriptor", "hog", "--k", "10", "50", "--level", "small", "large", "--seed", "0", "1", "--n-jobs", "2",
                "--out", str(tmp_path / "grid.csv")]
-    run = Running(command, env)
-    try:
+    with Running(command, env) as run:
         deadline = time.time() + 300
         while not any("loky" in " ".join(p) for p in _children_cmdlines(run.process.pid)):
             assert run.process.poll() is None and time.time() < deadline, run.output
             time.sleep(0.1)
-        time.sleep(1.0)
-        exit_status, seconds = run.stop(signum, group)
-        time.sleep(1.0)
-        left = left_running(cache)
-    finally:
-        end_left_running(cache)
+        written = _files(cache)
+        while _files(cache) <= written:  # its workers compute (past their start: see the README on a worker's start)
+            assert run.process.poll() is None and time.time() < deadline, run.output
+            time.sleep(0.1)
+        exit_status, seconds, left = run.stop_and_count(signum, group)
     print(f"nvslib grid, {name}: exit status {exit_status} after {seconds:.1f} s; {len(left)} processes left")
     assert (exit_status, left) == (status, []), run.output[-3000:]
     assert seconds < 10 and "Traceback" not in run.output, run.output[-3000:]
@@ -194,3 +194,7 @@ def _children_cmdlines(pid: int) -> list[list[str]]:
         return [p.cmdline() for p in psutil.Process(pid).children(recursive=True)]
     except psutil.Error:
         return []
+
+
+def _files(folder: Path) -> int:
+    return sum(1 for p in folder.rglob("*") if p.is_file()) if folder.is_dir() else 0
