@@ -13,6 +13,8 @@ STAMP  := $(VENV)/.installed
 # TensorFlow for hdc-delf: the CPU build (1.6 GB, about 30 s), and tensorflow-hub and tf-keras without their
 # declared requirement `tensorflow` (the full build; tensorflow-cpu provides the same module). This is the
 # `tf` extra of pyproject.toml, installed the light way.
+# cffconvert validates CITATION.cff in the tests; without its declared jsonschema<4 (nbformat needs 4; its
+# validation works with 4, and a test holds that it still refuses a bad file).
 # tests/ijg_jpeg.py builds the tests' reference JPEG decoder (IJG libjpeg 9, as VPR-Bench's
 # OpenCV); without a C compiler it says so and the tests that need it skip.
 $(STAMP): pyproject.toml constraints.txt Makefile
@@ -22,6 +24,7 @@ $(STAMP): pyproject.toml constraints.txt Makefile
 	$(PY) -m pip install -q -c constraints.txt --no-deps "patchnetvlad==0.1.8"
 	$(PY) -m pip install -q -c constraints.txt tensorflow-cpu "setuptools<81"
 	$(PY) -m pip install -q -c constraints.txt --no-deps tensorflow-hub tf-keras
+	$(PY) -m pip install -q -c constraints.txt --no-deps cffconvert pykwalify docopt ruamel.yaml
 	$(PY) tests/ijg_jpeg.py $(VENV)/opt/ijg-libjpeg9
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
 	touch $(STAMP)

@@ -161,7 +161,10 @@ def _progress(args: argparse.Namespace) -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     parser = argparse.ArgumentParser(prog="nvslib", description="Novel view synthesis for visual place recognition")
+    parser.add_argument("--version", action="version", version=f"nvslib {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("datasets", help="list the datasets and whether each is present; --check a dataset or folder")
     p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")

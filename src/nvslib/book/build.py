@@ -27,16 +27,17 @@ from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
 from ..stopping import Stopped, end_descendants, ignore_stop_signals, process_pool, stop_on_signals
 from ..scheduling import SHARED_BASES, after_bases, launch_order, next_to_start, sharing, slots_of, wall_seconds
-from .chapter import UNAVAILABLE_ENV
+from .chapter import UNAVAILABLE_ENV, load_descriptors
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
 from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
                      plan_lines, write_build_summary, write_registry_tables, write_town_strip)
 from .parameters import parse_overrides, with_overrides
-from .profiles import DATASET_LISTS, PROFILE_ENV, PROFILES, chapters_of, inputs_of
+from .profiles import DATASET_LISTS, DESCRIPTOR_LISTS, PROFILE_ENV, PROFILES, chapters_of, inputs_of
 from .runner import ROOT_ENV, _run_one, _tag_cells, book_root
 
 BUDGET_ENV = "NVSLIB_BUDGET_MIN"
-DEFAULT_BUDGET_MIN = 120.0
+DEFAULT_PROFILE = "paper"  # what a plain `make book` builds: about 15-20 minutes on 2 cores, whatever else is present
+DEFAULT_BUDGET_MIN = 20.0  # --profile auto: the largest profile whose plan fits this many minutes of wall time
 
 
 def unavailable_record() -> Path:
@@ -153,6 +154,27 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     return done
 
 
+def full_profile_line(full: list[dict], chapters: list[dict], side_by_side: int, this_s: float,
+                      measured: dict[str, float]) -> str:
+    """The plan's line on what the ``full`` profile would add to this build (each chapter's descriptors beyond this
+    profile's: those whose weights are present run, the others are named) and how long it would take here, by the
+    same plan."""
+    def runs(chapter_list):
+        return {(c["name"], d) for c in chapter_list for key in DESCRIPTOR_LISTS for d in c.get("parameters", {}).get(key, [])}
+
+    added = runs(full) - runs(chapters)
+    names = list(dict.fromkeys(d for _, d in sorted(added)))
+    present = [n for n in names if load_descriptors([n])[0]]
+    absent = [n for n in names if n not in present]
+    pairs = sum(1 for _, d in added if d in present)
+    full_s = wall_seconds(plan_lines(full, side_by_side, measured), side_by_side)
+    return (f"[plan] the full profile runs every registered descriptor in every chapter: {pairs} more chapter x descriptor "
+            f"runs here ({', '.join(present) or 'none'})"
+            + (f", and those of {', '.join(absent)} once their weights are on disk" if absent else "")
+            + f"; about {full_s / 60:.0f} min of wall time here against {this_s / 60:.0f} for this build: "
+            '`make book BOOK_ARGS="--profile full"` builds it')
+
+
 def labelled(names: list) -> list[str]:
     """``names`` (datasets: registered names and folders) checked, each folder named by its label
     (:func:`nvslib.datasets.name_folder`, which the chapters' kernels inherit)."""
@@ -195,10 +217,11 @@ def build_book(argv: list[str] | None = None) -> int:
     parser.add_argument("--spec", default=None, help="the chapter list (default: <root>/book/chapters.yml)")
     parser.add_argument("--only", nargs="*", help="run only these chapters (by name)")
     parser.add_argument("--jobs", type=int, default=None, help="chapters at a time (default: one per core)")
-    parser.add_argument("--profile", choices=[*PROFILES, "auto"], default=os.environ.get(PROFILE_ENV, "auto"),
-                        help="what to compute (default auto: the largest profile whose estimate fits the budget)")
+    parser.add_argument("--profile", choices=[*PROFILES, "auto"], default=os.environ.get(PROFILE_ENV, DEFAULT_PROFILE),
+                        help=f"what to compute (default {DEFAULT_PROFILE}, or ${PROFILE_ENV}; auto: the largest profile whose "
+                             "estimate fits the budget, e.g. full on a CUDA machine)")
     parser.add_argument("--budget", type=float, default=float(os.environ.get(BUDGET_ENV, DEFAULT_BUDGET_MIN)),
-                        help=f"minutes of chapter time the auto profile may plan for (default {DEFAULT_BUDGET_MIN:g})")
+                        help=f"minutes of wall time --profile auto may plan for (default {DEFAULT_BUDGET_MIN:g})")
     parser.add_argument("--force", action="store_true", help="re-execute chapters even when unchanged")
     parser.add_argument("--no-html", action="store_true", help="execute the chapters but skip jupyter-book")
     parser.add_argument("--plan", action="store_true",
@@ -231,6 +254,9 @@ def build_book(argv: list[str] | None = None) -> int:
 
         jobs = max(1, args.jobs or os.cpu_count() or 1)
         profile = args.profile
+        if profile != "auto":  # named first: a newcomer knows at once what this build will be
+            default = " (the default; --profile full or quick chooses another)" if profile == DEFAULT_PROFILE else ""
+            print(f"[book] profile {profile}{default}: {PROFILES[profile]}", flush=True)
         # a dataset folder goes to the chapters by its label (the pages show it, never this machine's path); every
         # name and folder checked before any work
         added = {"descriptors": args.descriptor, "datasets": labelled(args.dataset)}
@@ -252,7 +278,8 @@ def build_book(argv: list[str] | None = None) -> int:
         chapters = with_overrides(chapters_of(spec, args.only, profile, **added), overrides, book_root())
         if overrides:
             print(f"[book] parameters overridden: {', '.join(f'{k}={v!r}' for k, v in overrides.items())}", flush=True)
-        print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
+        if args.profile == "auto":
+            print(f"[book] profile {profile}: {PROFILES[profile]}", flush=True)
         if args.scheduler:  # and what the chapters need on every worker (weights, GenWarp), once fetched
             facts = check_cluster(args.scheduler, chapters)
             print(f"[cluster] scheduler {args.scheduler}: {facts['workers']} workers, {facts['threads']} threads, "
@@ -270,6 +297,10 @@ def build_book(argv: list[str] | None = None) -> int:
               "that shares work with a running one waits while another can start): " + ", ".join(order), flush=True)
         if args.scheduler:
             print(cluster_plan_line(args.scheduler, chapters, facts, lines, side_by_side), flush=True)
+        if profile == "paper":  # what a newcomer's default leaves out, and its cost here
+            full = with_overrides(chapters_of(spec, args.only, "full", **added), overrides, book_root())
+            print(full_profile_line(full, chapters, min(jobs, len(full) or 1), wall_seconds(lines, side_by_side), measured),
+                  flush=True)
         if args.plan:
             print(not_counted(chapters), flush=True)
     except NvslibError as exc:
