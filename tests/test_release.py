@@ -40,6 +40,8 @@ def test_the_licence_and_a_citation_file_that_validates(tmp_path):
     paper = yaml.safe_load((REPO / "CITATION.cff").read_text())["references"][0]
     assert paper["title"] == "Systematic Evaluation of Novel View Synthesis for Video Place Recognition"
     assert [a["family-names"] for a in paper["authors"]] == ["Mahmud", "Islam", "Lyons"]
+    intro = (REPO / "book" / "intro.md").read_text()  # the book's first page says how to cite
+    assert "## How to cite" in intro and paper["title"] in intro and "CITATION.cff" in intro
 
 
 def test_a_plain_build_is_the_paper_profile_named_first_and_the_plan_says_what_full_adds(tmp_path, monkeypatch, capsys):
