@@ -23,6 +23,7 @@ pytest.importorskip("papermill")
 bs4 = pytest.importorskip("bs4")
 
 LABEL = "campus-walk"  # the folder's name: the label its rows carry
+MARKED = f"{LABEL} (not in the paper)"  # its row's label in the tables that compare datasets
 PLUGIN_LABEL = "GradThumb"  # the plugin descriptor's label (its class says so; this process does not load it)
 PLUGIN = REPO / "examples" / "nvslib-example-plugin"
 GRID = {"ks": [10], "levels": ["large"], "seeds": [0]}
@@ -106,9 +107,9 @@ def test_every_table_with_corridors_row_has_the_folders_and_with_sads_column_the
             caption = table.find("caption").get_text(strip=True) if table.find("caption") else ""
             with_paper = "paper" in heads
             if corridor in shown or "corridor" in shown:  # a table of the datasets (labels, or a tidy table's names)
-                assert (LABEL in shown) != with_paper, (name, "the folder's row", with_paper, shown[:40])
+                assert ({LABEL, MARKED} & set(shown) != set()) != with_paper, (name, "the folder's row", with_paper, shown[:40])
                 checked["folder rows"] += not with_paper
-            elif caption.startswith(f"{LABEL}:"):  # a table of its own, as Corridor has
+            elif caption.startswith((f"{LABEL}:", f"{MARKED}:")):  # a table of its own, as Corridor has
                 checked["folder rows"] += 1
             if sad in shown or "sad" in shown:
                 assert {plugin, "gradient-thumbnail"} & set(shown) or with_paper, (name, "the plugin's column", shown[:40])
@@ -138,7 +139,7 @@ def test_table_one_and_table_four_hold_what_the_command_line_gives_for_the_folde
     for descriptor in ("sad", "gradient-thumbnail"):
         evaluated = json.loads(run(sys.executable, "-m", "nvslib.cli", "evaluate", "--dataset", folder, "--descriptor",
                                    descriptor, "--json", env=env).stdout.strip().splitlines()[-1])
-        shown = shown_value(results / "01_baseline.ipynb", "AUC on the unaltered datasets", LABEL,
+        shown = shown_value(results / "01_baseline.ipynb", "AUC on the unaltered datasets", MARKED,
                             PLUGIN_LABEL if descriptor == "gradient-thumbnail" else descriptor_label(descriptor))
         assert shown == f"{evaluated['auc']:.3f}", (descriptor, shown, evaluated)
         found[descriptor] = shown
@@ -148,7 +149,7 @@ def test_table_one_and_table_four_hold_what_the_command_line_gives_for_the_folde
     import pandas as pd
 
     row = pd.read_csv(csv).iloc[0]
-    shown = shown_value(results / "04_grid.ipynb", "10 generated query views, large viewpoint", LABEL, descriptor_label("sad"))
+    shown = shown_value(results / "04_grid.ipynb", "10 generated query views, large viewpoint", MARKED, descriptor_label("sad"))
     assert shown == f"{row.auc:.3f}", (shown, row.to_dict())
     print(f"Table I, {LABEL}: SAD {found['sad']}, gradient-thumbnail {found['gradient-thumbnail']} (as nvslib evaluate); "
           f"Table IV, 10 query views, large, SAD: {shown} (as nvslib grid)")

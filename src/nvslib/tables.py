@@ -41,10 +41,13 @@ def change_class(value: float, base: float) -> str:
 
 
 def dataset_label(name: str) -> str:
-    """A registered dataset's display label (its name otherwise, e.g. ``Avg``)."""
-    from .datasets import DATASETS
+    """A registered dataset's display label (its name otherwise, e.g. ``Avg``); a dataset that is not the paper's
+    (a plugin's, a dataset folder of the build, :func:`nvslib.datasets.name_folder`) is marked "not in the paper"."""
+    from .datasets import DATASETS, named_folders
 
-    return DATASETS[name].label if name in DATASETS else name
+    label = DATASETS[name].label if name in DATASETS else name
+    theirs = name in named_folders() or (name in DATASETS and not DATASETS[name].in_paper)
+    return f"{label} (not in the paper)" if theirs and "not in the paper" not in label else label
 
 
 def descriptor_label(name: str) -> str:
