@@ -127,8 +127,7 @@ def end_descendants(interrupt_kernels: bool | None = None) -> int:
     if kernels:
         _send(kernels, signal.SIGINT)
         psutil.wait_procs(kernels, timeout=KERNEL_GRACE_S)
-    tree: dict[int, psutil.Process] = {}
-    frozen: list = []
+    tree: dict[int, psutil.Process] = {}  # every process found, frozen
 
     def at_once(signum, frame):
         _send(list(tree.values()), signal.SIGKILL)
@@ -143,10 +142,9 @@ def end_descendants(interrupt_kernels: bool | None = None) -> int:
             new = [p for p in _descendants() if p.pid not in tree]
             if not new:
                 break
-            for p in new:
-                tree[p.pid] = p
+            tree.update((p.pid, p) for p in new)
             _send(new, signal.SIGSTOP)
-            frozen += new
+        frozen = list(tree.values())
         # a resource tracker (multiprocessing's, loky's) ends by itself once the processes it serves are gone, and
         # removes what they left (shared memory, semaphores); this process's own trackers serve it until it exits
         trackers = [p for p in frozen if _runs(p, "resource_tracker")]
