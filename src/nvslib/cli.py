@@ -226,14 +226,13 @@ def main(argv: list[str] | None = None) -> int:
 
     one_line_warnings()
     args = build_parser().parse_args(argv)
-    from .stopping import Stopped, end_descendants, ignore_stop_signals, stop_on_signals
+    from .stopping import Stopped, end_after_stop, stop_on_signals
 
     try:
         with stop_on_signals():
             return COMMANDS[args.command](args)
     except Stopped as stop:  # Ctrl-C, SIGTERM, SIGHUP: the worker pools ended, what finished kept
-        end_descendants()
-        ignore_stop_signals()
+        end_after_stop()
         print(f"nvslib: stopped by {stop.name}; what finished is in the cache: the same command resumes from there",
               file=sys.stderr)
         return stop.exit_status

@@ -46,9 +46,7 @@ def _raise_stopped(signum, frame):
 def stop_on_signals():
     """Within the block, SIGINT, SIGTERM and SIGHUP raise :class:`Stopped` in the main thread (the previous handlers
     come back after it). Outside the main thread it changes nothing."""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
+    if not _in_main_thread():
         yield
         return
     previous = {s: signal.signal(s, _raise_stopped) for s in SIGNALS}
@@ -73,6 +71,17 @@ def ignore_stop_signals() -> None:
     if _in_main_thread():
         for s in SIGNALS:
             signal.signal(s, signal.SIG_IGN)
+
+
+def end_after_stop() -> None:
+    """What a command does once :class:`Stopped` reached it: SIGTERM and SIGHUP are already being acted on (a second
+    Ctrl-C still ends the clean-up at once), every process below this one is ended (:func:`end_descendants`), then
+    no stop signal changes anything while the command says what it kept."""
+    if _in_main_thread():
+        for s in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_IGN)
+    end_descendants()
+    ignore_stop_signals()
 
 
 def _descendants():

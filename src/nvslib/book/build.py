@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -25,7 +24,7 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
-from ..stopping import Stopped, end_descendants, ignore_stop_signals, process_pool, stop_on_signals
+from ..stopping import Stopped, end_after_stop, process_pool, stop_on_signals
 from ..scheduling import SHARED_BASES, after_bases, launch_order, next_to_start, sharing, slots_of, wall_seconds
 from .chapter import UNAVAILABLE_ENV, load_descriptors
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
@@ -164,7 +163,7 @@ def full_profile_line(full: list[dict], chapters: list[dict], side_by_side: int,
 
     added = runs(full) - runs(chapters)
     names = list(dict.fromkeys(d for _, d in sorted(added)))
-    present = [n for n in names if load_descriptors([n])[0]]
+    present = [d.name for d in load_descriptors(names)[0]]
     absent = [n for n in names if n not in present]
     pairs = sum(1 for _, d in added if d in present)
     full_s = wall_seconds(plan_lines(full, side_by_side, measured), side_by_side)
@@ -194,12 +193,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def stopped(stop: Stopped) -> int:
-    """After a stop signal: end every process the build started (:func:`nvslib.stopping.end_descendants`), remove
+    """After a stop signal: end every process the build started (:func:`nvslib.stopping.end_after_stop`), remove
     what the interrupted chapters had half-written, and say in one line what was kept; returns the exit status."""
-    for s in (signal.SIGTERM, signal.SIGHUP):  # already acted on; a second Ctrl-C during the clean-up ends it at once
-        signal.signal(s, signal.SIG_IGN)
-    end_descendants()
-    ignore_stop_signals()
+    end_after_stop()
     for partial in (book_root() / "book" / "results").glob(".*.running.ipynb"):
         partial.unlink(missing_ok=True)
     kept, interrupted = getattr(stop, "kept", []), getattr(stop, "interrupted", [])
