@@ -1,6 +1,18 @@
 format: jb-book
 root: book/intro
 parts:
+  - caption: Using nvslib
+    chapters:
+      - file: book/guide/getting_started
+      - file: book/guide/data
+      - file: book/guide/descriptors
+      - file: book/guide/synthesizers
+      - file: book/guide/command_line
+      - file: book/guide/library
+      - file: book/guide/rerun
+      - file: book/guide/cluster
+      - file: book/guide/performance
+      - file: book/guide/troubleshooting
   - caption: The paper, reproduced
     chapters:
       - file: book/results/01_baseline
@@ -22,4 +34,20 @@ parts:
   - caption: Reference
     chapters:
       - file: book/results/07_descriptors
-      - file: book/reproduce
+      - file: book/api/index
+        sections:
+          - file: book/api/datasets
+          - file: book/api/descriptors
+          - file: book/api/synthesis
+          - file: book/api/experiment
+          - file: book/api/metrics
+          - file: book/api/augment
+          - file: book/api/studies
+          - file: book/api/tables
+          - file: book/api/figures
+          - file: book/api/diagnostics
+          - file: book/api/stats
+          - file: book/api/cluster
+          - file: book/api/plugins
+          - file: book/api/registry
+          - file: book/api/street

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -201,3 +202,66 @@ def executed_tables(root: Path) -> dict:
         out[name.stem] = ["".join(o["data"]["text/html"]) for c in nb["cells"] for o in c.get("outputs", [])
                           if "<table" in "".join(o.get("data", {}).get("text/html", ""))]
     return out
+
+
+# The shared book of tests/test_your_data_in_the_book.py and tests/test_browser.py.
+LABEL = "campus-walk"  # the folder's name: the label its rows carry
+PLUGIN = REPO / "examples" / "nvslib-example-plugin"
+GRID = {"ks": [10], "levels": ["large"], "seeds": [0]}
+
+
+def utm_name(i: int) -> str:
+    return f"@{500000 + 10 * i:.2f}@{4100000:.2f}@33@S@{i:03d}@.jpg"
+
+
+def run(*args, env, timeout=1200) -> subprocess.CompletedProcess:
+    out = subprocess.run([*args], env=env, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return out
+
+
+@pytest.fixture(scope="session")
+def book_with_your_data(tmp_path_factory, rendered_town):
+    """The whole book, built once per session from a cold cache (the quick profile, its grids cut to one cell) with a
+    dataset folder given by ``--dataset`` (VPR-methods-evaluation's layout, Corridor's images under UTM names) and the
+    example plugin installed as a distribution given by ``--descriptor``; every chapter with a dataset list runs
+    Corridor beside the folder. ``chapters`` names those; the HTML is ``root / "_build" / "html"``.
+    (``tests/test_your_data_in_the_book.py`` reads its tables, ``tests/test_browser.py`` opens its pages.)"""
+    import yaml
+
+    from nvslib import datasets
+
+    work = tmp_path_factory.mktemp("your-data")
+    corridor = datasets.load("corridor", download=False)
+    folder = work / "data of mine" / LABEL
+    for side, paths in (("database", corridor.reference_paths), ("queries", corridor.query_paths)):
+        for i, path in enumerate(paths):
+            target = folder / side / utm_name(i)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(path, target)
+    site = work / "site-packages"  # the plugin installed as a distribution (its dist-info and entry point)
+    run(sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", "--target",
+        str(site), str(PLUGIN), env=os.environ)
+    root = work / "book-root"
+    for part in ("book", "notebooks"):
+        shutil.copytree(REPO / part, root / part, ignore=shutil.ignore_patterns("results"))
+    for part in ("_config.yml", "_toc.yml"):
+        shutil.copy(REPO / part, root / part)
+    spec = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
+    chapters = [c | {"parameters": c["parameters"] | {"datasets": ["corridor"]} | ({k: GRID[k] for k in GRID if k in c["parameters"]}
+                                                                                   if c["name"] in ("grid", "reference_grid") else {})}
+                for c in spec["chapters"] if "datasets" in c["parameters"]]
+    others = [c for c in spec["chapters"] if "datasets" not in c["parameters"]]  # the whole book: every page has its chapter
+    (root / "book" / "chapters.yml").write_text(yaml.safe_dump({"chapters": chapters + others}))
+    cache = work / "cache"
+    (cache / "datasets").mkdir(parents=True)
+    (cache / "datasets" / rendered_town.name).symlink_to(rendered_town, target_is_directory=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("NVSLIB_SCHEDULER", "NVSLIB_BOOK_ROOT")} | {
+        "NVSLIB_CACHE": str(cache), "NVSLIB_DATA": str(work / "data"), "NVSLIB_OFFLINE": "1", "HF_HUB_OFFLINE": "1",
+        "MPLBACKEND": "Agg", "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
+    out = run(sys.executable, "-m", "nvslib.book", "--root", str(root), "--profile", "quick", "--jobs", "2",
+              "--descriptor", "gradient-thumbnail", "--dataset", str(folder), env=env, timeout=1800)
+    return {"root": root, "folder": folder, "env": env, "work": work, "chapters": [c["name"] for c in chapters],
+            "log": out.stdout}
+
+

@@ -1,6 +1,6 @@
 """The book through a real dask cluster, started as users start it: a scheduler and workers as their own processes
-(the README's ``dask scheduler`` / ``dask worker ADDRESS --nthreads 1`` command lines, so every worker runs under its
-nanny) on loopback. The README's commands run as written; the chapters' tables equal a local build's; a worker
+(the guide's ``dask scheduler`` / ``dask worker ADDRESS --nthreads 1`` command lines, so every worker runs under its
+nanny) on loopback. The guide's commands run as written; the chapters' tables equal a local build's; a worker
 killed mid-build (its nanny restarts it) and a nanny killed with its worker change no number; a ``LocalCluster`` of
 nanny-managed processes (what ``dask_jobqueue`` starts) builds the same tables; a worker that does not share the cache
 folder stops the build before any work."""
@@ -121,7 +121,7 @@ class Cluster:
                                 stderr=open(self.folder / f"{log}.log", "w"), start_new_session=True)
 
     def start_worker(self, name: str, **env) -> None:
-        """``dask worker ADDRESS --nthreads 1``, as the README says (its nanny on), with a name to find it by."""
+        """``dask worker ADDRESS --nthreads 1``, as the guide says (its nanny on), with a name to find it by."""
         self.workers[name] = self.start(["dask", "worker", self.address, "--nthreads", "1", "--name", name,
                                          "--no-dashboard"], name, **env)
 
@@ -163,10 +163,10 @@ def cluster(tmp_path, rendered_town):
     running.close()
 
 
-def readme_cluster_commands() -> tuple[str, list[str], list[str]]:
-    """The README's "On a cluster" commands as written: the scheduler's line, the workers' lines and the build's."""
-    text = (REPO / "README.md").read_text()
-    section = text[text.index("## On a cluster"):].split("\n## ", 1)[0]
+def documented_cluster_commands() -> tuple[str, list[str], list[str]]:
+    """The guide's "On a cluster" commands as written (``book/guide/cluster.md``): the scheduler's line, the workers'
+    lines and the build's."""
+    section = (REPO / "book" / "guide" / "cluster.md").read_text()
     blocks = [[line.strip() for line in block.splitlines() if line.strip()]
               for block in re.findall(r"```bash\n(.*?)```", section, re.S)]
     assert len(blocks) == 3, blocks
@@ -174,12 +174,12 @@ def readme_cluster_commands() -> tuple[str, list[str], list[str]]:
     return scheduler, workers, builds
 
 
-def test_the_readmes_cluster_commands_build_the_grid_chapter_with_the_local_tables(local_build, tmp_path, rendered_town):
-    """The README's commands run as written on loopback: the scheduler's address substituted (loopback, a free port),
+def test_the_guides_cluster_commands_build_the_grid_chapter_with_the_local_tables(local_build, tmp_path, rendered_town):
+    """The guide's cluster commands run as written on loopback: the scheduler's address substituted (loopback, a free port),
     its /shared folders under the test's folder; `dask worker ... &` with its nanny; `make book` with the first try
     (one chapter, through the cluster, from a cold cache, its HTML too) and the plan on the cluster. The whole
     book's line is the one not run."""
-    scheduler, workers, builds = readme_cluster_commands()
+    scheduler, workers, builds = documented_cluster_commands()
     port = free_port()
     address = f"127.0.0.1:{port}"
 

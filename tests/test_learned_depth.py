@@ -224,7 +224,7 @@ def test_genwarp_falls_back_to_transformers_zoedepth_when_the_checkouts_does_not
 def test_genwarp_set_up_follows_genwarps_readme_and_keeps_nvslibs_torch():
     """The set-up steps clone ZoeDepth into extern/ZoeDepth and add requirements_dev.txt's timm 0.6.7 (GenWarp's
     README), never install GenWarp's requirements.txt (torch 2.0.1, opencv-python) or matplotlib 3.6.2, and the
-    README gives the same steps."""
+    guide's synthesizers page gives the same steps."""
     from nvslib.synthesis import genwarp
 
     packages = [*genwarp.GENWARP_REQUIREMENTS, *genwarp.ZOEDEPTH_REQUIREMENTS]
@@ -232,8 +232,8 @@ def test_genwarp_set_up_follows_genwarps_readme_and_keeps_nvslibs_torch():
     assert "timm==0.6.7" in genwarp.ZOEDEPTH_REQUIREMENTS and "do not run `pip install -r requirements.txt`" in genwarp.SETUP_STEPS
     clone = "git clone https://github.com/isl-org/ZoeDepth.git extern/ZoeDepth"
     assert clone in genwarp.SETUP_STEPS
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert clone in readme and "timm==0.6.7" in readme
+    guide = (Path(__file__).resolve().parents[1] / "book" / "guide" / "synthesizers.md").read_text()
+    assert clone in guide and "timm==0.6.7" in guide
 
 
 def test_genwarp_says_which_depth_model_it_uses_when_the_checkout_has_no_zoedepth(genwarp_checkout, tmp_path):

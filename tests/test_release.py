@@ -64,3 +64,45 @@ def test_a_plain_build_is_the_paper_profile_named_first_and_the_plan_says_what_f
     assert len(full) == 1 and re.search(r"about \d+ min of wall time here", full[0]) and "--profile full" in full[0]
     assert re.search(r": \d+ more chapter x descriptor runs here \((.*hog.*)\)", full[0]), full[0]
     assert re.search(r"those of [a-z, -]*cosplace[a-z, -]* once their weights are on disk", full[0]), full[0]  # offline
+
+
+ACTIONLINT = REPO / ".venv" / "opt" / "actionlint" / "node_modules" / "actionlint" / "node.cjs"  # make setup's
+
+
+def actionlint(*files: Path) -> subprocess.CompletedProcess:
+    import os
+    import shutil
+
+    if shutil.which("node") is None or not ACTIONLINT.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"actionlint is missing ({ACTIONLINT}; node {shutil.which('node')}): make setup installs it with npm")
+        pytest.skip("actionlint is not installed (make setup installs it where npm is)")
+    return subprocess.run(["node", str(REPO / "tests" / "actionlint.cjs"), str(ACTIONLINT), *map(str, files)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_the_pages_workflow_passes_actionlint_and_builds_the_paper_profile(tmp_path):
+    """``.github/workflows/book.yml`` is valid (actionlint finds nothing), builds the ``paper`` profile with ``make
+    book`` and deploys ``_build/html`` to GitHub Pages; actionlint is seen to refuse a broken copy."""
+    workflows = sorted((REPO / ".github" / "workflows").glob("*.yml"))
+    assert [w.name for w in workflows] == ["book.yml"]
+    out = actionlint(*workflows)
+    assert out.returncode == 0, out.stdout + out.stderr
+    flow = yaml.safe_load(workflows[0].read_text())
+    steps = [s.get("run", "") + s.get("uses", "") for s in flow["jobs"]["build"]["steps"]]
+    assert 'make book BOOK_ARGS="--profile paper"' in steps and any(s.startswith("actions/upload-pages-artifact") for s in steps)
+    assert any(s.get("uses", "").startswith("actions/deploy-pages") for s in flow["jobs"]["deploy"]["steps"])
+    broken = tmp_path / "broken.yml"
+    broken.write_text(workflows[0].read_text().replace("needs: build", "needs: no-such-job")
+                      .replace("${{ steps.deployment.outputs.page_url }}", "${{ github.no_such_property }}"))
+    out = actionlint(broken)
+    assert out.returncode == 1 and "no-such-job" in out.stdout and "no_such_property" in out.stdout, out.stdout
+
+
+def test_make_publish_pushes_the_built_book_with_ghp_import():
+    """``make publish`` (for a fork without Actions) builds the book, then ``ghp-import`` pushes ``_build/html``; the
+    target is in the Makefile and ghp-import is installed by make setup."""
+    makefile = (REPO / "Makefile").read_text()
+    assert re.search(r"^publish: book\n\t\$\(PY\) -m ghp_import --no-jekyll --push --force _build/html$", makefile, re.M)
+    out = subprocess.run([sys.executable, "-m", "ghp_import", "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "gh-pages" in out.stdout

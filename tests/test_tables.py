@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import pandas as pd
 
+from conftest import REPO
 from nvslib import descriptors, tables
 
 
@@ -297,7 +298,8 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     assert fidelity[1].descriptor == "(views: warp)" and fidelity[1].images % (len(p["positions"]) * viewpoints) == 0
     assert [line.descriptor for line in fidelity[2:-1]] == p["descriptors_used"]
     assert fidelity[-1].descriptor == "(ground, stereo, edge studies)" and fidelity[-1].seconds == 5.0
-    assert plan.toc_pages(build.book_root() / "_toc.yml") == 1 + len({c["output"] for c in build.chapters_of(spec)}) + 1
+    guide_and_api = len([*(REPO / "book" / "guide").glob("*.md"), *(REPO / "book" / "api").glob("*.md")])
+    assert plan.toc_pages(build.book_root() / "_toc.yml") == 1 + len({c["output"] for c in build.chapters_of(spec)}) + guide_and_api
     assert "Jupyter Book's build included" in plan.format_plan([*lines, plan.html_line(3)], 2)
 
 

@@ -9,28 +9,18 @@ shows the test's temporary path."""
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from conftest import GRID, LABEL, PLUGIN, REPO, run, utm_name  # noqa: F401 - the shared book's inputs
 
 pytest.importorskip("papermill")
 bs4 = pytest.importorskip("bs4")
 
-LABEL = "campus-walk"  # the folder's name: the label its rows carry
 MARKED = f"{LABEL} (not in the paper)"  # its row's label in the tables that compare datasets
 PLUGIN_LABEL = "GradThumb"  # the plugin descriptor's label (its class says so; this process does not load it)
-PLUGIN = REPO / "examples" / "nvslib-example-plugin"
-GRID = {"ks": [10], "levels": ["large"], "seeds": [0]}
-
-
-def utm_name(i: int) -> str:
-    return f"@{500000 + 10 * i:.2f}@{4100000:.2f}@33@S@{i:03d}@.jpg"
 
 
 def cell_texts(table) -> tuple[list[str], list[str]]:
@@ -47,50 +37,10 @@ def page_tables(notebook: Path) -> list:
     return [t for h in html for t in bs4.BeautifulSoup(h, "html.parser").find_all("table")]
 
 
-def run(*args, env, timeout=1200) -> subprocess.CompletedProcess:
-    out = subprocess.run([*args], env=env, capture_output=True, text=True, timeout=timeout)
-    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    return out
-
-
 @pytest.fixture(scope="module")
-def built(tmp_path_factory, rendered_town):
-    """The book of every chapter with a dataset list, built from a cold cache with the folder and the plugin."""
-    import yaml
-
-    from nvslib import datasets
-
-    work = tmp_path_factory.mktemp("your-data")
-    corridor = datasets.load("corridor", download=False)
-    folder = work / "data of mine" / LABEL
-    for side, paths in (("database", corridor.reference_paths), ("queries", corridor.query_paths)):
-        for i, path in enumerate(paths):
-            target = folder / side / utm_name(i)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(path, target)
-    site = work / "site-packages"  # the plugin installed as a distribution (its dist-info and entry point)
-    run(sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", "--target",
-        str(site), str(PLUGIN), env=os.environ)
-    root = work / "book-root"
-    for part in ("book", "notebooks"):
-        shutil.copytree(REPO / part, root / part, ignore=shutil.ignore_patterns("results"))
-    for part in ("_config.yml", "_toc.yml"):
-        shutil.copy(REPO / part, root / part)
-    spec = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
-    chapters = [c | {"parameters": c["parameters"] | {"datasets": ["corridor"]} | ({k: GRID[k] for k in GRID if k in c["parameters"]}
-                                                                                   if c["name"] in ("grid", "reference_grid") else {})}
-                for c in spec["chapters"] if "datasets" in c["parameters"]]
-    (root / "book" / "chapters.yml").write_text(yaml.safe_dump({"chapters": chapters}))
-    cache = work / "cache"
-    (cache / "datasets").mkdir(parents=True)
-    (cache / "datasets" / rendered_town.name).symlink_to(rendered_town, target_is_directory=True)
-    env = {k: v for k, v in os.environ.items() if k not in ("NVSLIB_SCHEDULER", "NVSLIB_BOOK_ROOT")} | {
-        "NVSLIB_CACHE": str(cache), "NVSLIB_DATA": str(work / "data"), "NVSLIB_OFFLINE": "1", "HF_HUB_OFFLINE": "1",
-        "MPLBACKEND": "Agg", "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])}
-    out = run(sys.executable, "-m", "nvslib.book", "--root", str(root), "--profile", "quick", "--jobs", "2",
-              "--descriptor", "gradient-thumbnail", "--dataset", str(folder), env=env, timeout=1800)
-    return {"root": root, "folder": folder, "env": env, "work": work, "chapters": [c["name"] for c in chapters],
-            "log": out.stdout}
+def built(book_with_your_data):
+    """The book of every chapter, built from a cold cache with the folder and the plugin (conftest)."""
+    return book_with_your_data
 
 
 def test_every_table_with_corridors_row_has_the_folders_and_with_sads_column_the_plugins(built):

@@ -141,6 +141,7 @@ def recall_rule_text(rule: str = DEFAULT_RECALL_RULE) -> str:
 
 
 def check_recall_rule(rule: str) -> str:
+    """``rule`` when it is one of :data:`RECALL_RULES` (``"paper"``, ``"tolerant"``), else one clear error."""
     if rule not in RECALL_RULES:
         raise ConfigError(f"recall rule must be one of {', '.join(RECALL_RULES)}, got {rule!r}")
     return rule

@@ -343,7 +343,8 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict, start_s: float 
             for line in lines]
 
 
-JUPYTER_BOOK_S_PER_PAGE = 0.25  # jupyter-book build of the executed book: 3.5 and 4.2 s for its 17 pages in two cold builds here
+JUPYTER_BOOK_S_PER_PAGE = 0.45  # jupyter-book build of the executed book: 16.2-21.0 s for its 42 pages (the API pages import
+# the library for autodoc) in cold builds here; 3.5 and 4.2 s for the 17 pages before the guide and the API reference
 
 
 def html_line(pages: int) -> Line:

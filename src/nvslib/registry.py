@@ -112,6 +112,8 @@ class Registry(Generic[T]):
         return self._classes
 
     def register(self, cls: type[T]) -> type[T]:
+        """Add ``cls`` under its ``name`` (a class decorator: ``@descriptors.register``); a name registered twice is
+        an error."""
         if cls.name in self._classes:
             raise RuntimeError(f"{self.kind} {cls.name!r} registered twice")
         cls.kind = self.kind
@@ -129,9 +131,13 @@ class Registry(Generic[T]):
         self.register(cls)
 
     def get(self, name: str, **options: Any) -> T:
+        """A new component ``name`` (case and ``_``/``-`` folded) with ``options`` over its defaults, e.g.
+        ``descriptors.get("hog")`` or ``synthesis.get("warp", depth="zoedepth")``; an unknown name or option is one
+        :class:`~nvslib.errors.ConfigError` naming the allowed ones."""
         return self.classes[self.key(name)](**options)
 
     def available(self) -> list[str]:
+        """The registered names, installed plugins included, in registration order."""
         return list(self.classes)
 
     def with_tags(self, tags) -> list[str]:
@@ -143,6 +149,7 @@ class Registry(Generic[T]):
         return [name for name, cls in self.classes.items() if wanted & set(cls.all_tags())]
 
     def known_tags(self) -> set[str]:
+        """Every tag a registered component carries."""
         return {t for cls in self.classes.values() for t in cls.all_tags()}
 
     def select(self, selection) -> list[str]:

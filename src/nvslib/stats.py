@@ -78,7 +78,7 @@ def paper_conclusions(grid: pd.DataFrame, query_counts: dict[str, int], ks, leve
     Per dataset: (1) the change at the smallest k and the small level is positive; (2) the change at
     the largest k differs little (within +/-0.01) between the paper's Table IV pair of levels (medium,
     large); (3) the change at the largest k is below the change at the smallest k (largest level).
-    Over datasets: (4) the change at the largest k does not follow the injected share (|Spearman r| <
+    Over datasets: (4) the change at the largest k does not follow the injected share (``|Spearman r|`` <
     0.5; needs three datasets); (5) Patch-NetVLAD has the highest base AUC and a drop no worse than
     the median descriptor's. ``query_counts`` gives each dataset's number of queries. One row per test
     with its mean, 95% bootstrap interval over seeds and :func:`verdict`.

@@ -328,6 +328,7 @@ class ReproductionCheck:
     message: str
 
     def raise_if_failed(self) -> None:
+        """Raise ``AssertionError`` with the message when the check ran and failed."""
         if self.ran and not self.passed:
             raise AssertionError(self.message)
 

@@ -88,9 +88,11 @@ class Synthesized:
     depth_label: str = ""
 
     def bind(self, dataset: Dataset) -> "Synthesized":
+        """This arm with its synthesizer bound to ``dataset``."""
         return replace(self, synthesizer=self.synthesizer.bind(dataset))
 
     def view_file(self, dataset, index, motion, seed, make=True):
+        """The synthetic view's image file (a control's real image where it uses one), made on first use unless ``make`` is False."""
         paths = dataset.reference_paths
         real = self.synthesizer.real_view(paths, index, motion_slot(motion, len(paths)))
         if real is not None:  # a control that uses a real image of the dataset
@@ -112,9 +114,11 @@ class Exact:
     label: str = "oracle"
 
     def bind(self, dataset: Dataset) -> "Exact":
+        """This arm, unchanged: the exact renderer needs no binding."""
         return self
 
     def view_file(self, dataset, index, motion, seed, make=True):
+        """The exact view's image file, rendered on first use unless ``make`` is False."""
         path = view_path("exact", dataset.reference_paths[index], motion)
         return cached_view(path, lambda: self.render(index, motion)) if make else path
 

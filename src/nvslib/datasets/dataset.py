@@ -36,6 +36,7 @@ class Scene:
     note: str = ""
 
     def describe(self) -> str:
+        """The scene prior in words, as the book's first page states it."""
         options = ", ".join(f"{k.replace('_', ' ')} {v:g} m" if isinstance(v, (int, float)) else f"{k.replace('_', ' ')}: open"
                             for k, v in self.depth_options.items())
         return f"{self.depth} ({options})" + ("; framed camera" if self.frame else "")
@@ -109,10 +110,12 @@ class Dataset:
 
     @property
     def n_reference(self) -> int:
+        """The number of reference images."""
         return len(self.reference_paths)
 
     @property
     def n_query(self) -> int:
+        """The number of query images."""
         return len(self.query_paths)
 
     @property
@@ -145,9 +148,11 @@ class Dataset:
         return self.reference_paths if side == "reference" else self.query_paths
 
     def reference_image(self, index: int) -> np.ndarray:
+        """Reference image ``index`` as an ``(H, W, 3)`` uint8 array."""
         return load_image(self.reference_paths[index])
 
     def query_image(self, index: int) -> np.ndarray:
+        """Query image ``index`` as an ``(H, W, 3)`` uint8 array."""
         return load_image(self.query_paths[index])
 
     def images(self, side: str) -> Iterator[np.ndarray]:

@@ -64,9 +64,11 @@ class DatasetSpec:
         return folder
 
     def is_present(self, root: str | os.PathLike | None = None) -> bool:
+        """True when the dataset's folder (under ``root``, else the data root) holds both image folders, or a plugin makes it."""
         return self.factory is not None or self._holds(self.path(root))
 
     def is_bundled_copy(self, root: str | os.PathLike | None = None) -> bool:
+        """True when the dataset is read from the copy bundled with the package (Corridor), not the data root."""
         return self.bundled_path() is not None and self.path(root) == self.bundled_path()
 
     def locate(self, tree: Path) -> Path | None:
@@ -79,6 +81,7 @@ class DatasetSpec:
 
     @property
     def url(self) -> str:
+        """Where the dataset comes from (its source's URL, or how it is made)."""
         return self.source.url
 
     @property
@@ -87,6 +90,7 @@ class DatasetSpec:
         return isinstance(self.source, RenderedSource)
 
     def manual_instructions(self, root: str | os.PathLike | None = None) -> str:
+        """One line saying where to put the dataset by hand and where it comes from."""
         url = self.url
         return (
             f"put the {self.title} dataset in {self.path(root)} with the layout {self.layout} "

@@ -36,6 +36,7 @@ class ArchiveSource:
         return f"{digest}, the reference and query folders found"
 
     def fetch(self, target: Path, spec) -> None:
+        """Download this source's archive, verify it and unpack it into ``target`` (atomically: nothing half-written stays)."""
         from ..download import retrieve
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".download-") as tmp:
@@ -63,6 +64,7 @@ class FileListSource:
     registry_file: str  # "<relative path> <sha256>" per line; package data unless absolute
 
     def registry(self) -> dict[str, str]:
+        """Relative path -> SHA-256 of every file of the source."""
         path = Path(self.registry_file)
         source = path if path.is_absolute() else resources.files("nvslib").joinpath("data", self.registry_file)
         text = source.read_text()
@@ -71,13 +73,16 @@ class FileListSource:
 
     @property
     def url(self) -> str:
+        """The base URL the files are read from."""
         return self.base_url
 
     @property
     def checks(self) -> str:
+        """What a download of this source verifies, in words."""
         return f"the SHA-256 of each of its {len(self.registry())} files"
 
     def fetch(self, target: Path, spec) -> None:
+        """Download every file of the source into ``target``, each checked against its SHA-256."""
         from ..download import retrieve
         from ..progress import tqdm
 
@@ -107,6 +112,7 @@ class RenderedSource:
     checks: str = "rendered here, nothing downloaded"
 
     def fetch(self, target: Path, spec) -> None:
+        """Render the town's images and depths into ``target`` (nothing is downloaded)."""
         from ..street import write_images
 
         with tempfile.TemporaryDirectory(dir=target.parent, prefix=".render-") as tmp:
@@ -122,4 +128,5 @@ class FactorySource:
     checks: str = "made by the plugin's own code"
 
     def fetch(self, target: Path, spec) -> None:
+        """Nothing to fetch: one clear error (a plugin's function makes the dataset)."""
         raise DatasetError(f"dataset {spec.name!r} is made by its plugin ({spec.plugin}); there is nothing to download")

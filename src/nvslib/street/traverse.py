@@ -56,6 +56,8 @@ def traverse_pose(s: float, lateral: float = 0.0, yaw_deg: float = 0.0, spec: To
 
 
 def intrinsics_of(shape=SHAPE) -> np.ndarray:
+    """The town camera's 3x3 intrinsics for an image of ``shape`` (rows, columns), at the synthesizers' default
+    vertical field of view."""
     from ..synthesis import DEFAULT_FOVY_DEG, intrinsics
 
     return intrinsics(shape[1], shape[0], DEFAULT_FOVY_DEG)

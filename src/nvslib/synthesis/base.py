@@ -78,6 +78,8 @@ class Synthesizer(Configurable):
 
     def synthesize(self, image: np.ndarray, viewpoint: Viewpoint, depth: np.ndarray | None = None,
                    seed: int | None = None) -> View:
+        """The view of ``image`` (``(H, W, 3)`` uint8) from ``viewpoint``; ``depth`` overrides the depth source, and
+        every random number is drawn from ``seed`` alone, so the same call gives the same view."""
         raise NotImplementedError
 
     def real_view(self, paths: Sequence[Path], source: int, slot: int = 0) -> Path | None:

@@ -63,12 +63,15 @@ class Viewpoint:
 
     @property
     def is_zero(self) -> bool:
+        """True when the viewpoint is the source camera itself."""
         return self.azimuth == 0 and self.elevation == 0 and self.radius == 0
 
     def as_dict(self) -> dict[str, float]:
+        """``{"azimuth", "elevation", "radius"}`` as floats (tables, cache keys)."""
         return {"azimuth": float(self.azimuth), "elevation": float(self.elevation), "radius": float(self.radius)}
 
     def pose(self, pivot_depth: float) -> np.ndarray:
+        """The 4x4 world-to-camera pose of the new camera, orbiting a pivot ``pivot_depth`` ahead of the source."""
         return orbit_pose(self, pivot_depth)
 
 
@@ -93,12 +96,15 @@ class Motion:
 
     @property
     def is_zero(self) -> bool:
+        """True when the motion leaves the camera where it is."""
         return self.right == 0 and self.forward == 0 and self.yaw == 0
 
     def as_dict(self) -> dict[str, float]:
+        """``{"right", "forward", "yaw"}`` as floats (tables, cache keys)."""
         return {"right": float(self.right), "forward": float(self.forward), "yaw": float(self.yaw)}
 
     def pose(self, pivot_depth: float = 0.0) -> np.ndarray:
+        """The 4x4 world-to-camera pose of the moved camera (``pivot_depth`` unused: a motion has no pivot)."""
         a = math.radians(self.yaw)
         R = np.array([[math.cos(a), 0.0, -math.sin(a)], [0.0, 1.0, 0.0], [math.sin(a), 0.0, math.cos(a)]])
         T = np.eye(4)
