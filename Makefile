@@ -19,7 +19,8 @@ STAMP  := $(VENV)/.installed
 # downloads a binary from GitHub when it is built, which an offline CI cannot); skipped where there is no npm.
 # The browser test drives the system Chromium (Debian's chromium) with playwright; .ci/run installs it.
 # tests/ijg_jpeg.py builds the tests' reference JPEG decoder (IJG libjpeg 9, as VPR-Bench's
-# OpenCV); without a C compiler it says so and the tests that need it skip.
+# OpenCV); without a C compiler it says so and the tests that need it skip (fail under CI); with one, a
+# build that breaks stops make setup.
 $(STAMP): pyproject.toml constraints.txt Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip

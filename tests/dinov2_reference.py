@@ -11,7 +11,6 @@ DINOv2's ViT with its module names (facebookresearch/dinov2 ``dinov2/models/visi
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import torch
 from torch import nn

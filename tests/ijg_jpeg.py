@@ -74,10 +74,18 @@ def decode(path: str | os.PathLike, decoder: Path) -> np.ndarray:
     return np.ascontiguousarray(bgr[..., ::-1])
 
 
+def compiler_present() -> bool:
+    return bool(os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc"))
+
+
 if __name__ == "__main__":
     home = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_HOME
+    if not compiler_present():  # the one case the decoder-exact tests may skip (never under CI: they fail there)
+        print("note: no C compiler (cc or gcc), so the test-only IJG libjpeg decoder is not built; "
+              "the HOG/CoHOG decoder-exact tests will skip (Debian: apt install gcc)", file=sys.stderr)
+        sys.exit(0)
     try:
         print(f"built {build(home)}")
-    except Exception as error:  # the tests that need it skip with the reason
-        print(f"note: the test-only IJG libjpeg decoder was not built ({error}); "
-              "the HOG/CoHOG decoder-exact tests will skip", file=sys.stderr)
+    except Exception as error:  # a compiler is here and the build broke: make setup stops and says why
+        print(f"error: the test-only IJG libjpeg decoder did not build ({type(error).__name__}: {error})", file=sys.stderr)
+        sys.exit(1)

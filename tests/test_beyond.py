@@ -16,7 +16,7 @@ def test_bootstrap_interval_covers_the_mean_and_shrinks_with_n():
     lo200, hi200 = stats.bootstrap_ci(large)
     assert lo5 < small.mean() < hi5 and lo200 < large.mean() < hi200
     assert hi200 - lo200 < hi5 - lo5
-    assert stats.bootstrap_ci([0.1]) != stats.bootstrap_ci([0.1])  # nan != nan: one seed has no interval
+    assert np.isnan(stats.bootstrap_ci([0.1])).all()  # one seed has no interval
     assert stats.bootstrap_ci([0.2, 0.2, 0.2]) == (0.2, 0.2)
 
 

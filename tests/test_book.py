@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from nvslib import book
-from nvslib.book import build
+from nvslib.book import build, runner
 
 REPO = Path(__file__).resolve().parents[1]
 SPEC = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
@@ -36,14 +36,21 @@ def test_spec_parameters_exist_in_their_notebook(chapter):
 
 @pytest.mark.parametrize("profile", list(book.PROFILES))
 def test_every_grid_chapter_of_every_profile_is_a_valid_grid_spec(profile):
-    """The grid chapters' parameters are :class:`nvslib.experiment.GridSpec` fields: checked here, as run_grid will."""
+    """The grid chapters' parameters are :class:`nvslib.experiment.GridSpec` fields: checked here, as run_grid will.
+    The grid chapters are those with ``ks`` and ``levels`` or one ``level`` (the controls chapter runs its grid at one
+    level: ``levels=[level]``)."""
     from nvslib import experiment
 
     fields = set(experiment.GridSpec.__dataclass_fields__)
-    grids = [c for c in build.chapters_of(REPO / "book" / "chapters.yml", None, profile) if {"ks", "levels"} <= set(c.get("parameters", {}))]
-    assert len(grids) >= 3  # grid, uncertainty, controls (the others name one k or level, or angles)
+    grids = [c for c in build.chapters_of(REPO / "book" / "chapters.yml", None, profile)
+             if "ks" in c.get("parameters", {}) and {"levels", "level"} & set(c["parameters"])]
+    assert {c["name"] for c in grids} == {"grid", "reference_grid", "uncertainty", "controls"}
     for chapter in grids:
-        experiment.GridSpec(**{k: v for k, v in chapter["parameters"].items() if k in fields})
+        parameters = dict(chapter["parameters"])
+        if "level" in parameters:
+            parameters["levels"] = [parameters.pop("level")]
+        spec = experiment.GridSpec(**{k: v for k, v in parameters.items() if k in fields})
+        assert sorted(spec.ks) == sorted(parameters["ks"]) and set(spec.levels) == set(parameters["levels"])
 
 
 def test_notebook_sources_are_stripped_and_valid():
@@ -62,7 +69,7 @@ def test_tagging_hides_injected_parameters(tmp_path):
                     {"cell_type": "markdown", "metadata": {}, "source": "text"}], "metadata": {}, "nbformat": 4, "nbformat_minor": 5}
     path = tmp_path / "x.ipynb"
     path.write_text(json.dumps(nb))
-    build._tag_cells(path)
+    runner._tag_cells(path)
     cells = json.loads(path.read_text())["cells"]
     assert "remove-cell" in cells[0]["metadata"]["tags"] and "hide-cell" in cells[1]["metadata"]["tags"]
     assert cells[2]["metadata"] == {"tags": []}

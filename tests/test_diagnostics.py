@@ -151,7 +151,14 @@ def test_diagnostic_figures_render(fixture_root):
     for fig in (figures.match_examples(injected, S, threshold=float(S.min())), figures.view_matches(injected, report)):
         assert fig.axes
     assert figures.match_examples(injected, S, threshold=float(S.max()) + 1) is None  # nothing to draw
-    figures.similarity_image(S, injected)
-    figures.rank_curves({"base": (experiment.similarity_matrix(ds, d, progress=False), ds), "injected": (S, injected)})
+    ax = figures.similarity_image(S, injected)
+    (image,) = ax.get_images()
+    np.testing.assert_array_equal(image.get_array(), S)  # the matrix itself, one pixel a pair
+    assert len(ax.lines) == 1 and ax.lines[0].get_xdata()[0] == injected.n_query - 4 - 0.5  # where the views begin
+    base = experiment.similarity_matrix(ds, d, progress=False)
+    recall, precision = figures.rank_curves({"base": (base, ds), "injected": (S, injected)}, n_max=5)
+    assert [line.get_label() for line in recall.get_lines()] == ["base", "injected"]
+    np.testing.assert_allclose(recall.get_lines()[1].get_ydata(), metrics.recall_at_n(S, injected.gt_hard, 5))
+    np.testing.assert_allclose(precision.get_lines()[0].get_ydata(), metrics.precision_at_n(base, ds.gt_hard, 5))
     framed = figures.framed(np.zeros((10, 20, 3), np.uint8), (1, 2, 3))
     assert framed.shape == (14, 24, 3) and (framed[0, 0] == (1, 2, 3)).all()

@@ -60,13 +60,25 @@ def test_injection_errors(essex):
         experiment.inject(essex, "query", 1, "tiny", 0, WARP)
 
 
-def test_grid_extends_the_base_matrix_exactly(essex):
-    """The grid's shortcut (only new columns) equals describing everything from scratch."""
+@pytest.mark.parametrize("target", ["query", "reference"])
+def test_grid_extends_the_base_matrix_exactly(essex, target):
+    """The grid's shortcut (the base matrix plus only the new rows or columns) equals the whole matrix built from
+    scratch: every image of the injected dataset decoded and described in one batch, every pair scored in one
+    product, then the metrics."""
+    from nvslib.images import load_image
+
     sad = descriptors.get("sad")
-    grid = experiment.run_grid([essex], [sad], WARP, ks=[5], levels=["medium"], seeds=[2], progress=False)
-    inj = experiment.inject(essex, "query", 5, "medium", 2, WARP, progress=False)
-    full = experiment.evaluate(inj, sad, use_cache=False, progress=False)
-    assert grid.loc[0, "auc"] == pytest.approx(full["auc"], abs=1e-12)
+    grid = experiment.run_grid([essex], [sad], WARP, targets=[target], ks=[5], levels=["medium"], seeds=[2], progress=False)
+    inj = experiment.inject(essex, target, 5, "medium", 2, WARP, progress=False)
+    references = sad.describe([load_image(p) for p in inj.reference_paths])
+    queries = sad.describe([load_image(p) for p in inj.query_paths])
+    whole = sad.similarity(references, queries)
+    shortcut = experiment.similarity_matrix(inj, sad, progress=False)
+    assert whole.shape == shortcut.shape == (inj.n_reference, inj.n_query)
+    np.testing.assert_allclose(shortcut, whole, rtol=0, atol=1e-12)
+    full = experiment.scores(whole, inj)
+    for metric in experiment.METRIC_KEYS:
+        assert grid.loc[0, metric] == pytest.approx(full[metric], abs=1e-12), metric
     assert grid.loc[0, "base_auc"] == pytest.approx(experiment.evaluate(essex, sad, progress=False)["auc"])
 
 

@@ -135,8 +135,12 @@ def test_run_grid_checks_every_option_before_work(ks, message, fixture_root):
         experiment.run_grid([ds], [descriptors.get("sad")], synthesis.get("warp"), ks=ks, progress=False)
     with pytest.raises(ConfigError, match=r"cannot inject k=50 views into the query set of gardenspoint: it has 12"):
         experiment.run_grid([ds], [descriptors.get("sad")], synthesis.get("warp"), ks=[10, 50], progress=False)
-    for bad in ({"targets": "query"}, {"levels": ["huge"]}, {"preset": "genwarp"}, {"n_jobs": 0}, {"backend": "spark"}):
-        with pytest.raises(ConfigError):
+    for bad, said in (({"targets": "query"}, r"targets must be a list of 'query' and/or 'reference', got 'query'"),
+                      ({"levels": ["huge"]}, r"unknown level 'huge'; choose one of small, medium, large"),
+                      ({"preset": "genwarp"}, r"unknown preset 'genwarp'; choose one of paper"),
+                      ({"n_jobs": 0}, r"n_jobs must be a non-zero integer"),
+                      ({"backend": "spark"}, r"backend must be one of loky, .*got 'spark'")):
+        with pytest.raises(ConfigError, match=said):
             experiment.run_grid([ds], [descriptors.get("sad")], synthesis.get("warp"), ks=[2], progress=False, **bad)
 
 

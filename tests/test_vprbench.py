@@ -20,6 +20,7 @@ project's metric and ground truth. Measured (this machine):
 from __future__ import annotations
 
 import functools
+import os
 
 import numpy as np
 import pytest
@@ -54,8 +55,11 @@ def corridor_as_vprbench_decoded(corridor):
     import ijg_jpeg
 
     if ijg_jpeg.program() is None:
-        pytest.skip(f"the reference IJG libjpeg decoder is not built under {ijg_jpeg.DEFAULT_HOME} "
-                    "(make setup builds it; it needs a C compiler)")
+        reason = (f"the reference IJG libjpeg decoder is not built under {ijg_jpeg.DEFAULT_HOME} "
+                  "(make setup builds it; it needs a C compiler)")
+        if os.environ.get("CI"):  # CI runs the decoder-exact tests: a missing decoder is a failure there
+            pytest.fail(reason)
+        pytest.skip(reason)
     return decode_with_ijg(tuple(corridor.reference_paths)), decode_with_ijg(tuple(corridor.query_paths))
 
 

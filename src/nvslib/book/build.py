@@ -32,7 +32,7 @@ from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_s
                      plan_lines, write_build_summary, write_registry_tables, write_town_strip)
 from .parameters import parse_overrides, with_overrides
 from .profiles import DATASET_LISTS, DESCRIPTOR_LISTS, PROFILE_ENV, PROFILES, chapters_of, inputs_of
-from .runner import ROOT_ENV, _run_one, _tag_cells, book_root
+from .runner import ROOT_ENV, _run_one, book_root
 
 BUDGET_ENV = "NVSLIB_BUDGET_MIN"
 DEFAULT_PROFILE = "paper"  # what a plain `make book` builds: about 15-20 minutes on 2 cores, whatever else is present

@@ -170,7 +170,7 @@ class GenWarpSynthesizer(Synthesizer):
         if str(root) not in sys.path:
             sys.path.insert(0, str(root))
         try:
-            import torch
+            import torch  # noqa: F401 - GenWarp's own imports need it: its absence is this error's install hint
             from genwarp import GenWarp
         except ImportError as exc:
             raise ConfigError(f"{INSTALL_HINT} (import failed: {exc})") from None
