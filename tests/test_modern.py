@@ -294,3 +294,70 @@ def test_transformers_own_resampling_is_not_the_hubs():
         ours.model.embeddings.__class__ = Dinov2Embeddings
         plain = ours.tokens(x)
     assert (hub - plain).abs().max() > 1e-2
+
+
+def sinkhorn_reference(scores: np.ndarray, dustbin: float, iterations: int) -> np.ndarray:
+    """SALAD's assignment (its paper, Sec. 3.2) in the probability domain, float64: the kernel ``exp(scores)`` with a
+    dustbin row, scaled ``iterations`` times to the marginals (each token ``1 / (n + m)``, each cluster the same, the
+    dustbin ``(n - m) / (n + m)``), then multiplied by ``n + m``. Written apart from the library's log-domain solver."""
+    m, n = scores.shape
+    kernel = np.exp(np.vstack([scores, np.full((1, n), dustbin)]))
+    rows = np.full(m + 1, 1.0 / (n + m))
+    rows[m] = (n - m) / (n + m)
+    columns = np.full(n, 1.0 / (n + m))
+    row_scale, column_scale = np.ones(m + 1), np.ones(n)
+    for _ in range(iterations):
+        row_scale = rows / (kernel @ column_scale)
+        column_scale = columns / (kernel.T @ row_scale)
+    return row_scale[:, None] * kernel * column_scale[None, :] * (n + m)
+
+
+def test_the_optimal_transport_assignment_is_the_probability_domain_sinkhorn():
+    """nvslib's own log-domain solver equals the probability-domain reference to float64 precision, for 1-4
+    iterations; three iterations (SALAD's and MegaLoc's) are used; after the column update each token's
+    assignment sums to 1; and the reference with one iteration more or less is told apart."""
+    from nvslib.descriptors.nets.sinkhorn import SINKHORN_ITERATIONS, optimal_transport_assignment
+
+    assert SINKHORN_ITERATIONS == 3
+    rng = np.random.default_rng(0)
+    scores = rng.normal(0, 2, (2, 16, 70))
+    for iterations in (1, 2, 3, 4):
+        got = torch.exp(optimal_transport_assignment(torch.from_numpy(scores), torch.tensor(1.0, dtype=torch.float64),
+                                                     iterations)).numpy()
+        for b in range(2):
+            np.testing.assert_allclose(got[b], sinkhorn_reference(scores[b], 1.0, iterations), rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(got.sum(axis=1), 1.0, rtol=1e-12)
+    three = sinkhorn_reference(scores[0], 1.0, 3)
+    assert np.abs(sinkhorn_reference(scores[0], 1.0, 4) - three).max() > 1e-4
+    assert np.abs(sinkhorn_reference(scores[0], 1.0, 2) - three).max() > 1e-4
+
+
+def test_the_sinkhorn_aggregator_is_its_method_on_its_own_layers():
+    """SALAD's head (MegaLoc's too) on self-made weights: the assignment of the reference above (3 iterations, the
+    dustbin row dropped), each cluster's weighted sum of the reduced features L2-normalised, beside the normalised
+    global token, the whole L2-normalised; the layers' own outputs (1x1 convolutions, an MLP) are the inputs. A
+    missing normalisation or another iteration count fails."""
+    torch.manual_seed(0)
+    head = SinkhornAggregator(num_channels=24, num_clusters=8, cluster_dim=6, token_dim=10, mlp_dim=32).double().eval()
+    with torch.no_grad():
+        head.dust_bin.fill_(0.7)
+        head.score[3].weight.mul_(40)  # peaked scores, as a trained head's: the iterations still move the plan
+        x, token = torch.randn(2, 24, 5, 7, dtype=torch.float64), torch.randn(2, 24, dtype=torch.float64)
+        got = head((x, token)).numpy()
+        features = head.cluster_features(x).flatten(2).numpy()  # (b, cluster_dim, n)
+        scores = head.score(x).flatten(2).numpy()  # (b, clusters, n)
+        tokens = head.token_features(token).numpy()
+
+    def unit(v, axis=-1):
+        return v / np.linalg.norm(v, axis=axis, keepdims=True)
+
+    for b in range(2):
+        assignment = sinkhorn_reference(scores[b], 0.7, 3)[:-1]  # (clusters, n), the dustbin dropped
+        local = unit(features[b] @ assignment.T, axis=0)  # (cluster_dim, clusters), each cluster normalised
+        expected = unit(np.concatenate([unit(tokens[b]), local.ravel()]))
+        np.testing.assert_allclose(got[b], expected, rtol=1e-9, atol=1e-12)
+        four_iterations = unit(features[b] @ sinkhorn_reference(scores[b], 0.7, 4)[:-1].T, axis=0)
+        clusters_unnormalised = features[b] @ assignment.T
+        for wrong_local in (four_iterations, clusters_unnormalised):
+            wrong = unit(np.concatenate([unit(tokens[b]), wrong_local.ravel()]))
+            assert np.abs(got[b] - wrong).max() > 1e-4
