@@ -162,6 +162,17 @@ def corridor():
 REPO = Path(__file__).resolve().parents[1]
 
 
+def copy_book_sources(dest: Path, *files: str) -> Path:
+    """The book's sources as a build reads them, copied to ``dest``: ``book/`` (without its results), ``notebooks/``,
+    ``_config.yml``, ``_toc.yml`` and the checkout's ``files``, their times kept (so ``make`` finds a set-up
+    ``.venv`` as it does in the checkout)."""
+    for part in ("book", "notebooks"):
+        shutil.copytree(REPO / part, dest / part, ignore=shutil.ignore_patterns("results"))
+    for part in ("_config.yml", "_toc.yml", *files):
+        shutil.copy2(REPO / part, dest / part)
+    return dest
+
+
 def build_wheel_venv(work: Path) -> dict:
     """A fresh virtual environment holding nvslib from ``pip wheel .``; its dependencies come from the test
     environment's site-packages (a path file), but not the editable nvslib, and it runs outside the source tree."""
@@ -242,11 +253,7 @@ def book_with_your_data(tmp_path_factory, rendered_town):
     site = work / "site-packages"  # the plugin installed as a distribution (its dist-info and entry point)
     run(sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", "--target",
         str(site), str(PLUGIN), env=os.environ)
-    root = work / "book-root"
-    for part in ("book", "notebooks"):
-        shutil.copytree(REPO / part, root / part, ignore=shutil.ignore_patterns("results"))
-    for part in ("_config.yml", "_toc.yml"):
-        shutil.copy(REPO / part, root / part)
+    root = copy_book_sources(work / "book-root")
     spec = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())
     chapters = [c | {"parameters": c["parameters"] | {"datasets": ["corridor"]} | ({k: GRID[k] for k in GRID if k in c["parameters"]}
                                                                                    if c["name"] in ("grid", "reference_grid") else {})}

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO, write_images
+from conftest import REPO, copy_book_sources, write_images
 
 GUIDE = REPO / "book" / "guide"
 PAGES = [REPO / "README.md", *sorted(GUIDE.glob("*.md"))]
@@ -115,12 +115,8 @@ def scratch_checkout(tmp_path: Path) -> Path:
     """A folder laid out as a checkout, with a ``.venv`` of its own (no pip of its own: the checkout's packages,
     nvslib's editable install among them, are on its path; ``pip`` and ``nvslib`` are the console scripts pip
     writes)."""
-    scratch = tmp_path / "checkout"
-    for part in ("book", "notebooks"):
-        shutil.copytree(REPO / part, scratch / part, ignore=shutil.ignore_patterns("results"))
+    scratch = copy_book_sources(tmp_path / "checkout")
     shutil.copytree(REPO / "examples", scratch / "examples", ignore=shutil.ignore_patterns("build", "*.egg-info"))
-    for part in ("_config.yml", "_toc.yml"):
-        shutil.copy(REPO / part, scratch / part)
     (scratch / "src").symlink_to(REPO / "src", target_is_directory=True)
     venv = scratch / ".venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
@@ -180,11 +176,7 @@ def test_the_documented_rerun_commands_run_verbatim(tmp_path, town):
     provenance box."""
     commands = rerun_commands()
     assert len(commands) == 4 and sum("--param" in c for c in commands) == 2
-    scratch = tmp_path / "scratch"
-    for part in ("book", "notebooks"):
-        shutil.copytree(REPO / part, scratch / part, ignore=shutil.ignore_patterns("results"))
-    for part in ("_config.yml", "_toc.yml", "Makefile", "pyproject.toml", "constraints.txt"):
-        shutil.copy2(REPO / part, scratch / part)  # their times kept: make finds .venv set up, as in the checkout
+    scratch = copy_book_sources(tmp_path / "scratch", "Makefile", "pyproject.toml", "constraints.txt")
     (scratch / ".venv").symlink_to(REPO / ".venv")
     env = {**os.environ, "NVSLIB_BOOK_ROOT": str(scratch), "NVSLIB_DATA": str(tmp_path / "empty"), "NVSLIB_OFFLINE": "1",
            "MPLBACKEND": "Agg"}
