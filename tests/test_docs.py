@@ -15,6 +15,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 import textwrap
 from pathlib import Path
 
@@ -123,8 +124,7 @@ def scratch_checkout(tmp_path: Path) -> Path:
     python = venv / "bin" / "python"
     purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                              capture_output=True, text=True, check=True).stdout.strip()
-    checkout_site = subprocess.run([sys.executable, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                                   capture_output=True, text=True, check=True).stdout.strip()
+    checkout_site = sysconfig.get_paths()["purelib"]  # this interpreter's: the checkout's .venv
     Path(purelib, "checkout-packages.pth").write_text(f"import site; site.addsitedir({checkout_site!r})\n")
     for script, module in (("pip", "pip._internal.cli.main"), ("nvslib", "nvslib.cli")):
         path = venv / "bin" / script
