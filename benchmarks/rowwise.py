@@ -1,4 +1,4 @@
-"""The extra-views study's row-by-row scoring (:func:`nvslib.augment.database.rowwise_similarity`), in one run:
+"""The extra-views study's row-by-row scoring (:func:`nvslib.scoring.score_rows`, the one scoring path of the grid and the extra-views study), in one run:
 each image against all queries with ``pairwise_similarity`` (the queries' part, HOG's and HDC-SIFT's L2
 normalisation or SAD's NaN masks, made again for every image, as before) and with ``query_scorer`` (made once).
 Both must give the same bits.

@@ -1,4 +1,6 @@
-# One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters.
+# One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters. A parameter has
+# one spelling in every chapter: lists are plural (datasets, descriptors_used, targets, ks, levels, seeds), also
+# where a chapter takes one value (ks: [10]).
 # part: paper (the paper's tables and figures) or beyond; the profiles (nvslib.book.PROFILES) read it.
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
 # Descriptors are selected from the registry: a list of names, {tags: [...], names: [...]} or all (every registered
@@ -33,8 +35,9 @@ chapters:
       <<: *defaults
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
-      k: 10
-      level: small
+      targets: [query, reference]
+      ks: [10]
+      levels: [small]
       seeds: [0]
       preset: paper
   - name: grid
@@ -74,7 +77,7 @@ chapters:
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       query_index: 40
-      seed: 0
+      seeds: [0]
       levels: [small, medium, large]
   - name: pr_curves
     part: paper
@@ -84,9 +87,9 @@ chapters:
       <<: *defaults
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
-      k: 100
-      level: large
-      seed: 0
+      ks: [100]
+      levels: [large]
+      seeds: [0]
   - name: reproduction
     part: paper
     notebook: notebooks/15_reproduction.ipynb
@@ -123,7 +126,7 @@ chapters:
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
       ks: [10, 50, 100]
-      level: medium
+      levels: [medium]
       seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
   - name: wide_viewpoints
     part: beyond
@@ -134,7 +137,7 @@ chapters:
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
       synthesizer_options: {}   # warp: each dataset's scene prior (depth) and camera frame
-      k: 50
+      ks: [50]
       angles: [0, 5, 10, 20, 30, 45]
       seeds: [0, 1, 2, 3, 4]
   - name: fidelity
@@ -151,14 +154,12 @@ chapters:
     notebook: notebooks/13_why_auc_moves.ipynb
     output: book/results/13_why_auc_moves.ipynb
     parameters:
-      dataset: corridor
-      descriptor_name: sad
-      target: query
-      k: 100
-      level: large
-      seed: 0
-      grid_ks: [10, 50, 100]
-      grid_levels: [medium, large]
+      datasets: [corridor]        # the chapter studies the first dataset, descriptor and target set
+      descriptors_used: [sad]
+      targets: [query]
+      ks: [10, 50, 100]           # the decomposition's grid; the case: the largest k at the last level, the first seed
+      levels: [medium, large]
+      seeds: [0]
       synthesizer_name: warp
       synthesizer_options: {}
       n_examples: 6

@@ -15,6 +15,18 @@ import pytest
 from PIL import Image
 
 
+def pytest_sessionfinish(session, exitstatus):
+    """Under CI (``$CI`` set, as ``.ci/run`` sets it) a skipped test fails the run: CI installs everything the
+    suite needs (torch, papermill, Chromium, the IJG decoder, actionlint), so a skip there means a check that did
+    not run while the run looked green."""
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    skipped = reporter.stats.get("skipped", []) if reporter is not None else []
+    if os.environ.get("CI") and skipped and exitstatus == pytest.ExitCode.OK:
+        reporter.write_line(f"{len(skipped)} test(s) skipped under CI, which installs what every test needs: "
+                            + "; ".join(str(r.longrepr[-1]) if isinstance(r.longrepr, tuple) else str(r.longrepr)
+                                        for r in skipped[:5]), red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
 
 @pytest.fixture(autouse=True)
 def isolated_cache(tmp_path_factory, monkeypatch):

@@ -145,3 +145,24 @@ def test_the_arms_give_the_same_rows_in_one_process_and_in_two(corridor):
                                      descriptors.get(row["descriptor"]), row["rule"])
         expected = experiment.scores(S, held)
         assert expected == {k: row[k] for k in expected}, row
+
+
+def test_an_arms_role_not_its_label_drives_the_verdict_and_the_colours():
+    """Arms labelled freely: the verdict finds the oracle and the synthetic arm by their ``role``, and the figure
+    colours each by role (controls each their own colour); an unknown role is one clear error."""
+    import matplotlib.colors as mcolors
+
+    from nvslib import figures
+
+    change = pd.DataFrame({"query_lateral": 0.5, "descriptor": "sad", "arm": ["exact view", "my warp", "copies", "decoys"],
+                           "role": ["oracle", "synthetic", "control", "control"], "base": 0.4,
+                           "with views": [0.8, 0.6, 0.4, 0.3], "delta": [0.4, 0.2, 0.0, -0.1], "ci_low": [0.3, 0.1, 0.0, -0.2],
+                           "ci_high": [0.5, 0.3, 0.0, -0.01], "effect": ["helps", "helps", "no measurable change", "hurts"]})
+    (line,) = augment.verdict_lines(change, "town")
+    assert "Share of the oracle's gain reached: my warp 50%." in line
+    fig = figures.augmentation_curves(change)
+    drawn = {l.get_label(): mcolors.to_hex(l.get_color()) for l in fig.axes[0].get_lines()}
+    assert drawn["exact view"] == figures.ARM_COLOURS["oracle"] and drawn["my warp"] == figures.ARM_COLOURS["synthetic"]
+    assert drawn["copies"] != drawn["decoys"] and {drawn["copies"], drawn["decoys"]} <= set(figures.ARM_COLOURS["control"])
+    with pytest.raises(ConfigError, match="role must be one of base, synthetic, oracle, control, got 'oracel'"):
+        augment.Synthesized(synthesis.get("identity"), "x", role="oracel")

@@ -114,11 +114,11 @@ def test_rendered_dataset_needs_no_download(tmp_path, monkeypatch):
     monkeypatch.setenv("NVSLIB_OFFLINE", "1")  # rendering is not a download
     spec = dataclasses.replace(datasets.DATASETS["rendered"], source=datasets.RenderedSource(n=5, held_out=2))
     monkeypatch.setitem(datasets.DATASETS, "rendered", spec)
-    assert not datasets.available()["rendered"]
+    assert not datasets.present()["rendered"]
     ds = datasets.load("rendered")
     assert ds.n_query == 5 and len(ds.held_out_paths) == 2 and ds.reference_paths[0].suffix == ".png"
     assert str(ds.reference_paths[0]).startswith(str(tmp_path.parent))  # under the (test) cache, not the data root
-    assert datasets.available()["rendered"]
+    assert datasets.present()["rendered"]
 
 
 def test_the_real_stereo_pair_right_view_from_its_true_depth():

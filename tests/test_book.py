@@ -37,20 +37,53 @@ def test_spec_parameters_exist_in_their_notebook(chapter):
 @pytest.mark.parametrize("profile", list(book.PROFILES))
 def test_every_grid_chapter_of_every_profile_is_a_valid_grid_spec(profile):
     """The grid chapters' parameters are :class:`nvslib.experiment.GridSpec` fields: checked here, as run_grid will.
-    The grid chapters are those with ``ks`` and ``levels`` or one ``level`` (the controls chapter runs its grid at one
-    level: ``levels=[level]``)."""
+    The grid chapters are those with ``ks`` and ``levels`` (the controls chapter runs its grid at one level,
+    ``levels: [medium]``; the PR curves and the why-AUC-moves case draw one injection of the grid's kind)."""
     from nvslib import experiment
 
     fields = set(experiment.GridSpec.__dataclass_fields__)
     grids = [c for c in build.chapters_of(REPO / "book" / "chapters.yml", None, profile)
-             if "ks" in c.get("parameters", {}) and {"levels", "level"} & set(c["parameters"])]
-    assert {c["name"] for c in grids} == {"grid", "reference_grid", "uncertainty", "controls"}
+             if {"ks", "levels"} <= set(c.get("parameters", {}))]
+    assert {c["name"] for c in grids} == {"grid", "reference_grid", "uncertainty", "controls", "query_vs_reference",
+                                          "pr_curves", "why_auc_moves"}
     for chapter in grids:
         parameters = dict(chapter["parameters"])
-        if "level" in parameters:
-            parameters["levels"] = [parameters.pop("level")]
         spec = experiment.GridSpec(**{k: v for k, v in parameters.items() if k in fields})
         assert sorted(spec.ks) == sorted(parameters["ks"]) and set(spec.levels) == set(parameters["levels"])
+
+
+def test_a_chapter_parameter_has_one_spelling_and_one_type():
+    """Across ``book/chapters.yml`` and the notebooks' parameter cells, a parameter name means one thing with one
+    type: the lists are plural (``datasets``, ``descriptors_used``, ``targets``, ``ks``, ``levels``, ``seeds``), also
+    where a chapter takes one value; the old singular spellings are gone."""
+    import yaml
+
+    gone = {"k", "level", "seed", "target", "dataset", "descriptor_name", "grid_ks", "grid_levels"}
+    plural = {"datasets", "descriptors_used", "targets", "ks", "levels", "seeds", "angles", "positions", "query_offsets"}
+    types: dict[str, set] = {}
+    chapters = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())["chapters"]
+    for chapter in chapters:
+        defaults = notebook_defaults(REPO / chapter["notebook"])
+        for name, value in {**defaults, **chapter.get("parameters", {})}.items():
+            assert name not in gone, f"{chapter['name']}: {name!r} is an old spelling"
+            types.setdefault(name, set()).add("list" if isinstance(value, list) else type(value).__name__)
+    for name in plural & set(types):
+        assert types[name] <= {"list", "dict", "str"}, (name, types[name])  # a list, or a selection ({tags}, "all")
+    mixed = {name: kinds for name, kinds in types.items() if len(kinds - {"dict", "str"} if name in plural else kinds) > 1}
+    assert not mixed, mixed
+
+
+def notebook_defaults(path) -> dict:
+    """The values of a notebook's ``parameters`` cell."""
+    import ast
+
+    nb = json.loads(path.read_text())
+    cell = next(c for c in nb["cells"] if "parameters" in c.get("metadata", {}).get("tags", []))
+    values = {}
+    for node in ast.parse("".join(cell["source"])).body:
+        if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name):
+            values[node.targets[0].id] = ast.literal_eval(node.value)
+    return values
 
 
 def test_notebook_sources_are_stripped_and_valid():

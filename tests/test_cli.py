@@ -35,8 +35,9 @@ def test_evaluate_table(corridor, capsys):
         (["evaluate", "--dataset", "tokyo", "--descriptor", "sad"], "unknown dataset 'tokyo'"),
         (["evaluate", "--dataset", "corridor", "--descriptor", "vlad"], "unknown descriptor 'vlad'"),
         (["evaluate", "--dataset", "sfu", "--descriptor", "sad", "--no-download", "--root", "/nonexistent"], "not present"),
-        (["evaluate", "--dataset", "corridor", "--descriptor", "boq", "--option", "backbone=vgg"], "backbone must be one of"),
-        (["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--option", "cells"], "--option takes KEY=VALUE"),
+        (["evaluate", "--dataset", "corridor", "--descriptor", "boq", "--descriptor-option", "backbone=vgg"], "backbone must be one of"),
+        (["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--descriptor-option", "cells"], "--descriptor-option takes KEY=VALUE"),
+        (["grid", "--dataset", "corridor", "--descriptor", "sad", "--synthesizer-option", "depth"], "--synthesizer-option takes KEY=VALUE"),
     ],
 )
 def test_user_errors_are_one_line(args, message):
@@ -55,11 +56,11 @@ def test_listings(fixture_root, capsys):
 
 
 def test_descriptor_options_on_the_command_line(corridor, capsys):
-    """``--option KEY=VALUE`` reaches the descriptor, with Python literals read as such: HOG with 32-pixel cells
-    (and blocks) differs from the default."""
+    """``--descriptor-option KEY=VALUE`` (and nvslib 0.2's ``--option``) reaches the descriptor, with Python
+    literals read as such: HOG with 32-pixel cells (and blocks) differs from the default."""
     assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--json"]) == 0
     default = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--option", "cell=32",
+    assert cli.main(["evaluate", "--dataset", "corridor", "--descriptor", "hog", "--descriptor-option", "cell=32",
                      "--option", "block=32", "--option", "stride=16", "--json"]) == 0
     coarse = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert coarse["auc"] != default["auc"]

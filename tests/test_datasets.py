@@ -64,11 +64,19 @@ def test_numeric_stems_sort_by_value(tmp_path):
     assert [p.stem for p in ds.reference_paths] == ["0", "1", "2", "9", "10", "11"]
 
 
-def test_available(fixture_root, tmp_path):
-    present = datasets.available(fixture_root)
+def test_available_names_and_present_says_which_are_on_disk(fixture_root, tmp_path):
+    """``available()`` is the registered names, as the descriptor and synthesizer registries' are; ``present()``
+    maps each to whether it is on disk."""
+    from nvslib import descriptors, synthesis
+
+    for registry in (datasets, descriptors, synthesis):
+        names = registry.available()
+        assert isinstance(names, list) and names and all(isinstance(n, str) for n in names)
+    assert datasets.available() == list(datasets.present(fixture_root))
+    present = datasets.present(fixture_root)
     assert all(present[name] for name in ("gardenspoint", "sfu", "stlucia", "corridor", "essex3in1"))
     assert not present["rendered"]  # generated on first load, not part of the fixture tree
-    empty = datasets.available(tmp_path / "empty")
+    empty = datasets.present(tmp_path / "empty")
     assert empty["corridor"]  # bundled with the package
     assert not any(v for k, v in empty.items() if k != "corridor")
 

@@ -200,3 +200,31 @@ def test_side_by_side_shows_every_paper_column_and_ours_where_computed():
     assert joined.loc["Corridor", ("Patch", "paper")] == paper.loc["corridor", "patchnetvlad"]
     nowhere = tables.side_by_side(ours, tables.paper_table("IV", "query", 20, "medium"))  # the paper has no k = 20
     assert nowhere.empty and nowhere.columns.nlevels == 2 and list(nowhere.index) == ["Corridor"]
+
+
+def test_grid_rows_are_stored_with_their_metric_names_and_the_list_is_declared_once(essex):
+    """A cached grid row is a table with a named field per metric (and ``seconds``), read back by name; a warm
+    grid reads them back to the same table; and no list in the library spells the metrics out (three names or more)
+    but ``metrics.METRICS`` itself (a figure's choice of two panels, AUC and recall@1, is not the list)."""
+    import ast
+    from pathlib import Path
+
+    from nvslib import metrics
+    from nvslib.paths import cache_dir
+
+    first = experiment.run_grid([essex], [descriptors.get("sad")], WARP, ks=[3], levels=["small"], progress=False)
+    stored = [np.load(p) for p in (cache_dir() / "grid").rglob("*.npy")]
+    assert len(stored) == 2  # the base row and the one configuration's row
+    assert sorted(r.dtype.names for r in stored) == sorted([metrics.METRICS, (*metrics.METRICS, "seconds")])
+    again = experiment.run_grid([essex], [descriptors.get("sad")], WARP, ks=[3], levels=["small"], progress=False)
+    pd.testing.assert_frame_equal(first, again)
+    names = set(metrics.METRICS)
+    lists = []
+    for path in (Path(experiment.__file__).parent).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.List, ast.Tuple, ast.Set)):
+                spelled = {e.value for e in node.elts if isinstance(e, ast.Constant)} & names
+                if len(spelled) >= 3:
+                    lists.append(f"{path.name}:{node.lineno}")
+    assert lists == [], lists  # METRICS = ("auc", *(f"recall@{k}" for k in SUMMARY_KS), "r@100p"): not spelled out
+    assert metrics.METRICS == ("auc", "recall@1", "recall@5", "recall@10", "r@100p")

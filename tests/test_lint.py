@@ -28,3 +28,24 @@ def test_ruff_is_seen_to_find_an_unused_import(tmp_path):
     out = subprocess.run([find_ruff_bin(), "check", "--no-cache", "--config", str(REPO / "pyproject.toml"), str(bad)],
                          capture_output=True, text=True)
     assert out.returncode == 1 and "F401" in out.stdout, out.stdout + out.stderr
+
+
+def test_the_library_raises_its_own_errors():
+    """Every ``raise`` in ``src/nvslib`` raises one of :mod:`nvslib.errors`' classes (so the command line prints
+    it on one line and a caller can catch ``NvslibError``), a re-raise, ``NotImplementedError`` in an abstract
+    method, the build's ``Stopped``, or the reproduction check's ``AssertionError`` (a notebook's assertion)."""
+    import ast
+
+    from nvslib import errors
+
+    own = {name for name, value in vars(errors).items() if isinstance(value, type) and issubclass(value, Exception)}
+    allowed = own | {"NotImplementedError", "Stopped", "AssertionError"}
+    found = []
+    for path in (REPO / "src" / "nvslib").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                call = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                name = call.id if isinstance(call, ast.Name) else call.attr if isinstance(call, ast.Attribute) else ""
+                if name[:1].isupper() and name not in allowed:
+                    found.append(f"{path.relative_to(REPO)}:{node.lineno} raises {name}")
+    assert not found, found

@@ -22,6 +22,7 @@ from nvslib.errors import ConfigError, WeightsError
 torch = pytest.importorskip("torch")
 from nvslib.descriptors.nets.boq import BagOfQueries  # noqa: E402  (the networks need torch)
 from dinov2_reference import DinoV2 as HubViT  # noqa: E402  (nvslib 0.3's own ViT: the checkpoints' layout)
+from vpr_heads_reference import boq_head, megaloc_head, salad_head, sinkhorn, unit  # noqa: E402
 from nvslib.descriptors.nets.dinov2 import DinoV2  # noqa: E402
 from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet  # noqa: E402
 from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402
@@ -101,6 +102,18 @@ def descriptor_name(key: str) -> str:
     return key.split("-")[0]
 
 
+def save_checkpoint(key: str, state: dict, folder):
+    """``state`` written as the release writes it: MegaLoc a safetensors file, SALAD under ``state_dict``."""
+    path = folder / WEIGHTS[key].filename
+    if path.suffix == ".safetensors":
+        from safetensors.torch import save_file
+
+        save_file({k: v.contiguous() for k, v in state.items()}, str(path))
+    else:
+        torch.save({"state_dict": state} if key == "salad" else state, path)
+    return path
+
+
 @pytest.mark.parametrize("key", list(CASES))
 def test_checkpoint_with_the_upstream_keys_loads_strictly_and_describes(key, tmp_path):
     state = tiny_state(key)
@@ -109,15 +122,8 @@ def test_checkpoint_with_the_upstream_keys_loads_strictly_and_describes(key, tmp
         assert not any("mask_token" in k for k in state)  # MegaLoc's own ViT has none; the hub DINOv2 has one
     if key == "boq-resnet50":
         assert not any(k.startswith("backbone.net.7") for k in state)  # crop_last_block: no layer4
-    path = tmp_path / WEIGHTS[key].filename
-    if path.suffix == ".safetensors":  # MegaLoc publishes a safetensors file
-        from safetensors.torch import save_file
-
-        save_file({k: v.contiguous() for k, v in state.items()}, str(path))
-    else:
-        torch.save({"state_dict": state} if key == "salad" else state, path)
     options, dims = CASES[key]
-    d = descriptors.get(descriptor_name(key), weights_file=str(path), **options)
+    d = descriptors.get(descriptor_name(key), weights_file=str(save_checkpoint(key, state, tmp_path)), **options)
     imgs = images(3)
     f = d.describe(imgs)
     assert f.shape == (3, dims) and f.dtype == np.float32
@@ -296,22 +302,6 @@ def test_transformers_own_resampling_is_not_the_hubs():
     assert (hub - plain).abs().max() > 1e-2
 
 
-def sinkhorn_reference(scores: np.ndarray, dustbin: float, iterations: int) -> np.ndarray:
-    """SALAD's assignment (its paper, Sec. 3.2) in the probability domain, float64: the kernel ``exp(scores)`` with a
-    dustbin row, scaled ``iterations`` times to the marginals (each token ``1 / (n + m)``, each cluster the same, the
-    dustbin ``(n - m) / (n + m)``), then multiplied by ``n + m``. Written apart from the library's log-domain solver."""
-    m, n = scores.shape
-    kernel = np.exp(np.vstack([scores, np.full((1, n), dustbin)]))
-    rows = np.full(m + 1, 1.0 / (n + m))
-    rows[m] = (n - m) / (n + m)
-    columns = np.full(n, 1.0 / (n + m))
-    row_scale, column_scale = np.ones(m + 1), np.ones(n)
-    for _ in range(iterations):
-        row_scale = rows / (kernel @ column_scale)
-        column_scale = columns / (kernel.T @ row_scale)
-    return row_scale[:, None] * kernel * column_scale[None, :] * (n + m)
-
-
 def test_the_optimal_transport_assignment_is_the_probability_domain_sinkhorn():
     """nvslib's own log-domain solver equals the probability-domain reference to float64 precision, for 1-4
     iterations; three iterations (SALAD's and MegaLoc's) are used; after the column update each token's
@@ -325,11 +315,11 @@ def test_the_optimal_transport_assignment_is_the_probability_domain_sinkhorn():
         got = torch.exp(optimal_transport_assignment(torch.from_numpy(scores), torch.tensor(1.0, dtype=torch.float64),
                                                      iterations)).numpy()
         for b in range(2):
-            np.testing.assert_allclose(got[b], sinkhorn_reference(scores[b], 1.0, iterations), rtol=1e-10, atol=1e-13)
+            np.testing.assert_allclose(got[b], sinkhorn(scores[b], 1.0, iterations), rtol=1e-10, atol=1e-13)
         np.testing.assert_allclose(got.sum(axis=1), 1.0, rtol=1e-12)
-    three = sinkhorn_reference(scores[0], 1.0, 3)
-    assert np.abs(sinkhorn_reference(scores[0], 1.0, 4) - three).max() > 1e-4
-    assert np.abs(sinkhorn_reference(scores[0], 1.0, 2) - three).max() > 1e-4
+    three = sinkhorn(scores[0], 1.0, 3)
+    assert np.abs(sinkhorn(scores[0], 1.0, 4) - three).max() > 1e-4
+    assert np.abs(sinkhorn(scores[0], 1.0, 2) - three).max() > 1e-4
 
 
 def test_the_sinkhorn_aggregator_is_its_method_on_its_own_layers():
@@ -344,20 +334,118 @@ def test_the_sinkhorn_aggregator_is_its_method_on_its_own_layers():
         head.score[3].weight.mul_(40)  # peaked scores, as a trained head's: the iterations still move the plan
         x, token = torch.randn(2, 24, 5, 7, dtype=torch.float64), torch.randn(2, 24, dtype=torch.float64)
         got = head((x, token)).numpy()
+        state = {k: v.numpy() for k, v in head.state_dict().items()}
         features = head.cluster_features(x).flatten(2).numpy()  # (b, cluster_dim, n)
         scores = head.score(x).flatten(2).numpy()  # (b, clusters, n)
         tokens = head.token_features(token).numpy()
 
-    def unit(v, axis=-1):
-        return v / np.linalg.norm(v, axis=axis, keepdims=True)
-
     for b in range(2):
-        assignment = sinkhorn_reference(scores[b], 0.7, 3)[:-1]  # (clusters, n), the dustbin dropped
+        assignment = sinkhorn(scores[b], 0.7, 3)[:-1]  # (clusters, n), the dustbin dropped
         local = unit(features[b] @ assignment.T, axis=0)  # (cluster_dim, clusters), each cluster normalised
         expected = unit(np.concatenate([unit(tokens[b]), local.ravel()]))
         np.testing.assert_allclose(got[b], expected, rtol=1e-9, atol=1e-12)
-        four_iterations = unit(features[b] @ sinkhorn_reference(scores[b], 0.7, 4)[:-1].T, axis=0)
+        # the reference module's head, from the raw state dict, is the same (it is what the end-to-end test uses)
+        np.testing.assert_allclose(got[b], salad_head(x[b].flatten(1).numpy(), token[b].numpy(), state, ""), rtol=1e-9, atol=1e-12)
+        four_iterations = unit(features[b] @ sinkhorn(scores[b], 0.7, 4)[:-1].T, axis=0)
         clusters_unnormalised = features[b] @ assignment.T
         for wrong_local in (four_iterations, clusters_unnormalised):
             wrong = unit(np.concatenate([unit(tokens[b]), wrong_local.ravel()]))
             assert np.abs(got[b] - wrong).max() > 1e-4
+
+
+def test_the_bag_of_queries_head_is_its_method_on_its_own_layers():
+    """BoQ's head on self-made weights equals the numpy reference (``vpr_heads_reference.boq_head``: encoder layers,
+    queries refined by self-attention, cross-attention, the rows' ``fc``, L2) to float64 precision; the reference
+    without the queries' self-attention, without the final L2, or with ``fc``'s weight read transposed is told
+    apart."""
+    torch.manual_seed(0)
+    head = BagOfQueries(in_channels=24, proj_channels=128, num_queries=4, num_layers=2, row_dim=3).double().eval()
+    x = torch.randn(2, 24, 5, 7, dtype=torch.float64)
+    with torch.no_grad():
+        got = head(x).numpy()
+    state = {k: v.numpy() for k, v in head.state_dict().items()}
+    assert got.shape == (2, 128 * 3)
+    for b in range(2):
+        expected = boq_head(x[b].numpy(), state, "")
+        np.testing.assert_allclose(got[b], expected, rtol=1e-9, atol=1e-12)
+        transposed = dict(state)
+        transposed["fc.weight"] = state["fc.weight"][:, ::-1]  # the stacked queries read in the other order
+        for wrong in (boq_head(x[b].numpy(), state, "", query_self_attention=False),
+                      boq_head(x[b].numpy(), state, "", normalise_output=False),
+                      boq_head(x[b].numpy(), transposed, "")):
+            assert np.abs(got[b] - wrong).max() > 1e-4
+
+
+def reference_descriptor(key: str, state: dict, imgs: list, **wrong) -> np.ndarray:
+    """The release pipeline of ``key`` from uint8 images, apart from the library: each method's evaluation transform
+    (torchvision, as upstream), the test suite's reference DINOv2 (or torchvision's ResNet-50 trunk) in float64 on the
+    checkpoint's weights, and the numpy head of ``vpr_heads_reference``."""
+    from torchvision import transforms as T
+    import torchvision.transforms.functional as tfm
+
+    mean, std = [0.485, 0.456, 0.406], [0.229, 0.224, 0.225]
+    prefix = {"megaloc": "backbone.", "salad": "backbone.model.", "boq-dinov2": "backbone.dino.",
+              "boq-resnet50": "backbone.net."}[key]
+    if key == "boq-resnet50":
+        import torchvision
+
+        r = torchvision.models.resnet50(weights=None)
+        trunk = torch.nn.Sequential(r.conv1, r.bn1, r.relu, r.maxpool, r.layer1, r.layer2, r.layer3)
+    else:
+        trunk = HubViT(embed_dim=128, depth=2, num_patches=16, mask_token=key != "megaloc", explicit_attention=key == "megaloc")
+    trunk.load_state_dict({k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)}, strict=True)
+    trunk = trunk.double().eval()
+    numpy_state = {k: v.double().numpy() for k, v in state.items() if k.startswith("aggregator.")}
+    transform = {
+        "megaloc": T.Compose([T.ToTensor(), T.Normalize(mean, std)]),
+        "salad": T.Compose([T.ToPILImage(), T.Resize((322, 322), interpolation=T.InterpolationMode.BILINEAR), T.ToTensor(),
+                            T.Normalize(mean, std)]),
+        "boq-dinov2": T.Compose([T.ToTensor(), T.Resize((322, 322), interpolation=T.InterpolationMode.BICUBIC, antialias=True),
+                                 T.Normalize(mean, std)]),
+        "boq-resnet50": T.Compose([T.ToTensor(), T.Resize((384, 384), interpolation=T.InterpolationMode.BICUBIC, antialias=True),
+                                   T.Normalize(mean, std)]),
+    }[key]
+    out = []
+    for img in imgs:
+        x = transform(img)[None]
+        if key == "megaloc":  # MegaLoc's forward: the nearest multiples of 14, antialiased
+            h, w = x.shape[-2:]
+            x = tfm.resize(x, [round(h / 14) * 14, round(w / 14) * 14], antialias=True)
+        with torch.no_grad():
+            if key == "boq-resnet50":
+                out.append(boq_head(trunk(x.double())[0].numpy(), numpy_state, **wrong))
+                continue
+            tokens = trunk.tokens(x.double())
+            if key == "boq-dinov2":  # every block, no final norm, the patch tokens as a map
+                patches = tokens[0, 1:].numpy().T
+                out.append(boq_head(patches.reshape(-1, x.shape[-2] // 14, x.shape[-1] // 14), numpy_state, **wrong))
+                continue
+            tokens = trunk.norm(tokens)[0].numpy()
+        head = megaloc_head if key == "megaloc" else lambda f, t, s, **o: salad_head(f, t, s, "aggregator.", **o)
+        out.append(head(tokens[1:].T, tokens[0], numpy_state, **wrong))
+    return np.stack(out)
+
+
+WRONG_HEADS = {"megaloc": ({"iterations": 4}, {"normalise_clusters": False}, {"normalise_output": False}),
+               "salad": ({"iterations": 2}, {"normalise_clusters": False}),
+               "boq-dinov2": ({"query_self_attention": False}, {"normalise_output": False}),
+               "boq-resnet50": ({"query_self_attention": False},)}
+
+
+@pytest.mark.parametrize("key", list(CASES))
+def test_the_descriptor_from_uint8_images_is_the_reference_pipeline(key, tmp_path):
+    """End to end: ``describe`` of uint8 images with a self-made checkpoint in the release's format equals the
+    reference pipeline (``reference_descriptor``) to float32 precision; the reference with a wrong Sinkhorn
+    iteration count or a missing normalisation is told apart by more than ten times that tolerance."""
+    state = tiny_state(key)
+    if key in ("megaloc", "salad"):  # peaked scores, as a trained head's, so the Sinkhorn iterations matter
+        prefix = "aggregator.agg." if key == "megaloc" else "aggregator."
+        state[prefix + "score.3.weight"] = state[prefix + "score.3.weight"] * 40
+    d = descriptors.get(descriptor_name(key), weights_file=str(save_checkpoint(key, state, tmp_path)), **CASES[key][0])
+    imgs = images(2)
+    got = d.describe(imgs)
+    expected = reference_descriptor(key, state, imgs)
+    tolerance = 2e-6  # measured: at most 3.1e-7 (float32 network against the float64 reference)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=tolerance)
+    for wrong in WRONG_HEADS[key]:
+        assert np.abs(got - reference_descriptor(key, state, imgs, **wrong)).max() > 10 * tolerance, wrong

@@ -383,7 +383,7 @@ def test_every_learned_descriptor_downloads_and_evaluates_from_the_wheel(wheel_v
     for name, options, key, dataset in LEARNED_RUNS:
         args = ["evaluate", "--dataset", dataset, "--descriptor", name, "--json"]
         for option, value in options.items():
-            args += ["--option", f"{option}={value}"]
+            args += ["--descriptor-option", f"{option}={value}"]
         out = run_installed(wheel_venv, *args, env=env, program=[str(wheel_venv["python"]), str(driver)], timeout=900)
         assert out.returncode == 0, (name, options, out.stderr[-3000:])
         assert "Traceback" not in out.stderr

@@ -20,7 +20,8 @@ import nvslib
 def test_one_version_everywhere():
     out = subprocess.run([sys.executable, "-m", "nvslib.cli", "--version"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == f"nvslib {nvslib.__version__}", out
-    assert tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"] == nvslib.__version__ == "0.2.0"
+    assert tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"] == nvslib.__version__
+    assert re.fullmatch(r"\d+\.\d+\.\d+", nvslib.__version__)
     assert yaml.safe_load((REPO / "CITATION.cff").read_text())["version"] == nvslib.__version__
     first = next(line for line in (REPO / "CHANGELOG.md").read_text().splitlines() if line.startswith("## "))
     assert first.startswith(f"## {nvslib.__version__} ")

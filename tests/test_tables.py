@@ -56,7 +56,7 @@ def test_the_plan_counts_views_pairs_and_chapter_starts():
 
     grid = {"ks": [10, 50, 100], "levels": ["medium", "large"], "seeds": [0, 1, 2]}
     assert plan.injected_views("grid", grid, 200) == 3 * 2 * 100  # the largest k of each draw
-    assert plan.injected_views("query_vs_reference", {"k": 10, "level": "small", "seeds": [0]}, 200) == 2 * 10
+    assert plan.injected_views("query_vs_reference", {"ks": [10], "levels": ["small"], "targets": ["query", "reference"], "seeds": [0]}, 200) == 2 * 10
     start = lambda chapter: plan.Line(chapter, "-", plan.CHAPTER_START, 1, 0, 3.5, serial=True, processes=4)
     lines = [start("a"), plan.Line("a", "corridor", "sad", 100, 40, 0.5, pairs=1000, seconds_per_pair=0.01),
              plan.Line("a", "corridor", "hog", 10, 0, 1.0), start("b"), plan.Line("b", "corridor", "sad", 0, 0, 0.5)]
@@ -225,7 +225,7 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
 
     from nvslib import plan
 
-    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: {"moved": 2.0, "traverse": 3.0}[use])
     monkeypatch.setattr(plan, "seconds_per_view_check", lambda ds: 0.5)
@@ -246,9 +246,9 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     assert (traversed.images, traversed.seconds) == (traverses, 3 * traverses)  # images and depth, timed as traverses
     controls = 50 + 80  # a duplicate's file per place; the far places the two seeds draw
     assert described.descriptor == "sad" and described.images == 50 + 3 * 50 + 3 * views + controls  # hog: not usable
-    # per traverse: the references once; per seed two synthetic arms' and the oracle's views, a duplicate per place,
-    # the far places that seed draws
-    assert described.pairs == 3 * 50 * (50 + 3 * views + 2 * 50 + 40 + 50)
+    # per traverse: the references once; per seed two synthetic arms' and the oracle's views and the far places that
+    # seed draws; a duplicate per place once (every seed's duplicates are the same contents: one cached block)
+    assert described.pairs == 3 * 50 * (50 + 3 * views + 50 + 40 + 50)
     # each offset looks every synthesised arm's and control's view up twice, in the chapter's own process
     assert looked_up.serial and looked_up.images == 2 * 3 * (2 + 2) * views and looked_up.seconds == 0.5 * looked_up.images
     assert replace(looked_up, processes=2).seconds == looked_up.seconds
@@ -268,7 +268,7 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     from nvslib.book.inputs import plan_lines
     from nvslib.book.profiles import chapters_of
 
-    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_row_pair"):
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_row_pair"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     monkeypatch.setattr(plan, "seconds_per_exact_view", lambda use: 2.0)
     monkeypatch.setattr(plan, "seconds_per_view_check", lambda ds: 1e-4)
@@ -308,7 +308,7 @@ def test_a_calibration_is_the_median_of_timed_calls_after_an_untimed_one_and_tim
     ones here): the calibration takes the median of up to five after a warm-up, and the row calibration scores
     every tiled row (the study scores each distinct image once, which would time three rows for 24)."""
     from nvslib import calibration
-    from nvslib.augment.database import rowwise_similarity, score_each_row
+    from nvslib.scoring import score_each_row, score_rows
     from nvslib.errors import ConfigError
 
     clock, durations = [0.0], iter([7.0, 5.0, 1.0, 2.0, 100.0, 3.0, 9.0])
@@ -327,7 +327,7 @@ def test_a_calibration_is_the_median_of_timed_calls_after_an_untimed_one_and_tim
 
     features = np.tile(np.eye(3), (2, 1))  # three distinct rows, each twice
     queries = np.arange(6.0).reshape(2, 3)
-    assert np.array_equal(score_each_row(Counting(), features, queries), rowwise_similarity(Counting(), features, queries))
+    assert np.array_equal(score_each_row(Counting(), features, queries), score_rows(Counting(), features, queries))
     assert len(scored) == 6 + 3  # every row, then each distinct one once
     with pytest.raises(ConfigError, match="use must be one of moved, traverse, orbit"):
         calibration.seconds_per_exact_view("sideways")
@@ -353,11 +353,11 @@ def test_the_identity_controls_views_are_described_once_per_source_as_the_featur
     from nvslib import experiment, plan, synthesis
     from nvslib.cache import file_hash
 
-    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_pair", "seconds_per_feature_read",
+    for name in ("seconds_per_view", "seconds_per_image", "seconds_per_row_pair", "seconds_per_feature_read",
                  "seconds_per_grid_row"):
         monkeypatch.setattr(plan, name, lambda *a, **k: 1.0)
     small = corridor.subset(range(20), range(20))
-    p = {"ks": [10, 15], "level": "medium", "seeds": [0, 1, 2]}
+    p = {"ks": [10, 15], "levels": ["medium"], "seeds": [0, 1, 2]}
     draws = plan.injection_draws("controls", p, {"query": 20, "reference": 20})
     identity, warp = synthesis.get("identity"), synthesis.get("warp")
     sad = {"sad": descriptors.get("sad")}

@@ -142,28 +142,12 @@ def _median_call(call, budget_s: float = 0.5, rounds: int = 5) -> float:
     return float(np.median(times))
 
 
-def seconds_per_pair(descriptor, shape: tuple[int, int]) -> float:
-    """Seconds to score one (reference, query) pair with ``descriptor``'s own matching (a cosine for a holistic
-    descriptor, region or patch matching for CoHOG and Patch-NetVLAD), measured once on a block of
-    calibration features (:func:`_median_call`) and cached."""
-
-    def measure() -> float:
-        rng = np.random.default_rng(1)
-        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
-        block = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
-        return _median_call(lambda: descriptor.pairwise_similarity(block, block)) / MATCH_BLOCK**2
-
-    fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "block": MATCH_BLOCK,
-              "timing": "median"}
-    return calibrated(f"match-{descriptor.name}", fields, "seconds_per_pair", measure)
-
-
 def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int) -> float:
     """Seconds per (image, query) pair when each image is scored on its own against ``n_query`` queries
-    (:func:`nvslib.augment.database.rowwise_similarity`, the extra-views study: one call per image, the queries'
-    part made once; each distinct image once, so the calibration's tiled rows are each scored, :func:`~nvslib.augment.database.score_each_row`),
+    (:func:`nvslib.scoring.score_rows`, the one scoring path: one call per image, the queries'
+    part made once; each distinct image once, so the calibration's tiled rows are each scored, :func:`~nvslib.scoring.score_each_row`),
     measured once per query count (:func:`_median_call`) and cached."""
-    from .augment.database import score_each_row
+    from .scoring import score_each_row
 
     def measure() -> float:
         rng = np.random.default_rng(1)

@@ -1,10 +1,8 @@
-"""What the plan (:mod:`nvslib.plan`) knows of particular chapters by name, beside their parameters: the sets they
-inject into, the control arms they run, those that read their features back, and the panels their figures draw.
+"""What the plan (:mod:`nvslib.plan`) knows of particular chapters by name, beside their parameters: the control arms they run, those that read their features back, and the panels their figures draw.
 """
 
 from __future__ import annotations
 
-INJECTED_SETS = {"query_vs_reference": 2}  # chapters that inject into both the query and the reference set
 CONTROL_ARMS = {"controls": ("identity", "far-place")}  # chapters that run the grid again with the controls
 # chapters that compute each similarity matrix from the features (nvslib.experiment.similarity_matrix, the PR
 # curves of every descriptor) instead of reading grid rows: the features an earlier chapter described are read back

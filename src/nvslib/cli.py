@@ -31,7 +31,7 @@ def cmd_datasets(args: argparse.Namespace) -> int:
     from . import datasets
 
     if args.check:
-        report = datasets.inspect(datasets.load(args.check, root=args.root, **_options(args.dataset_option)))
+        report = datasets.inspect(datasets.load(args.check, root=args.root, **_options(args.dataset_option, "--dataset-option")))
         problems = report.pop("problems")
         for key, value in report.items():
             print(f"{key}: {value}")
@@ -75,9 +75,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from . import datasets, descriptors, experiment
 
     # every name and option is checked before anything is loaded or downloaded
-    descriptor = descriptors.get(args.descriptor, **_options(args.option))
+    descriptor = descriptors.get(args.descriptor, **_options(args.descriptor_option))
     datasets.key_of(args.dataset)
-    dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download, **_options(args.dataset_option))
+    dataset = datasets.load(args.dataset, root=args.root, download=not args.no_download, **_options(args.dataset_option, "--dataset-option"))
     result = experiment.evaluate(dataset, descriptor, use_cache=not args.no_cache, progress=_progress(args))
     if args.json:
         print(json.dumps(result))
@@ -95,11 +95,11 @@ def cmd_grid(args: argparse.Namespace) -> int:
     # every name and value is checked before any image is read
     spec = experiment.GridSpec(targets=args.target, ks=args.k, levels=args.level, seeds=args.seed, preset=args.preset)
     used = [descriptors.get(name) for name in args.descriptor]
-    synth = synthesis.get(args.synthesizer, **_options(args.synthesizer_option))
+    synth = synthesis.get(args.synthesizer, **_options(args.synthesizer_option, "--synthesizer-option"))
     [datasets.key_of(name) for name in args.dataset]
     if args.out and Path(args.out).suffix.lower() not in (".csv", ".parquet"):
         raise ConfigError(f"--out {args.out}: the table is written as CSV (.csv) or Parquet (.parquet)")
-    loaded = [datasets.load(name, root=args.root, download=not args.no_download, **_options(args.dataset_option))
+    loaded = [datasets.load(name, root=args.root, download=not args.no_download, **_options(args.dataset_option, "--dataset-option"))
               for name in args.dataset]
     grid = experiment.run_grid(loaded, used, synth, spec, n_jobs=args.n_jobs, progress=_progress(args))
     table = stats.summarize(grid, "delta_auc", ["dataset", "descriptor", "target", "level", "k"])
@@ -138,16 +138,20 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _options(pairs: list[str] | None) -> dict:
+OPTION_EXAMPLES = {"--descriptor-option": "backbone=resnet50", "--synthesizer-option": "depth=zoedepth",
+                   "--dataset-option": "positive_dist_threshold=10"}
+
+
+def _options(pairs: list[str] | None, flag: str = "--descriptor-option") -> dict:
     """``["backbone=resnet50", "batch_size=4"]`` -> ``{"backbone": "resnet50", "batch_size": 4}`` (Python literals
-    where a value reads as one, otherwise the string)."""
+    where a value reads as one, otherwise the string); ``flag`` names the option in the error."""
     import ast
 
     options = {}
     for pair in pairs or []:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise ConfigError(f"--option takes KEY=VALUE, got {pair!r} (e.g. --option backbone=resnet50)")
+            raise ConfigError(f"{flag} takes KEY=VALUE, got {pair!r} (e.g. {flag} {OPTION_EXAMPLES[flag]})")
         try:
             options[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
@@ -180,8 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset-option", action="append", metavar="KEY=VALUE",
                    help="a folder dataset's option, e.g. positive_dist_threshold=10")
     p.add_argument("--descriptor", required=True)
-    p.add_argument("--option", action="append", metavar="KEY=VALUE",
-                   help="a descriptor option, repeatable (e.g. --option backbone=resnet50; `nvslib descriptors` lists them)")
+    p.add_argument("--descriptor-option", action="append", metavar="KEY=VALUE",
+                   help="a descriptor option, repeatable (e.g. --descriptor-option backbone=resnet50; `nvslib descriptors` "
+                        "lists them)")
+    p.add_argument("--option", action="append", dest="descriptor_option", help=argparse.SUPPRESS)  # nvslib 0.2's spelling
     p.add_argument("--root", help="data root (default: $NVSLIB_DATA)")
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.add_argument("--no-cache", action="store_true", help="neither read nor write the descriptor cache")
@@ -190,7 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset", action="append", required=True, help="a registered name or a dataset folder (repeatable)")
     p.add_argument("--descriptor", action="append", required=True, help="repeatable")
     p.add_argument("--synthesizer", default="warp")
-    p.add_argument("--synthesizer-option", action="append", metavar="KEY=VALUE")
+    p.add_argument("--synthesizer-option", action="append", metavar="KEY=VALUE",
+                   help="a synthesizer option, repeatable (e.g. --synthesizer-option depth=zoedepth)")
     p.add_argument("--target", nargs="+", default=["query"], help="query and/or reference")
     p.add_argument("--k", nargs="+", type=int, default=[10, 50, 100], help="views injected")
     p.add_argument("--level", nargs="+", default=["small", "medium", "large"], help="viewpoint levels")

@@ -18,27 +18,27 @@ from .cache import ArrayCache, Recent, file_hash, stable_hash
 from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .errors import ConfigError
-from .determinism import fixed_threads
 from .features import describe_paths
 from .paths import cache_dir
+from .scoring import score_rows
 from .synthesis import LEVELS, Synthesizer, Viewpoint, viewpoint_for
 from .views import synthesize_cached
 
-METRIC_KEYS = ("auc", "recall@1", "recall@5", "recall@10", "r@100p")
+METRIC_KEYS = metrics.METRICS  # the metrics of every row
 
 
 def pairwise_scores(descriptor: Descriptor, reference_paths, reference_features, query_paths, query_features,
-                    use_cache: bool = True) -> np.ndarray:
-    """``descriptor.pairwise_similarity`` of two feature sets (float64), cached by the descriptor's configuration and
-    the images' contents: a block scored once (the base matrix, the new columns of one injection) is read back by
-    every chapter and grid cell that needs it, bit for bit."""
+                    use_cache: bool = True, n_jobs: int = 1) -> np.ndarray:
+    """``descriptor.pairwise_similarity`` of two feature sets (float64) by the one scoring path
+    (:func:`nvslib.scoring.score_rows`: a pair's score is the same bits wherever it is scored), cached by the
+    descriptor's configuration and the images' contents: a block scored once (the base matrix, the new columns of
+    one injection, the views of a place) is read back by every chapter and grid cell that needs it."""
     key = stable_hash({"descriptor": descriptor.config_hash, "reference": [file_hash(p) for p in reference_paths],
-                       "query": [file_hash(p) for p in query_paths]})
+                       "query": [file_hash(p) for p in query_paths], "scoring": "rows"})
     store = ArrayCache("scores")
     S = store.get(key) if use_cache else None
     if S is None:
-        with fixed_threads():
-            S = np.asarray(descriptor.pairwise_similarity(reference_features, query_features), dtype=np.float64)
+        S = score_rows(descriptor, np.asarray(reference_features), np.asarray(query_features), n_jobs)
         if use_cache:
             store.put(key, S)
     return S
@@ -76,9 +76,9 @@ def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool 
 
 
 def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
-    """The five metrics of :data:`METRIC_KEYS` for a similarity matrix (recall@K by the paper's rule,
+    """The metrics of :data:`METRIC_KEYS` for a similarity matrix (recall@K by the paper's rule,
     :data:`nvslib.metrics.RECALL_RULES`)."""
-    return metrics.summary(S, dataset.gt_hard, dataset.gt_soft, ks=(1, 5, 10))
+    return metrics.summary(S, dataset.gt_hard, dataset.gt_soft)
 
 
 def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> dict[str, Any]:
@@ -291,7 +291,7 @@ class GridSpec:
         return stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": synthesizer.config_hash,
                             "synth_name": synthesizer.name, "target": cell.target, "k": k,
                             "level": level_label(cell.level), "seed": cell.seed, "preset": self.preset,
-                            "metrics": metrics.RULES_VERSION})
+                            "metrics": metrics.RULES_VERSION, "fields": METRIC_KEYS})
 
 
 def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer: Synthesizer, spec: GridSpec,
@@ -315,16 +315,14 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
             injected = inject(dataset, cell.target, k, cell.level, cell.seed, synthesizer, preset, progress=progress)
             S = _extend_similarity(S_base, (ref, qry), injected, descriptor, progress)
             values = scores(descriptor.finalize_similarity(S), injected)
-            row = np.array([values[m] for m in METRIC_KEYS] + [time.perf_counter() - start])
+            row = metrics.metric_row(values, time.perf_counter() - start)
             results.put(key, row)
             rows.append((k, row))
     out = []  # run_grid sorts the rows of all cells
     for k, row in rows:
         record = {"dataset": cell.dataset, "descriptor": cell.descriptor, "synthesizer": synthesizer.name,
                   "target": cell.target, "k": k, "level": level_label(cell.level), "seed": cell.seed, "preset": preset}
-        record.update({m: float(v) for m, v in zip(METRIC_KEYS, row[:-1])})
-        record["seconds"] = float(row[-1])
-        out.append(record)
+        out.append({**record, **metrics.read_metric_row(row)})
     return out
 
 
@@ -420,14 +418,14 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     for ds in datasets:
         for d in (configured[ds.name, d.name] for d in descriptors):
             key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True,
-                               "metrics": metrics.RULES_VERSION})
+                               "metrics": metrics.RULES_VERSION, "fields": METRIC_KEYS})
             base = results_cache.get(key)
             if base is None:  # a warm grid needs neither the base features nor S
                 bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
-                values = scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds)
-                base = np.array([values[m] for m in METRIC_KEYS])
+                base = metrics.metric_row(scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds))
                 results_cache.put(key, base)
-            base_rows.append({"dataset": ds.name, "descriptor": d.name, **{f"base_{m}": float(v) for m, v in zip(METRIC_KEYS, base)}})
+            base_rows.append({"dataset": ds.name, "descriptor": d.name,
+                              **{f"base_{m}": v for m, v in metrics.read_metric_row(base).items()}})
     by_name = {ds.name: ds for ds in datasets}
     cells = spec.cells(datasets, descriptors)
     cache_root = str(cache_dir())

@@ -20,6 +20,7 @@ from .cache import ArrayCache, distinct, file_hash
 from .images import load_image
 from .descriptors.base import Descriptor
 from .determinism import fixed_threads
+from .errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +60,7 @@ def describe_paths(
     """
     paths = [Path(p) for p in paths]
     if not paths:
-        raise ValueError("describe_paths needs at least one image path")
+        raise ConfigError("describe_paths needs at least one image path; pass a non-empty list of image files")
     store = feature_cache(descriptor) if use_cache else None
     keys = [file_hash(p) for p in paths] if use_cache else list(range(len(paths)))
     found = [store.get(k) if store else None for k in keys]

@@ -28,6 +28,26 @@ from .errors import ConfigError
 
 MATCHING = ("multi", "single")
 RULES_VERSION = 2  # in the keys of cached metric rows; 2: recall@K by the paper's rule (1: the tolerant rule)
+SUMMARY_KS = (1, 5, 10)  # the recall@K of a summary
+# the metrics of a summary, in its order: the one list of them (grid rows, tables and caches read it)
+METRICS = ("auc", *(f"recall@{k}" for k in SUMMARY_KS), "r@100p")
+
+
+def metric_row(values: dict[str, float], seconds: float | None = None) -> np.ndarray:
+    """A row of metrics as the grid's cache stores it: a structured array with one named field per metric of
+    :data:`METRICS` (and ``seconds`` when given), read back by name (:func:`read_metric_row`)."""
+    fields = [*METRICS, *(("seconds",) if seconds is not None else ())]
+    row = np.zeros((), dtype=[(name, np.float64) for name in fields])
+    for name in METRICS:
+        row[name] = values[name]
+    if seconds is not None:
+        row["seconds"] = seconds
+    return row
+
+
+def read_metric_row(row: np.ndarray) -> dict[str, float]:
+    """The named values of a stored row (:func:`metric_row`)."""
+    return {name: float(row[name]) for name in row.dtype.names}
 
 
 def _prepare(S, gt_hard, gt_soft) -> tuple[np.ndarray, np.ndarray]:
@@ -233,9 +253,9 @@ def tolerated_for(rule: str, gt_soft):
     return gt_soft if check_recall_rule(rule) == "tolerant" else None
 
 
-def summary(S, gt_hard, gt_soft=None, ks=(1, 5, 10), recall_rule: str = DEFAULT_RECALL_RULE) -> dict[str, float]:
+def summary(S, gt_hard, gt_soft=None, ks=SUMMARY_KS, recall_rule: str = DEFAULT_RECALL_RULE) -> dict[str, float]:
     """AUC and R@100P (with ``gt_soft``, as ``createPR``), recall@K for each K under ``recall_rule`` (default the
-    paper's: hard ground truth only), as a flat dict."""
+    paper's: hard ground truth only), as a flat dict (with the default ``ks``, the names of :data:`METRICS`)."""
     tolerated = tolerated_for(recall_rule, gt_soft)
     out = {"auc": auc(S, gt_hard, gt_soft)}
     out.update({f"recall@{k}": recall_at_k(S, gt_hard, k, tolerated=tolerated) for k in ks})

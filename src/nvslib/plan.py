@@ -17,9 +17,9 @@ import os
 from dataclasses import dataclass, replace
 
 from .calibration import (seconds_of_fidelity_fixed_studies, seconds_per_exact_view, seconds_per_feature_read,
-                          seconds_per_figure_panel, seconds_per_grid_row, seconds_per_image, seconds_per_pair,
+                          seconds_per_figure_panel, seconds_per_grid_row, seconds_per_image,
                           seconds_per_row_pair, seconds_per_view, seconds_per_view_check)
-from .chapter_work import CONTROL_ARMS, FEATURES_READ_BACK, FIGURE_PANELS, INJECTED_SETS
+from .chapter_work import CONTROL_ARMS, FEATURES_READ_BACK, FIGURE_PANELS
 
 
 CHAPTER_START = "(chapter start)"  # a chapter's own line for its kernel's start and imports (calibrated)
@@ -53,27 +53,24 @@ class Line:
 
 def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
     """Views one chapter injects into one dataset (the largest k of each draw; nested draws share views)."""
-    ks = parameters.get("ks", parameters.get("grid_ks", [parameters.get("k", 0)]))
-    k = min(max(ks or [0]), n_query)
+    k = min(max(parameters.get("ks") or [0]), n_query)
     if not k:
         return 0
-    seeds = len(parameters.get("seeds", [parameters.get("seed", 0)]))
-    variants = (len(parameters["levels"]) if "levels" in parameters else len(parameters["grid_levels"]) if "grid_levels" in parameters
-                else len(parameters["angles"]) if "angles" in parameters else 1)
-    return seeds * variants * INJECTED_SETS.get(chapter, 1) * k
+    seeds = len(parameters.get("seeds", [0]))
+    variants = len(parameters["levels"]) if "levels" in parameters else len(parameters.get("angles", [None]))
+    return seeds * variants * len(parameters.get("targets", ["query"])) * k
 
 
 def injection_draws(chapter: str, parameters: dict, sizes: dict[str, int]) -> list[tuple[str, str, int, list[int]]]:
     """``(target, level, seed, ks)`` of every draw a grid-like chapter injects (``sizes``: images per target set;
     each k at most that): the draws that :func:`nvslib.experiment.injection_plan` makes, nested in k."""
-    ks = parameters.get("grid_ks", parameters.get("ks", [parameters.get("k", 0)]))
+    ks = parameters.get("ks", [])
     if not ks or not max(ks):
         return []
-    targets = parameters.get("targets") or (["query", "reference"] if INJECTED_SETS.get(chapter, 1) == 2 else
-                                            [parameters.get("target", "query")])
-    levels = (parameters["grid_levels"] if "grid_levels" in parameters else parameters["levels"] if "levels" in parameters
-              else [f"angle {a}" for a in parameters["angles"]] if "angles" in parameters else [parameters.get("level", "")])
-    seeds = parameters.get("seeds", [parameters.get("seed", 0)])
+    targets = parameters.get("targets", ["query"])
+    levels = (parameters["levels"] if "levels" in parameters
+              else [f"angle {a}" for a in parameters["angles"]] if "angles" in parameters else [""])
+    seeds = parameters.get("seeds", [0])
     return [(t, str(level), int(seed), sorted({min(k, sizes[t]) for k in ks if k}))
             for t in targets for level in levels for seed in seeds]
 
@@ -139,9 +136,10 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
 
 def augment_rows(places: int, views: int, seeds: list, far: list[set]) -> int:
     """Images the extra-views study scores, each on its own, against one query traverse: the references once,
-    then per seed each arm's distinct images (``views``: every synthesised or rendered view of all seeds, a
-    duplicate per place, the far places that seed draws)."""
-    return places + views + len(seeds) * places + sum(len(f) for f in far)
+    then per seed each arm's distinct images (``views``: every synthesised or rendered view of all seeds; the far
+    places that seed draws), and a duplicate per place once (every seed's duplicates are the same files' contents,
+    so their scored block is the scores cache's after the first seed, :func:`nvslib.experiment.pairwise_scores`)."""
+    return places + views + places + sum(len(f) for f in far)
 
 
 def far_places_drawn(dataset, spec, seeds) -> list[set]:
@@ -259,7 +257,7 @@ def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, 
                  else ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query))
         lines.append(Line(chapter, name, d, len(base) + (0 if real else distinct), cached,
                           seconds_per_image(descriptor, shape, sample=ds.query_paths), pairs,
-                          seconds_per_pair(descriptor, shape), image_work=image_work, pair_work=pair_work))
+                          seconds_per_row_pair(descriptor, shape, ds.n_query), image_work=image_work, pair_work=pair_work))
         if chapter in FEATURES_READ_BACK or not draws:  # its matrices from the features: each image's read back
             lines.append(Line(chapter, name, "(features read back)", len(base) + (0 if real else distinct), 0,
                               seconds_per_feature_read(descriptor, shape)))
@@ -306,8 +304,8 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict, start_s: float 
             lines += street_lines(chapter["name"], p, loaded["rendered"], usable)
         if "positions" in p and "angles" in p:
             lines += fidelity_lines(chapter["name"], p, usable)
-        names = p.get("datasets") or ([p["dataset"]] if "dataset" in p else [])
-        used = p.get("descriptors_used") or ([p["descriptor_name"]] if "descriptor_name" in p else [])
+        names = p.get("datasets", [])
+        used = p.get("descriptors_used", [])
         for name in names:
             ds = loaded.get(name)
             if ds is None:

@@ -48,9 +48,21 @@ class Configurable:
         """Stable hash of name, version and the options that affect results."""
         cfg = {k: v for k, v in self.config.items() if k not in self.cache_irrelevant}
         fields = {"name": self.name, "version": self.version, "config": cfg}
+        bound = self.bound_state()
+        if bound:  # what binding set beyond the configuration (a frame mask, a held-out pool)
+            fields["bound"] = bound
         if self.plugin:  # a plugin's results depend on its distribution's version
             fields["plugin"] = self.plugin
         return stable_hash(fields)
+
+    def bound_state(self) -> dict[str, str]:
+        """What binding (:meth:`for_dataset`) set in this component that shapes its results and that its ``config``
+        does not already say: a name -> a hash of the content (a frame mask, a pool of held-out images). It is part
+        of :attr:`config_hash`, so a view, feature or row cached for one binding is never read for another. A
+        component whose binding writes everything into ``config`` (DenseVLAD's vocabulary hash, the warp's depth
+        prior) returns nothing here. The dataset a component is bound to (``_bound_to``) is a mark, not state: it
+        shapes no result by itself."""
+        return {}
 
     def for_dataset(self, dataset) -> "Configurable":
         """This component configured for ``dataset`` (default: unchanged): a descriptor that learns from the data
@@ -115,7 +127,7 @@ class Registry(Generic[T]):
         """Add ``cls`` under its ``name`` (a class decorator: ``@descriptors.register``); a name registered twice is
         an error."""
         if cls.name in self._classes:
-            raise RuntimeError(f"{self.kind} {cls.name!r} registered twice")
+            raise ConfigError(f"{self.kind} {cls.name!r} registered twice; give the second one another name")
         cls.kind = self.kind
         self._classes[cls.name] = cls
         return cls

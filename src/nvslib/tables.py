@@ -268,11 +268,11 @@ def interval_details(cells: pd.DataFrame, summary: str):
     return details(cells.style.format(INTERVAL_FORMAT, na_rep="n/a").hide(axis="index"), summary)
 
 
-def metrics_table(results: pd.DataFrame, keys=("auc", "recall@1", "recall@5", "recall@10", "r@100p"), rule: str = "paper"):
+def metrics_table(results: pd.DataFrame, keys=None, rule: str = "paper"):
     """Every metric per (dataset, descriptor), three decimals, the caption naming the recall rule."""
-    from .metrics import recall_rule_text
+    from .metrics import METRICS, recall_rule_text
 
-    return (results.set_index(["dataset", "descriptor"])[list(keys)].style.format("{:.3f}")
+    return (results.set_index(["dataset", "descriptor"])[list(keys or METRICS)].style.format("{:.3f}")
             .set_caption(f"AUC, recall@1/5/10 and R@100P ({recall_rule_text(rule)})"))
 
 

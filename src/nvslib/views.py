@@ -12,10 +12,10 @@ import numpy as np
 
 from .cache import file_hash, stable_hash
 from .paths import cache_dir
-from .synthesis import Motion, Synthesizer, View, Viewpoint, save_view
+from .synthesis import CameraMove, Motion, Synthesizer, View, save_view
 
 
-def view_path(maker: str, source: Path, pose: Viewpoint | Motion, seed: int | None = None) -> Path:
+def view_path(maker: str, source: Path, pose: CameraMove, seed: int | None = None) -> Path:
     """Where the view of ``source`` from ``pose`` made by ``maker`` (a synthesizer's :func:`maker_key`) is cached:
     a PNG keyed by the source's content, the pose and ``seed`` (``None`` for a deterministic maker)."""
     kind = "motion" if isinstance(pose, Motion) else "viewpoint"
@@ -41,7 +41,7 @@ def cached_view(path: Path, make: Callable[[], np.ndarray | View]) -> Path:
     return path
 
 
-def synthesize_cached(synthesizer: Synthesizer, source: Path, pose: Viewpoint | Motion, seed: int | None = None,
+def synthesize_cached(synthesizer: Synthesizer, source: Path, pose: CameraMove, seed: int | None = None,
                       depth: np.ndarray | None = None, depth_label: str = "") -> Path:
     """The cached view of ``source`` from ``pose`` by ``synthesizer`` (already bound to the source's dataset), made
     on first use; ``seed`` reaches a stochastic synthesizer (and its key) only."""

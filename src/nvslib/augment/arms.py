@@ -57,10 +57,15 @@ def draw_motions(n_places: int, spec: MotionSpec, seed: int) -> list[list[Motion
 # ---------------------------------------------------------------------- where views come from
 
 
+ARM_ROLES = ("base", "synthetic", "oracle", "control")  # what an arm is, for verdicts and colours ("base": no views)
+
+
 class ViewSource(Protocol):
-    """Makes (and caches, :mod:`nvslib.views`) the view of reference place ``index`` of ``dataset`` moved by ``motion``."""
+    """Makes (and caches, :mod:`nvslib.views`) the view of reference place ``index`` of ``dataset`` moved by ``motion``.
+    ``label`` names it in tables; ``role`` (one of :data:`ARM_ROLES`) says what it is, which verdicts and figures read."""
 
     label: str
+    role: str
 
     def bind(self, dataset: Dataset) -> "ViewSource":
         """This source configured for ``dataset`` (its synthesizer bound to it)."""
@@ -69,9 +74,16 @@ class ViewSource(Protocol):
         """The view's image file, made on first use unless ``make`` is False."""
 
 
-def motion_slot(motion: Motion, n_places: int) -> int:
-    """A view's slot among a place's views, from its motion alone (the far-place control spreads a place's views
-    over different far places by it)."""
+def check_role(role: str) -> str:
+    """``role`` when it is one of :data:`ARM_ROLES`, else one clear error."""
+    if role not in ARM_ROLES:
+        raise ConfigError(f"an arm's role must be one of {', '.join(ARM_ROLES)}, got {role!r}")
+    return role
+
+
+def view_slot(motion: Motion, n_places: int) -> int:
+    """A view's slot among a place's views, from its camera move alone (the far-place control spreads a place's
+    views over different far places by it; the injection grid's slot is the view's place in its draw)."""
     return int(stable_hash(motion.as_dict(), length=8), 16) % max(n_places // 4, 1)
 
 
@@ -86,6 +98,10 @@ class Synthesized:
     label: str = ""
     depth: Callable[[Path], np.ndarray] | None = None
     depth_label: str = ""
+    role: str = "synthetic"
+
+    def __post_init__(self) -> None:
+        check_role(self.role)
 
     def bind(self, dataset: Dataset) -> "Synthesized":
         """This arm with its synthesizer bound to ``dataset``."""
@@ -94,7 +110,7 @@ class Synthesized:
     def view_file(self, dataset, index, motion, seed, make=True):
         """The synthetic view's image file (a control's real image where it uses one), made on first use unless ``make`` is False."""
         paths = dataset.reference_paths
-        real = self.synthesizer.real_view(paths, index, motion_slot(motion, len(paths)))
+        real = self.synthesizer.real_view(paths, index, view_slot(motion, len(paths)))
         if real is not None:  # a control that uses a real image of the dataset
             return Path(real)
         self.synthesizer.check_bound(dataset, "nvslib.augment")
@@ -112,6 +128,7 @@ class Exact:
 
     render: Callable[[int, Motion], np.ndarray]
     label: str = "oracle"
+    role: str = "oracle"
 
     def bind(self, dataset: Dataset) -> "Exact":
         """This arm, unchanged: the exact renderer needs no binding."""
@@ -146,4 +163,5 @@ def controls(pool: str = "held-out") -> list[ViewSource]:
     place as well: a trap, kept only to show it)."""
     from .. import synthesis
 
-    return [Synthesized(synthesis.get("identity"), "duplicates"), Synthesized(synthesis.get("far-place", pool=pool), "far places")]
+    return [Synthesized(synthesis.get("identity"), "duplicates", role="control"),
+            Synthesized(synthesis.get("far-place", pool=pool), "far places", role="control")]

@@ -10,11 +10,10 @@ from typing import Sequence
 import numpy as np
 
 from .. import metrics
-from ..cache import distinct
 from ..datasets import Dataset
 from ..descriptors.base import Descriptor
-from ..determinism import fixed_threads
 from ..errors import ConfigError
+from ..experiment import pairwise_scores
 from ..features import describe_paths
 from ..synthesis import Motion
 from .arms import ViewSource
@@ -105,47 +104,23 @@ def pairwise_parts(augmented: Augmented, descriptor: Descriptor, progress: bool 
                    n_jobs: int = 1, reference_scores: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """The descriptor's pairwise scores of the references and of the views against the queries
     (``None`` without views); ``descriptor`` bound to the dataset (checked). ``n_jobs`` processes describe the
-    images not cached and score the views' rows (the same bits as one process: each image and row on its own).
-    ``reference_scores``: the references' rows, already scored (by an earlier call on the same dataset).
+    images not cached and score the views' rows. ``reference_scores``: the references' rows, already scored (by an
+    earlier call on the same dataset).
 
-    Scored one image against all queries at a time: a matrix product's last bits depend on where a
-    row falls in the BLAS kernel's tiles, so scoring the views as one block would give a view with
-    a reference's features a score a rounding away from the reference's own."""
+    Scored by the one scoring path (:func:`nvslib.experiment.pairwise_scores`, one image against all queries at a
+    time, cached by content): a view with a reference's features scores as the reference does, and a pair scored
+    here has the bits the injection grid gives it."""
     dataset = augmented.dataset
     descriptor.check_bound(dataset, "nvslib.augment")
     qry = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query", n_jobs=n_jobs)
     if reference_scores is None:
         ref = describe_paths(descriptor, dataset.reference_paths, progress=progress, label="reference", n_jobs=n_jobs)
-        reference_scores = rowwise_similarity(descriptor, ref, qry, n_jobs)
+        reference_scores = pairwise_scores(descriptor, dataset.reference_paths, ref, dataset.query_paths, qry, n_jobs=n_jobs)
     if not augmented.view_paths:
         return reference_scores, None
     views = describe_paths(descriptor, list(augmented.view_paths), progress=progress, label="views", n_jobs=n_jobs)
-    return reference_scores, rowwise_similarity(descriptor, views, qry, n_jobs)
-
-
-def rowwise_similarity(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray,
-                       n_jobs: int = 1) -> np.ndarray:
-    """``descriptor.pairwise_similarity`` of each image's features against all queries, one image at a time
-    (float64, BLAS on one thread): an image's row is the same bits whichever other images are scored with it,
-    and in whichever of ``n_jobs`` processes (joblib, a contiguous share of the rows each). Images with the same
-    features (a place's duplicates, a far place drawn twice) are scored once."""
-    firsts, positions = distinct([f.tobytes() for f in features])
-    unique = features if len(firsts) == len(features) else features[firsts]
-    return score_each_row(descriptor, unique, query_features, n_jobs)[positions]
-
-
-def score_each_row(descriptor: Descriptor, features: np.ndarray, query_features: np.ndarray, n_jobs: int = 1) -> np.ndarray:
-    """:func:`rowwise_similarity` of every row of ``features``, equal rows too (in ``n_jobs`` processes): the
-    work one distinct image costs (what :func:`nvslib.calibration.seconds_per_row_pair` times)."""
-    if n_jobs > 1 and len(features) >= 4 * n_jobs:
-        from joblib import Parallel, delayed
-
-        shares = np.array_split(np.arange(len(features)), n_jobs)
-        return np.concatenate(Parallel(n_jobs=n_jobs)(delayed(score_each_row)(descriptor, features[share], query_features, 1)
-                                                      for share in shares))
-    with fixed_threads():
-        score = descriptor.query_scorer(query_features)  # the queries' part of the scoring done once
-        return np.concatenate([np.asarray(score(f[None]), dtype=np.float64) for f in features])
+    return reference_scores, pairwise_scores(descriptor, list(augmented.view_paths), views, dataset.query_paths, qry,
+                                             n_jobs=n_jobs)
 
 
 def pooled_similarity(augmented: Augmented, descriptor: Descriptor, parts: tuple[np.ndarray, np.ndarray | None],

@@ -47,7 +47,7 @@ def run_arms(dataset: Dataset, descriptors: Sequence[Descriptor], sources: Seque
     bases = [_base_row(dataset, b, n_jobs) for b in bound]  # the references' rows, for every arm; the base's row
     work = [(j, t) for j in range(len(bound)) for t in range(len(tasks))]  # one pool for all: no wait per descriptor
     runs = Parallel(n_jobs=n_jobs, return_as="generator")(
-        delayed(_arm_rows)(arms[t], bound[j], tasks[t][1].label, tasks[t][0], rules, bases[j][0]) for j, t in work)
+        delayed(_arm_rows)(arms[t], bound[j], tasks[t][1], tasks[t][0], rules, bases[j][0]) for j, t in work)
     done = dict(zip(work, tqdm(runs, total=len(work), desc="arms", unit="arm", disable=not progress)))
     rows = []
     for j in range(len(bound)):
@@ -61,11 +61,11 @@ def _base_row(dataset: Dataset, bound: Descriptor, n_jobs: int) -> tuple[np.ndar
     """:func:`run_arms`' references scored against the queries (every arm's first rows) and its ``base`` row."""
     parts = pairwise_parts(Augmented(dataset), bound, n_jobs=n_jobs)
     S = pooled_similarity(Augmented(dataset), bound, parts)
-    return parts[0], {"descriptor": bound.name, "arm": "base", "rule": "none", **scores(S, dataset),
+    return parts[0], {"descriptor": bound.name, "arm": "base", "role": "base", "rule": "none", **scores(S, dataset),
                       "correct": top1_correct(S, dataset), "top1": top1(S, dataset)}
 
 
-def _arm_rows(augmented: Augmented, bound: Descriptor, arm: str, seed: int, rules: Sequence[str],
+def _arm_rows(augmented: Augmented, bound: Descriptor, arm: ViewSource, seed: int, rules: Sequence[str],
               reference_scores: np.ndarray) -> list[dict]:
     """:func:`run_arms`' rows of one arm and seed: its views (made already) described and scored, pooled by every
     rule."""
@@ -74,7 +74,7 @@ def _arm_rows(augmented: Augmented, bound: Descriptor, arm: str, seed: int, rule
     rows = []
     for rule in rules:
         S = pooled_similarity(augmented, bound, parts, rule)
-        rows.append({"descriptor": bound.name, "arm": arm, "rule": rule, "seed": seed,
+        rows.append({"descriptor": bound.name, "arm": arm.label, "role": arm.role, "rule": rule, "seed": seed,
                      **scores(S, dataset), "correct": top1_correct(S, dataset), "top1": top1(S, dataset)})
     return rows
 
@@ -222,7 +222,7 @@ def changes(results: pd.DataFrame, rule: str = "max") -> pd.DataFrame:
             per_query = np.mean([np.asarray(c, dtype=float) for c in runs.correct], axis=0) - base
             low, high = stats.bootstrap_ci(per_query)
             effect = "helps" if low > 0 else "hurts" if high < 0 else "no measurable change"
-            rows.append({**dict(zip(keys, key)), "arm": arm, "base": base.mean(), "with views": base.mean() + per_query.mean(),
+            rows.append({**dict(zip(keys, key)), "arm": arm, "role": runs.role.iloc[0], "base": base.mean(), "with views": base.mean() + per_query.mean(),
                          "delta": per_query.mean(), "ci_low": low, "ci_high": high, "effect": effect, "seeds": len(runs)})
     return pd.DataFrame(rows)
 
@@ -240,8 +240,8 @@ def verdict_lines(change: pd.DataFrame, dataset_label: str) -> list[str]:
         said = "; ".join(f"{row.arm} {row.effect} ({row.delta:+.3f} [{row.ci_low:+.3f}, {row.ci_high:+.3f}])"
                          for row in part.itertuples())
         line = f"* **{descriptor_label(key['descriptor'])}**, {where} (base recall@1 {part.base.iloc[0]:.3f}): {said}."
-        oracle = part[part.arm.str.startswith("oracle")]
-        synthetic = part[part.arm.str.startswith("synthetic")]
+        oracle = part[part.role == "oracle"]
+        synthetic = part[part.role == "synthetic"]
         if len(oracle) and len(synthetic) and oracle.delta.iloc[0] > 0:
             share = ", ".join(f"{row.arm.removeprefix('synthetic, ')} {row.delta / oracle.delta.iloc[0]:.0%}"
                               for row in synthetic.itertuples())

@@ -242,7 +242,7 @@ def build_book(argv: list[str] | None = None) -> int:
         print(f"[book] error: no chapter list at {spec}; pass --root with the book folder (the one holding _toc.yml)",
               file=sys.stderr)
         return 2
-    present = datasets_module.available()
+    present = datasets_module.present()
     print("[book] datasets present: " + ", ".join(f"{n}={'yes' if p else 'no'}" for n, p in present.items()), flush=True)
     print(f"[book] data root: {datasets_module.data_root()}", flush=True)
     try:

@@ -31,7 +31,7 @@ def notebook_parameters(notebook: Path) -> dict:
 
 
 def parse_overrides(pairs) -> dict:
-    """``["ks=[10, 50]", "level=large"]`` -> ``{"ks": [10, 50], "level": "large"}`` (each value read as YAML)."""
+    """``["ks=[10, 50]", "levels=[large]"]`` -> ``{"ks": [10, 50], "levels": ["large"]}`` (each value read as YAML)."""
     out = {}
     for pair in pairs or []:
         name, sep, value = pair.partition("=")

@@ -26,7 +26,7 @@ from .groundtruth import (SOFT_TOLERANCE_ROWS, GroundTruth, PublishedFile, dilat
 from .loading import download, inspect, load, verify_bundled
 from .folders import load_folder
 from .registry import (DATASETS, ESSEX3IN1_GT_URL, DatasetSpec, available, folder_label, folder_of, is_folder, key_of, name_folder,
-                       name_of, named_folders, registered, spec)
+                       name_of, named_folders, present, registered, spec)
 from .sources import ArchiveSource, FileListSource, RenderedSource
 from .street import street_dataset, write_street_dataset
 from .vprbench import VPRBENCH_PRECOMPUTED, vprbench_matrix
@@ -35,6 +35,6 @@ __all__ = [
     "ArchiveSource", "DATASETS", "Dataset", "DatasetSpec", "ESSEX3IN1_GT_URL", "FileListSource", "GroundTruth",
     "IMAGE_SUFFIXES", "PublishedFile", "RenderedSource", "SOFT_TOLERANCE_ROWS", "Scene", "VPRBENCH_PRECOMPUTED",
     "available", "data_root", "dilate_rows", "download", "gt_identity", "gt_npz", "gt_npz_hard", "gt_vprbench",
-    "inspect", "is_folder", "folder_label", "folder_of", "name_folder", "name_of", "named_folders", "key_of", "list_images", "load", "load_folder", "registered", "load_image", "natural_key", "spec", "street_dataset", "verify_bundled",
+    "inspect", "is_folder", "folder_label", "folder_of", "name_folder", "name_of", "named_folders", "key_of", "list_images", "load", "load_folder", "present", "registered", "load_image", "natural_key", "spec", "street_dataset", "verify_bundled",
     "vprbench_matrix", "write_street_dataset",
 ]

@@ -126,9 +126,11 @@ class Dataset:
 
     @property
     def identity(self) -> str:
-        """What a component bound to this dataset depends on: its name and its own (not injected) references.
-        An injected dataset has the identity of the dataset it extends."""
-        return stable_hash({"name": self.name, "references": [str(p) for p in self.base_references]})
+        """What a component bound to this dataset depends on: its name, its own (not injected) references, its
+        held-out images and its scene (what :meth:`~nvslib.registry.Configurable.for_dataset` reads). An injected
+        dataset has the identity of the dataset it extends."""
+        return stable_hash({"name": self.name, "references": [str(p) for p in self.base_references],
+                            "held_out": [str(p) for p in self.held_out_paths], "scene": repr(self.scene)})
 
     def base(self) -> "Dataset":
         """The dataset an injected one extends (its own images and ground truth); the dataset itself otherwise."""

@@ -354,8 +354,15 @@ def spec(name: str) -> DatasetSpec:
     return DATASETS[key]
 
 
-def available(root: str | os.PathLike | None = None) -> dict[str, bool]:
-    """Map each registered dataset name to whether it is present under the data root."""
+def available() -> list[str]:
+    """The registered dataset names, in registration order (as ``descriptors.available()`` and
+    ``synthesis.available()`` list theirs); :func:`present` says which are on disk."""
+    return list(registered())
+
+
+def present(root: str | os.PathLike | None = None) -> dict[str, bool]:
+    """Each registered dataset name -> whether it is present under the data root (``root``, default
+    :func:`nvslib.paths.data_root`; Corridor is bundled, so always present)."""
     return {name: s.is_present(root) for name, s in registered().items()}
 
 

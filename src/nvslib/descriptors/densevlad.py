@@ -367,6 +367,13 @@ class DenseVLAD(Descriptor):
         bound._centroids = centroids
         return bound
 
+    def bound_state(self) -> dict[str, str]:
+        """The vocabulary this descriptor describes with, by its content (``config["vocabulary"]`` names where it
+        came from)."""
+        if self._centroids is None:
+            return {}
+        return {"centroids": stable_hash({"shape": list(self._centroids.shape), "bytes": self._centroids.tobytes().hex()})}
+
     def describe(self, images: Sequence[np.ndarray]) -> np.ndarray:
         if self._centroids is None:
             raise ConfigError("densevlad has no vocabulary yet: use it through nvslib.experiment (which learns one from "

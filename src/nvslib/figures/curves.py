@@ -56,11 +56,15 @@ def curve_rows(dataset: Dataset, injected: Dataset, descriptors, label: str):
     return fig
 
 
-ARM_COLOURS = {"base": "#57606a", "oracle": "#1a7f37", "synthetic": "#0969da", "duplicates": "#bf8700", "far": "#cf222e"}
+# by an arm's role (nvslib.augment.ARM_ROLES); the controls take theirs in turn
+ARM_COLOURS = {"base": "#57606a", "oracle": "#1a7f37", "synthetic": "#0969da", "control": ("#bf8700", "#cf222e", "#8250df")}
 
 
-def _arm_colour(arm: str) -> str:
-    return next((c for prefix, c in ARM_COLOURS.items() if arm.startswith(prefix)), "#8250df")
+def arm_colours(change) -> dict[str, str]:
+    """A colour per arm of ``change`` (its ``arm`` and ``role`` columns): by role, each control its own."""
+    controls = iter(ARM_COLOURS["control"] * 3)
+    roles = dict(zip(change.arm, change.role))
+    return {arm: next(controls) if role == "control" else ARM_COLOURS[role] for arm, role in roles.items()}
 
 
 def augmentation_curves(change, title: str = ""):
@@ -72,14 +76,16 @@ def augmentation_curves(change, title: str = ""):
     fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.3), constrained_layout=True, squeeze=False,
                              sharey=True)
     synthetic_styles = iter(["-", "--", "-.", ":"] * 3)
-    styles = {arm: next(synthetic_styles) if arm.startswith("synthetic") else "-" for arm in dict.fromkeys(change.arm)}
+    roles = dict(zip(change.arm, change.role))
+    styles = {arm: next(synthetic_styles) if role == "synthetic" else "-" for arm, role in roles.items()}
+    colours = arm_colours(change)
     for ax, name in zip(axes[0], names):
         part = change[change.descriptor == name].sort_values("query_lateral")
         base = part.drop_duplicates("query_lateral")
         ax.plot(base.query_lateral, base.base, color=ARM_COLOURS["base"], lw=3, marker="s", ms=5, zorder=4,
                 label="base (no views; duplicates lie on it)")
         for arm, line in part.groupby("arm", sort=False):
-            colour = _arm_colour(arm)
+            colour = colours[arm]
             ax.plot(line.query_lateral, line["with views"], color=colour, ls=styles[arm], marker="o", ms=3.5, label=arm)
             ax.fill_between(line.query_lateral, line.base + line.ci_low, line.base + line.ci_high, color=colour, alpha=0.12)
         ax.set(title=descriptor_label(name), xlabel="query traverse offset (m)", ylim=(0, 1.02))

@@ -13,6 +13,7 @@ from .camera import (
     DEFAULT_FOVY_DEG,
     LEVELS,
     PRESETS,
+    CameraMove,
     Motion,
     Viewpoint,
     camera_center,
@@ -27,7 +28,7 @@ get = SYNTHESIZERS.get
 available = SYNTHESIZERS.available
 
 __all__ = [
-    "DEFAULT_FOVY_DEG", "LEVELS", "Motion", "PRESETS", "SYNTHESIZERS", "Synthesizer", "View", "Viewpoint", "available",
+    "CameraMove", "DEFAULT_FOVY_DEG", "LEVELS", "Motion", "PRESETS", "SYNTHESIZERS", "Synthesizer", "View", "Viewpoint", "available",
     "camera_center", "get", "intrinsics", "opengl_relative_view", "relative_pose", "sample_viewpoints",
     "save_view", "viewpoint_for",
 ]

@@ -9,10 +9,10 @@ from typing import ClassVar, Sequence
 import numpy as np
 from PIL import Image
 
-from ..cache import atomic_write
+from ..cache import atomic_write, file_hash, stable_hash
 from ..errors import ConfigError
 from ..registry import Configurable, Registry
-from .camera import Viewpoint
+from .camera import CameraMove
 
 SYNTHESIZERS: Registry["Synthesizer"] = Registry("synthesizer", group="nvslib.synthesizers")
 
@@ -31,13 +31,13 @@ class View:
     depth
         The ``(H, W)`` source depth map used, or None (no geometry used).
     viewpoint
-        The :class:`Viewpoint` rendered.
+        The camera move rendered (a :data:`~nvslib.synthesis.CameraMove`: a :class:`Viewpoint` or a ``Motion``).
     """
 
     image: np.ndarray
     mask: np.ndarray
     depth: np.ndarray | None
-    viewpoint: Viewpoint
+    viewpoint: CameraMove
 
 
 def check_image(image: np.ndarray) -> np.ndarray:
@@ -76,9 +76,10 @@ class Synthesizer(Configurable):
     # same file content, so a descriptor describes it once (the feature cache is keyed by content); the plan counts so
     source_only: ClassVar[bool] = False
 
-    def synthesize(self, image: np.ndarray, viewpoint: Viewpoint, depth: np.ndarray | None = None,
+    def synthesize(self, image: np.ndarray, viewpoint: CameraMove, depth: np.ndarray | None = None,
                    seed: int | None = None) -> View:
-        """The view of ``image`` (``(H, W, 3)`` uint8) from ``viewpoint``; ``depth`` overrides the depth source, and
+        """The view of ``image`` (``(H, W, 3)`` uint8) from ``viewpoint`` (a :data:`~nvslib.synthesis.CameraMove`: an
+        orbit or a robot's move); ``depth`` overrides the depth source, and
         every random number is drawn from ``seed`` alone, so the same call gives the same view."""
         raise NotImplementedError
 
@@ -101,6 +102,15 @@ class Synthesizer(Configurable):
     def unavailable_reason(self) -> str | None:
         """Why this synthesizer cannot run on this machine (a missing install, no GPU), or ``None``."""
         return None
+
+    def bound_state(self) -> dict[str, str]:
+        """The camera frame this synthesizer was bound to (:meth:`with_frame`), by its hash."""
+        mask = self.frame_mask
+        if mask is None:
+            return {}
+        from .frame import mask_hash
+
+        return {"frame_mask": mask_hash(mask)}
 
     @property
     def frame_mask(self) -> np.ndarray | None:
@@ -177,6 +187,13 @@ class FarPlace(Synthesizer):
         bound = type(self)(**self.config)
         bound._pool = list(dataset.held_out_paths)
         return bound
+
+    def bound_state(self) -> dict[str, str]:
+        """The held-out pool this control was bound to: its images' content, in order."""
+        pool = getattr(self, "_pool", None)
+        if not pool:
+            return {}
+        return {"pool": stable_hash([file_hash(p) for p in pool])}
 
     def real_view(self, paths, source, slot=0):
         if self.config["pool"] == "dataset":

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -231,7 +231,24 @@ def look_at(center: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.stack([right, np.cross(forward, right), forward])
 
 
-def relative_pose(viewpoint: "Viewpoint | Motion", pivot_depth: float) -> np.ndarray:
+@runtime_checkable
+class CameraMove(Protocol):
+    """A view's camera move from its source image, the one type every runner takes (the injection grid, the
+    extra-views study, the view cache, ``Synthesizer.synthesize``): the paper's orbit about a pivot
+    (:class:`Viewpoint`) or a robot's move on the street (:class:`Motion`), each a frozen dataclass with these."""
+
+    @property
+    def is_zero(self) -> bool:
+        """True when the camera stays where the source image was taken."""
+
+    def as_dict(self) -> dict[str, float]:
+        """The move's fields as floats (tables, cache keys)."""
+
+    def pose(self, pivot_depth: float) -> np.ndarray:
+        """The 4x4 world-to-camera pose of the moved camera (``pivot_depth``: the orbit's pivot, where it has one)."""
+
+
+def relative_pose(viewpoint: CameraMove, pivot_depth: float) -> np.ndarray:
     """4x4 matrix mapping points in the source camera frame to the new camera frame.
 
     ``viewpoint`` is an orbit (:class:`Viewpoint`, about the pivot at ``pivot_depth``)

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from ..cache import ArrayCache, file_hash, stable_hash
+from ..errors import ConfigError
 
 
 def detect_frame(images: Iterable[np.ndarray], dark: int = 50, persistence: float = 0.5, margin: int = 2,
@@ -40,7 +41,7 @@ def detect_frame(images: Iterable[np.ndarray], dark: int = 50, persistence: floa
         dark_count += image.max(axis=2) <= dark
         count += 1
     if not count:
-        raise ValueError("detect_frame needs at least one image")
+        raise ConfigError("detect_frame needs at least one image; pass a list of (H, W, 3) uint8 images")
     frame = dark_count >= persistence * count
     if frame.mean() < min_frame:
         return np.ones(shape, bool)
