@@ -142,22 +142,30 @@ def _median_call(call, budget_s: float = 0.5, rounds: int = 5) -> float:
     return float(np.median(times))
 
 
-def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int) -> float:
+def seconds_per_row_pair(descriptor, shape: tuple[int, int], n_query: int, sample=None) -> float:
     """Seconds per (image, query) pair when each image is scored on its own against ``n_query`` queries
     (:func:`nvslib.scoring.score_rows`, the one scoring path: one call per image, the queries'
     part made once; each distinct image once, so the calibration's tiled rows are each scored, :func:`~nvslib.scoring.score_each_row`),
-    measured once per query count (:func:`_median_call`) and cached."""
+    measured once per query count (:func:`_median_call`) and cached. With ``sample`` (a dataset's image files) the
+    features are those of its first few images: a region or patch matcher's time depends on what the images show
+    (CoHOG matched Corridor's pairs in 0.81x the time of noise images' here); without, of synthetic images."""
+    from .cache import file_hash
+    from .images import load_image
     from .scoring import score_each_row
+
+    files = list(sample or [])[:CALIBRATION_IMAGES]
 
     def measure() -> float:
         rng = np.random.default_rng(1)
-        features = descriptor.describe([rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+        images = ([load_image(f) for f in files] if files else
+                  [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES)])
+        features = descriptor.describe(images)
         queries = np.concatenate([features] * -(-n_query // len(features)))[:n_query]
         rows = np.concatenate([features] * -(-MATCH_BLOCK // len(features)))[:MATCH_BLOCK]
         return _median_call(lambda: score_each_row(descriptor, rows, queries)) / (MATCH_BLOCK * n_query)
 
     fields = {"descriptor": descriptor.name, "config": descriptor.config_hash, "shape": list(shape), "rows": MATCH_BLOCK,
-              "queries": int(n_query), "timing": "median"}
+              "queries": int(n_query), "timing": "median", **({"sample": [file_hash(f) for f in files]} if files else {})}
     return calibrated(f"rows-{descriptor.name}", fields, "seconds_per_pair", measure)
 
 

@@ -125,7 +125,7 @@ def street_lines(chapter: str, parameters: dict, street, usable: dict) -> list[L
             described = places + offsets * places + synthesised + views + controls
             lines.append(Line(chapter, "rendered street", name, described,
                               cached, seconds_per_image(d, shape, sample=street.reference_paths), scored,
-                              seconds_per_row_pair(d, shape, places), image_work=work))
+                              seconds_per_row_pair(d, shape, places, sample=street.reference_paths), image_work=work))
             # at each offset every (arm, seed) reads its queries' and its images' features back, and the base its
             # references' and queries': all but the ones described there and then
             read = offsets * (arms * len(seeds) * places + arms * views + 2 * places) - described
@@ -187,7 +187,7 @@ def augment_lines(chapter: str, parameters: dict, name: str, ds, usable: dict) -
             cached = cached_count(descriptor, base)
             lines.append(Line(chapter, name, d, len(base) + synthesised + kept, cached,
                               seconds_per_image(descriptor, shape, sample=ds.query_paths), scored,
-                              seconds_per_row_pair(descriptor, shape, queries),
+                              seconds_per_row_pair(descriptor, shape, queries, sample=ds.query_paths),
                               image_work=((("base", name, descriptor.config_hash), len(base) - cached),)))
     return lines
 
@@ -257,7 +257,8 @@ def grid_lines(chapter: str, p: dict, name: str, ds, shape, draws: list, synth, 
                  else ds.n_reference * ds.n_query + views * max(ds.n_reference, ds.n_query))
         lines.append(Line(chapter, name, d, len(base) + (0 if real else distinct), cached,
                           seconds_per_image(descriptor, shape, sample=ds.query_paths), pairs,
-                          seconds_per_row_pair(descriptor, shape, ds.n_query), image_work=image_work, pair_work=pair_work))
+                          seconds_per_row_pair(descriptor, shape, ds.n_query, sample=ds.query_paths), image_work=image_work,
+                          pair_work=pair_work))
         if chapter in FEATURES_READ_BACK or not draws:  # its matrices from the features: each image's read back
             lines.append(Line(chapter, name, "(features read back)", len(base) + (0 if real else distinct), 0,
                               seconds_per_feature_read(descriptor, shape)))
