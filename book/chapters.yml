@@ -1,6 +1,6 @@
 # One entry per chapter: source notebook, executed output, and its full (paper-scale) parameters. A parameter has
 # one spelling in every chapter: lists are plural (datasets, descriptors_used, targets, ks, levels, seeds), also
-# where a chapter takes one value (ks: [10]).
+# where a chapter takes one value (ks: [10]); the one case a chapter studies is singular (dataset, descriptor, target).
 # part: paper (the paper's tables and figures) or beyond; the profiles (nvslib.book.PROFILES) read it.
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
 # Descriptors are selected from the registry: a list of names, {tags: [...], names: [...]} or all (every registered
@@ -154,9 +154,9 @@ chapters:
     notebook: notebooks/13_why_auc_moves.ipynb
     output: book/results/13_why_auc_moves.ipynb
     parameters:
-      datasets: [corridor]        # the chapter studies the first dataset, descriptor and target set
-      descriptors_used: [sad]
-      targets: [query]
+      dataset: corridor           # the one case this chapter studies: a dataset, a descriptor, a target set
+      descriptor: sad
+      target: query
       ks: [10, 50, 100]           # the decomposition's grid; the case: the largest k at the last level, the first seed
       levels: [medium, large]
       seeds: [0]

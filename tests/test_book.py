@@ -55,17 +55,22 @@ def test_every_grid_chapter_of_every_profile_is_a_valid_grid_spec(profile):
 def test_a_chapter_parameter_has_one_spelling_and_one_type():
     """Across ``book/chapters.yml`` and the notebooks' parameter cells, a parameter name means one thing with one
     type: the lists are plural (``datasets``, ``descriptors_used``, ``targets``, ``ks``, ``levels``, ``seeds``), also
-    where a chapter takes one value; the old singular spellings are gone."""
+    where a chapter takes one value; the one case a chapter studies is singular (``dataset``, ``descriptor``,
+    ``target``: strings, never beside their plural); the old spellings are gone."""
     import yaml
 
-    gone = {"k", "level", "seed", "target", "dataset", "descriptor_name", "grid_ks", "grid_levels"}
+    gone = {"k", "level", "seed", "descriptor_name", "grid_ks", "grid_levels"}
+    case = {"dataset": "datasets", "descriptor": "descriptors_used", "target": "targets"}
     plural = {"datasets", "descriptors_used", "targets", "ks", "levels", "seeds", "angles", "positions", "query_offsets"}
     types: dict[str, set] = {}
     chapters = yaml.safe_load((REPO / "book" / "chapters.yml").read_text())["chapters"]
     for chapter in chapters:
         defaults = notebook_defaults(REPO / chapter["notebook"])
-        for name, value in {**defaults, **chapter.get("parameters", {})}.items():
+        parameters = {**defaults, **chapter.get("parameters", {})}
+        for name, value in parameters.items():
             assert name not in gone, f"{chapter['name']}: {name!r} is an old spelling"
+            if name in case:
+                assert isinstance(value, str) and case[name] not in parameters, (chapter["name"], name)
             types.setdefault(name, set()).add("list" if isinstance(value, list) else type(value).__name__)
     for name in plural & set(types):
         assert types[name] <= {"list", "dict", "str"}, (name, types[name])  # a list, or a selection ({tags}, "all")

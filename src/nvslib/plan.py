@@ -58,7 +58,7 @@ def injected_views(chapter: str, parameters: dict, n_query: int) -> int:
         return 0
     seeds = len(parameters.get("seeds", [0]))
     variants = len(parameters["levels"]) if "levels" in parameters else len(parameters.get("angles", [None]))
-    return seeds * variants * len(parameters.get("targets", ["query"])) * k
+    return seeds * variants * len(parameters.get("targets", [parameters.get("target", "query")])) * k
 
 
 def injection_draws(chapter: str, parameters: dict, sizes: dict[str, int]) -> list[tuple[str, str, int, list[int]]]:
@@ -67,7 +67,7 @@ def injection_draws(chapter: str, parameters: dict, sizes: dict[str, int]) -> li
     ks = parameters.get("ks", [])
     if not ks or not max(ks):
         return []
-    targets = parameters.get("targets", ["query"])
+    targets = parameters.get("targets", [parameters.get("target", "query")])
     levels = (parameters["levels"] if "levels" in parameters
               else [f"angle {a}" for a in parameters["angles"]] if "angles" in parameters else [""])
     seeds = parameters.get("seeds", [0])
@@ -305,8 +305,8 @@ def build_plan(chapters: list[dict], loaded: dict, usable: dict, start_s: float 
             lines += street_lines(chapter["name"], p, loaded["rendered"], usable)
         if "positions" in p and "angles" in p:
             lines += fidelity_lines(chapter["name"], p, usable)
-        names = p.get("datasets", [])
-        used = p.get("descriptors_used", [])
+        names = p.get("datasets") or ([p["dataset"]] if "dataset" in p else [])  # a list, or the one case studied
+        used = p.get("descriptors_used") or ([p["descriptor"]] if "descriptor" in p else [])
         for name in names:
             ds = loaded.get(name)
             if ds is None:

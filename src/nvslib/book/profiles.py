@@ -44,7 +44,7 @@ def apply_profile(chapters: list[dict], profile: str, descriptors: list[str] = (
     sizes cut), then ``descriptors`` added to every chapter that compares descriptors and ``datasets`` to every
     chapter that runs a list of datasets (``python -m nvslib.book --descriptor ... --dataset ...``).
 
-    * ``full``: every registered descriptor (plugins included), the chapter's own selection first;
+    * ``full``: every registered descriptor (plugins included);
     * ``paper``: the chapter's own selection, cut to the weight-free descriptors and, in the paper's chapters
       (``part: paper``), those tagged ``paper``;
     * ``quick``: the chapter's selection cut to those tagged ``quick`` (at least one of them).
@@ -61,8 +61,8 @@ def apply_profile(chapters: list[dict], profile: str, descriptors: list[str] = (
         p = chapter.setdefault("parameters", {})
         for key in (k for k in DESCRIPTOR_LISTS if k in p):
             chosen = resolve(p[key])
-            if profile == "full":  # the chapter's own choice first (a chapter that studies one takes the first)
-                chosen = chosen + [n for n in resolve("all") if n not in chosen]
+            if profile == "full":
+                chosen = resolve("all")
             elif profile == "paper":
                 keep = free | (paper if chapter.get("part") == "paper" else set())
                 chosen = [n for n in chosen if n in keep]
@@ -104,6 +104,8 @@ def chapters_of(spec: Path, only: list[str] | None = None, profile: str | None =
 
 def inputs_of(chapters: list[dict]) -> tuple[list[str], list[str]]:
     """The datasets and descriptors the chapters ask for."""
-    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])})
-    used = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])})
+    names = sorted({n for c in chapters for n in c.get("parameters", {}).get("datasets", [])} |
+                   {c["parameters"]["dataset"] for c in chapters if "dataset" in c.get("parameters", {})})
+    used = sorted({n for c in chapters for n in c.get("parameters", {}).get("descriptors_used", [])} |
+                  {c["parameters"]["descriptor"] for c in chapters if "descriptor" in c.get("parameters", {})})
     return names, used
