@@ -1,4 +1,5 @@
-"""What the plan (:mod:`nvslib.plan`) knows of particular chapters by name, beside their parameters: the control arms they run, those that read their features back, and the panels their figures draw.
+"""What the plan (:mod:`nvslib.plan`) knows of particular chapters by name, beside their parameters: the control
+arms they run, those that read their features back, and the panels their figures draw.
 """
 
 from __future__ import annotations

@@ -58,9 +58,8 @@ class Configurable:
     def bound_state(self) -> dict[str, str]:
         """What binding (:meth:`for_dataset`) set in this component that shapes its results and that its ``config``
         does not already say: a name -> a hash of the content (a frame mask, a pool of held-out images). It is part
-        of :attr:`config_hash`, so a view, feature or row cached for one binding is never read for another. A
-        component whose binding writes everything into ``config`` (DenseVLAD's vocabulary hash, the warp's depth
-        prior) returns nothing here. The dataset a component is bound to (``_bound_to``) is a mark, not state: it
+        of :attr:`config_hash`, so a view, feature or row cached for one binding is never read for another (what
+        binding writes into ``config``, the warp's depth prior, is in the key already). The dataset a component is bound to (``_bound_to``) is a mark, not state: it
         shapes no result by itself."""
         return {}
 

@@ -31,7 +31,7 @@ class View:
     depth
         The ``(H, W)`` source depth map used, or None (no geometry used).
     viewpoint
-        The camera move rendered (a :data:`~nvslib.synthesis.CameraMove`: a :class:`Viewpoint` or a ``Motion``).
+        The camera move rendered (a :class:`~nvslib.synthesis.CameraMove`: a :class:`Viewpoint` or a ``Motion``).
     """
 
     image: np.ndarray
@@ -78,7 +78,7 @@ class Synthesizer(Configurable):
 
     def synthesize(self, image: np.ndarray, viewpoint: CameraMove, depth: np.ndarray | None = None,
                    seed: int | None = None) -> View:
-        """The view of ``image`` (``(H, W, 3)`` uint8) from ``viewpoint`` (a :data:`~nvslib.synthesis.CameraMove`: an
+        """The view of ``image`` (``(H, W, 3)`` uint8) from ``viewpoint`` (a :class:`~nvslib.synthesis.CameraMove`: an
         orbit or a robot's move); ``depth`` overrides the depth source, and
         every random number is drawn from ``seed`` alone, so the same call gives the same view."""
         raise NotImplementedError
