@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup test book publish notebooks benchmarks clean
+.PHONY: setup lint test book publish notebooks benchmarks clean
 
 # patchnetvlad is the tests' reference implementation, installed without its declared
 # requirements (opencv-python and faiss would clash with opencv-python-headless).
@@ -36,6 +36,11 @@ $(STAMP): pyproject.toml constraints.txt Makefile
 	touch $(STAMP)
 
 setup: $(STAMP)
+
+# ruff, with the rule set of pyproject.toml's [tool.ruff.lint] (also a test, and a pre-commit hook)
+LINTED := src tests benchmarks book/_ext examples
+lint: $(STAMP)
+	$(VENV)/bin/ruff check $(LINTED)
 
 # The tests never touch the network (notebooks run in their own kernels, hence the variables here too);
 # the 25 slowest are listed at the end, to keep the suite fast.

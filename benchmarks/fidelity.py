@@ -21,8 +21,8 @@ from __future__ import annotations
 import pandas as pd
 
 from nvslib import descriptors, fidelity, synthesis
-from nvslib.synthesis import depth as depth_sources
 from nvslib.synthesis import Viewpoint
+from nvslib.synthesis import depth as depth_sources
 
 ANGLES = (5, 10, 20, 30, 45)
 

@@ -61,14 +61,14 @@ def main():
     for vp in (Viewpoint(5, 5, 0.1), Viewpoint(15, 15, 0.25)):
         print(f"\nviewpoint {vp.azimuth:g} deg azimuth, {vp.elevation:g} deg elevation, radius {vp.radius:g}")
         pose = relative_pose(vp, float(depth.mean()))
-        compiled = best_of(lambda: forward_warp(image, depth, K, pose))
-        vectorised = best_of(lambda: mesh_reference.forward_warp(image, depth, K, pose))
+        compiled = best_of(lambda pose=pose: forward_warp(image, depth, K, pose))
+        vectorised = best_of(lambda pose=pose: mesh_reference.forward_warp(image, depth, K, pose))
         base = unit()
         print(f"  mesh rendering alone: compiled loops (nvslib.synthesis.raster) {compiled * 1e3:.1f} ms = "
               f"{compiled / base:.0f}x remap; nvslib 0.2's numpy arrays {vectorised * 1e3:.1f} ms = {vectorised / base:.0f}x "
               f"(speed-up {vectorised / compiled:.1f}x, same pixels)")
         for label, synth, d in cases:
-            t = best_of(lambda: synth.synthesize(image, vp, depth=d))
+            t = best_of(lambda synth=synth, vp=vp, d=d: synth.synthesize(image, vp, depth=d))
             base = unit()
             tracemalloc.start()
             view = synth.synthesize(image, vp, depth=d)

@@ -5,8 +5,16 @@
 import numpy as np
 from numba import njit
 
-from nvslib.descriptors.densevlad import (HIST_STRIDE, PHOW_BIN_SIZES, SIFT_BINS, SIFT_WIDTH, _window,
-                                          dense_keypoints, opencv_normalise, sift_gradients)
+from nvslib.descriptors.densevlad import (
+    HIST_STRIDE,
+    PHOW_BIN_SIZES,
+    SIFT_BINS,
+    SIFT_WIDTH,
+    _window,
+    dense_keypoints,
+    opencv_normalise,
+    sift_gradients,
+)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -17,7 +17,6 @@ from torch import nn
 from torch.nn import functional as F
 
 
-
 class Attention(nn.Module):
     """``explicit``: ``softmax(q k^T * scale) v`` as MegaLoc's own copy computes it; otherwise
     ``scaled_dot_product_attention`` as DINOv2's current code."""

@@ -10,7 +10,6 @@ import re
 
 import pytest
 import yaml
-
 from conftest import REPO
 
 PUBLIC_MODULES = ("datasets", "descriptors", "synthesis", "experiment", "metrics", "augment", "studies", "tables",

@@ -122,10 +122,9 @@ def test_every_method_file_names_its_paper_and_the_upstream_commit_it_was_checke
     """Each descriptor's file opens with its paper (or origin) and the upstream commit it was read at (40 hex
     digits), or says that no upstream code is followed."""
     import re
+    import sys
 
     from nvslib import descriptors
-
-    import sys
 
     files = {Path(sys.modules[cls.__module__].__file__) for cls in descriptors.DESCRIPTORS.classes.values()
              if cls.__module__.startswith("nvslib.")}

@@ -14,7 +14,6 @@ import re
 import shutil
 
 import pytest
-
 from browser_check import check_site, chromium
 
 pytest.importorskip("playwright")

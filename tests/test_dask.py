@@ -42,10 +42,10 @@ def test_a_learned_descriptor_gives_the_serial_grid_under_every_backend(fixture_
     process and thread workers and to dask workers, and every backend gives the serial table bit for bit."""
     pytest.importorskip("torch")
     from safetensors.torch import save_file
+    from test_modern import tiny_state
 
     from nvslib.descriptors.weights import WEIGHTS
     from nvslib.paths import using_cache
-    from test_modern import tiny_state
 
     weights = tmp_path / WEIGHTS["megaloc"].filename
     save_file({k: v.contiguous() for k, v in tiny_state("megaloc").items()}, str(weights))

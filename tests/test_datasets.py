@@ -10,8 +10,8 @@ import threading
 
 import numpy as np
 import pytest
-
 from conftest import make_corridor, make_gardenspoint, write_images, zip_tree
+
 from nvslib import datasets
 from nvslib.errors import ConfigError, DatasetError
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import place_image
+
 from nvslib import descriptors
 from nvslib.descriptors import sad as sad_module
 from nvslib.errors import ConfigError
@@ -109,7 +109,7 @@ def test_a_query_scorer_gives_pairwise_similaritys_bits_row_by_row(name):
     np.testing.assert_array_equal(np.concatenate([score(f[None]) for f in reference]), np.concatenate(rows))
     np.testing.assert_array_equal(score(reference), d.pairwise_similarity(reference, query))
     if name == "sad":  # and SAD's own formula, pair by pair: -mean |a - b| where neither is NaN
-        for i, r in enumerate(reference):
+        for r in reference:
             for j, q in enumerate(query):
                 both = ~np.isnan(r) & ~np.isnan(q)
                 assert score(r[None])[0, j] == -(np.abs(r[both] - q[both])).sum(dtype=np.float64) / both.sum()
@@ -182,8 +182,8 @@ def test_densevlads_keypoint_lanes_give_the_one_keypoint_at_a_time_kernels_bits(
     Corridor's images, noise of odd sizes (a last group of lanes part full, odd columns), a flat image and one
     too small for the largest windows."""
     import cv2
-
     from densevlad_reference import dense_sift_one_keypoint_at_a_time
+
     from nvslib.descriptors.densevlad import dense_sift
 
     rng = np.random.default_rng(1)

@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, copy_book_sources, write_images
 
 GUIDE = REPO / "book" / "guide"

@@ -11,8 +11,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import place_image
+
 from nvslib import descriptors
 from nvslib.descriptors import alexnet
 from nvslib.descriptors.weights import WEIGHTS
@@ -21,6 +21,7 @@ from nvslib.errors import ConfigError, WeightsError
 torch = pytest.importorskip("torch")
 from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet  # noqa: E402  (the networks need torch)
 from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402
+
 pytestmark = pytest.mark.torch
 
 

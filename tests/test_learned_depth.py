@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import builtins
 import textwrap
-
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,8 @@ import pytest
 
 from nvslib import experiment, synthesis
 from nvslib.errors import ConfigError, WeightsError
-from nvslib.synthesis import Viewpoint, depth as depth_sources
+from nvslib.synthesis import Viewpoint
+from nvslib.synthesis import depth as depth_sources
 
 torch = pytest.importorskip("torch")
 transformers = pytest.importorskip("transformers")

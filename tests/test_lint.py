@@ -1,12 +1,11 @@
-"""The code lints clean: ruff (pyflakes's unused and undefined names, pycodestyle's errors; ``[tool.ruff]`` of
-pyproject.toml) over the library, the tests, the benchmarks, the book's extension and the example plugin."""
+"""The code lints clean: ruff with ``[tool.ruff.lint]`` of pyproject.toml (pyflakes, pycodestyle's errors, import order,
+bugbear, pyupgrade; what ``make lint`` and ``.ci/run`` run) over the library, the tests, the benchmarks, the book's extension and the example plugin."""
 
 from __future__ import annotations
 
 import subprocess
 
 import pytest
-
 from conftest import REPO
 
 pytest.importorskip("ruff")
@@ -49,3 +48,14 @@ def test_the_library_raises_its_own_errors():
                 if name[:1].isupper() and name not in allowed:
                     found.append(f"{path.relative_to(REPO)}:{node.lineno} raises {name}")
     assert not found, found
+
+
+def test_ruff_holds_the_import_order_and_bugbear(tmp_path):
+    """The rule set is the one pyproject.toml names: isort's import order and bugbear's closure-over-a-loop check."""
+    from ruff.__main__ import find_ruff_bin
+
+    bad = tmp_path / "bad.py"
+    bad.write_text("import sys\nimport os\n\nprint(os, sys)\nfs = []\nfor i in range(3):\n    fs.append(lambda: i)\n")
+    out = subprocess.run([find_ruff_bin(), "check", "--no-cache", "--config", str(REPO / "pyproject.toml"), str(bad)],
+                         capture_output=True, text=True)
+    assert out.returncode == 1 and "I001" in out.stdout and "B023" in out.stdout, out.stdout + out.stderr

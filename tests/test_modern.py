@@ -13,20 +13,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import place_image
+
 from nvslib import descriptors
 from nvslib.descriptors.weights import WEIGHTS
 from nvslib.errors import ConfigError, WeightsError
 
 torch = pytest.importorskip("torch")
-from nvslib.descriptors.nets.boq import BagOfQueries  # noqa: E402  (the networks need torch)
 from dinov2_reference import DinoV2 as HubViT  # noqa: E402  (nvslib 0.3's own ViT: the checkpoints' layout)
 from vpr_heads_reference import boq_head, megaloc_head, salad_head, sinkhorn, unit  # noqa: E402
+
+from nvslib.descriptors.nets.boq import BagOfQueries  # noqa: E402  (the networks need torch)
 from nvslib.descriptors.nets.dinov2 import DinoV2  # noqa: E402
 from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet  # noqa: E402
 from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402
 from nvslib.descriptors.nets.sinkhorn import SinkhornAggregator  # noqa: E402
+
 pytestmark = pytest.mark.torch
 
 UPSTREAM_KEYS = {
@@ -380,8 +382,8 @@ def reference_descriptor(key: str, state: dict, imgs: list, **wrong) -> np.ndarr
     """The release pipeline of ``key`` from uint8 images, apart from the library: each method's evaluation transform
     (torchvision, as upstream), the test suite's reference DINOv2 (or torchvision's ResNet-50 trunk) in float64 on the
     checkpoint's weights, and the numpy head of ``vpr_heads_reference``."""
-    from torchvision import transforms as T
     import torchvision.transforms.functional as tfm
+    from torchvision import transforms as T
 
     mean, std = [0.485, 0.456, 0.406], [0.229, 0.224, 0.225]
     prefix = {"megaloc": "backbone.", "salad": "backbone.model.", "boq-dinov2": "backbone.dino.",

@@ -25,8 +25,8 @@ from urllib.parse import urlsplit
 
 import numpy as np
 import pytest
-
 from conftest import build_wheel_venv, make_essex, make_gardenspoint, make_npz_dataset, run_installed, zip_tree
+
 from nvslib import datasets
 from nvslib.descriptors.weights import WEIGHTS
 from nvslib.errors import DatasetError, WeightsError
@@ -320,13 +320,13 @@ def stand_in_checkpoints(www: Path, scratch: Path) -> dict[str, dict]:
     their shapes from the file); every other network is full size. Returns the registry changes each needs."""
     import torch
     import torchvision
-    from safetensors.torch import save_file
-
     from delf_standin import delf_standin_archive
-    from nvslib.cache import file_hash
-    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
+    from safetensors.torch import save_file
     from test_modern import tiny_state
     from test_upstream import random_pnv_state, save_checkpoint
+
+    from nvslib.cache import file_hash
+    from nvslib.descriptors.nets.geolocalization import GeoLocalizationNet
 
     def target(key):
         path = mirror_path(www, WEIGHTS[key].url)

@@ -9,7 +9,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import REPO, build_wheel_venv, run_installed
 
 PLUGIN = REPO / "examples" / "nvslib-example-plugin"

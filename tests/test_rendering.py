@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
-
-from pathlib import Path
 
 from nvslib import datasets, scenes, synthesis
 from nvslib import street as town
@@ -413,6 +412,7 @@ def test_the_compiled_shading_gives_the_array_formulas_colours_bit_for_bit():
     import dataclasses
 
     import street_shading_reference
+
     from nvslib.street import renderer, surfaces
 
     seen_materials, seen_lookups, lit_windows = set(), set(), 0
@@ -438,6 +438,7 @@ def test_the_compiled_shaders_helpers_give_numpys_and_scipys_numbers():
     hash is the array formula's, its texture maps are numpy's, and its bilinear lookup is scipy's
     ``map_coordinates(order=1, mode="nearest")`` inside the grid, on its last row and column and beyond them."""
     import street_shading_reference
+
     from nvslib.street import surfaces
 
     rng = np.random.default_rng(0)
@@ -470,9 +471,9 @@ def test_the_compiled_sky_gives_the_array_formulas_colours_and_scipys_grid_wrap(
     every direction, straight up and down, the horizon, behind the camera (azimuth +-pi) and under the dusk light;
     its cloud look-up is scipy's ``map_coordinates(order=1, mode="grid-wrap")`` inside the grid, on its edges and
     beyond them on both sides."""
+    import street_shading_reference
     from scipy.ndimage import map_coordinates
 
-    import street_shading_reference
     from nvslib.street import shading, surfaces
 
     rng = np.random.default_rng(1)
@@ -517,7 +518,7 @@ def test_the_ray_casters_bounding_boxes_change_no_hit():
     from nvslib.street import raycast
 
     unbounded = None
-    for town_, scene, centre, dirs, t, prim, face, light in _town_views():
+    for _, scene, centre, dirs, t, prim, face, light in _town_views():
         if unbounded is None:
             unbounded = dataclasses.replace(scene, box_lo=np.full_like(scene.box_lo, -np.inf),
                                             box_hi=np.full_like(scene.box_hi, np.inf))

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from conftest import make_gardenspoint
+
 from nvslib import cache, datasets, descriptors, experiment, synthesis
 from nvslib.errors import CacheError, ConfigError, DatasetError, NvslibError
 

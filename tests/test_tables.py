@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-import pytest
 import pandas as pd
-
+import pytest
 from conftest import REPO
+
 from nvslib import descriptors, tables
 
 
@@ -263,8 +263,7 @@ def test_every_chapter_of_every_profile_has_a_plan_line_and_jupyter_book_its_own
     """No chapter is left out of the plan (one that describes nothing shows its start), the fidelity chapter counts
     its exact renders, views and descriptors, and the HTML build is a line of its own."""
     from nvslib import plan, scheduling
-    from nvslib.book import build
-    from nvslib.book import inputs
+    from nvslib.book import build, inputs
     from nvslib.book.inputs import plan_lines
     from nvslib.book.profiles import chapters_of
 
@@ -308,8 +307,8 @@ def test_a_calibration_is_the_median_of_timed_calls_after_an_untimed_one_and_tim
     ones here): the calibration takes the median of up to five after a warm-up, and the row calibration scores
     every tiled row (the study scores each distinct image once, which would time three rows for 24)."""
     from nvslib import calibration
-    from nvslib.scoring import score_each_row, score_rows
     from nvslib.errors import ConfigError
+    from nvslib.scoring import score_each_row, score_rows
 
     clock, durations = [0.0], iter([7.0, 5.0, 1.0, 2.0, 100.0, 3.0, 9.0])
     monkeypatch.setattr(calibration.time, "perf_counter", lambda: clock[0])

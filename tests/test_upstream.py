@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import place_image
+
 from nvslib import descriptors
 from nvslib.descriptors import torch_base
 from nvslib.descriptors.weights import WEIGHTS
@@ -41,6 +41,7 @@ from nvslib.errors import WeightsError
 torch = pytest.importorskip("torch")
 torchvision = pytest.importorskip("torchvision")
 from nvslib.descriptors.nets.patchnetvlad import PatchNetVLADNet  # noqa: E402  (needs torch)
+
 pytestmark = pytest.mark.torch
 
 COS, ABS = 0.99999, 1e-4

@@ -24,9 +24,10 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import place_image
+
 from nvslib import descriptors, experiment, metrics
+
 
 def benchmark_matrix(method: str) -> np.ndarray:
     from nvslib.datasets import vprbench_matrix

@@ -13,7 +13,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from conftest import GRID, LABEL, PLUGIN, REPO, run, utm_name  # noqa: F401 - the shared book's inputs
 
 pytest.importorskip("papermill")

@@ -40,9 +40,8 @@ _chapter_threads: list[int] = []  # set by chapter_threads(): the thread count t
 def chapter_threads(threads: int):
     """Calibrate as the chapters will run: ``threads`` threads for BLAS/OpenMP, OpenCV and torch (the book runs
     ``jobs`` chapters side by side, each with cores / jobs threads). The calibration cache is keyed by it."""
-    from threadpoolctl import threadpool_limits
-
     import cv2
+    from threadpoolctl import threadpool_limits
 
     before = cv2.getNumThreads()
     _chapter_threads.append(threads)
@@ -99,7 +98,7 @@ def seconds_per_image(descriptor, shape: tuple[int, int], sample=None) -> float:
                 for i, path in enumerate(files[1:] or files):
                     file_hash(path)
                     feature = descriptor.describe([load_image(path)])[0]
-                    atomic_write(Path(folder) / f"{i}.npy", lambda tmp: np.save(tmp, feature, allow_pickle=False))
+                    atomic_write(Path(folder) / f"{i}.npy", lambda tmp, feature=feature: np.save(tmp, feature, allow_pickle=False))
                 return (time.perf_counter() - start) / len(files[1:] or files)
         rng = np.random.default_rng(0)
         images = [rng.integers(0, 256, (*shape, 3), dtype=np.uint8) for _ in range(CALIBRATION_IMAGES + 1)]

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import hashlib
 import time
+from collections.abc import Sequence
 from contextlib import nullcontext
 from dataclasses import dataclass, replace
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
 from joblib import Parallel, delayed, parallel_config
-from .progress import tqdm
 
 from . import metrics
 from .cache import ArrayCache, Recent, file_hash, stable_hash
@@ -20,6 +20,7 @@ from .descriptors.base import Descriptor
 from .errors import ConfigError
 from .features import describe_paths
 from .paths import cache_dir
+from .progress import tqdm
 from .scoring import score_rows
 from .synthesis import LEVELS, Synthesizer, Viewpoint, viewpoint_for
 from .views import synthesize_cached
@@ -281,12 +282,12 @@ class GridSpec:
                     raise ConfigError(f"cannot inject k={max(self.ks)} views into the {t} set of {ds.name}: it has "
                                       f"{len(ds.paths(t))} images (choose ks <= {len(ds.paths(t))})")
 
-    def cells(self, datasets: Sequence[Dataset], descriptors: Sequence[Descriptor]) -> list["Cell"]:
+    def cells(self, datasets: Sequence[Dataset], descriptors: Sequence[Descriptor]) -> list[Cell]:
         """One :class:`Cell` per (dataset, descriptor, target, level, seed), in the table's order."""
         return [Cell(ds.name, d.name, t, lv, s) for ds in datasets for d in descriptors
                 for t in self.targets for lv in self.levels for s in self.seeds]
 
-    def row_key(self, cell: "Cell", k: int, fingerprint: str, descriptor: Descriptor, synthesizer: Synthesizer) -> str:
+    def row_key(self, cell: Cell, k: int, fingerprint: str, descriptor: Descriptor, synthesizer: Synthesizer) -> str:
         """The cache key of one finished row (``synthesizer`` bound to the cell's dataset)."""
         return stable_hash({"data": fingerprint, "descriptor": descriptor.config_hash, "synth": synthesizer.config_hash,
                             "synth_name": synthesizer.name, "target": cell.target, "k": k,

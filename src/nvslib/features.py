@@ -9,18 +9,18 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Iterator, Sequence
 
 import numpy as np
-from .progress import tqdm
 
 from .cache import ArrayCache, distinct, file_hash
-from .images import load_image
 from .descriptors.base import Descriptor
 from .determinism import fixed_threads
 from .errors import ConfigError
+from .images import load_image
+from .progress import tqdm
 
 log = logging.getLogger(__name__)
 

@@ -15,17 +15,17 @@ camera at the new pose sees?).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable, Sequence
 
 import numpy as np
 import pandas as pd
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
-from .progress import tqdm
 
 from . import datasets, scenes, street
 from .descriptors.base import Descriptor
+from .progress import tqdm
 from .synthesis import Synthesizer, Viewpoint, intrinsics, relative_pose
 from .synthesis.raster import RAMP
 from .synthesis.warp import forward_warp, push_pull_fill

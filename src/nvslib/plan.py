@@ -16,11 +16,18 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, replace
 
-from .calibration import (seconds_of_fidelity_fixed_studies, seconds_per_exact_view, seconds_per_feature_read,
-                          seconds_per_figure_panel, seconds_per_grid_row, seconds_per_image,
-                          seconds_per_row_pair, seconds_per_view, seconds_per_view_check)
+from .calibration import (
+    seconds_of_fidelity_fixed_studies,
+    seconds_per_exact_view,
+    seconds_per_feature_read,
+    seconds_per_figure_panel,
+    seconds_per_grid_row,
+    seconds_per_image,
+    seconds_per_row_pair,
+    seconds_per_view,
+    seconds_per_view_check,
+)
 from .chapter_work import CONTROL_ARMS, FEATURES_READ_BACK, FIGURE_PANELS
-
 
 CHAPTER_START = "(chapter start)"  # a chapter's own line for its kernel's start and imports (calibrated)
 

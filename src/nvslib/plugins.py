@@ -18,8 +18,8 @@ registered gives one warning line naming it and is skipped; nothing else breaks.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from importlib.metadata import entry_points
-from typing import Callable
 
 GROUPS = ("nvslib.descriptors", "nvslib.synthesizers", "nvslib.datasets")
 

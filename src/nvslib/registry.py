@@ -63,7 +63,7 @@ class Configurable:
         shapes no result by itself."""
         return {}
 
-    def for_dataset(self, dataset) -> "Configurable":
+    def for_dataset(self, dataset) -> Configurable:
         """This component configured for ``dataset`` (default: unchanged): a descriptor that learns from the data
         (DenseVLAD's vocabulary) learns here, from the reference images only; a synthesizer takes the dataset's
         scene prior and camera frame. Runners call :meth:`bind`, which calls this once per dataset."""
@@ -75,7 +75,7 @@ class Configurable:
         vocabulary learned from the references, a depth prior and camera frame), so it must be bound first."""
         return type(self).for_dataset is not Configurable.for_dataset
 
-    def bind(self, dataset) -> "Configurable":
+    def bind(self, dataset) -> Configurable:
         """This component configured for ``dataset`` and marked as bound to it: the one way the runners
         (:func:`nvslib.experiment.run_grid`, :func:`~nvslib.experiment.inject`, :func:`nvslib.augment.run_arms`, ...)
         configure a component, once per dataset. Binding a component already bound to ``dataset`` (or to a

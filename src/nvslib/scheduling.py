@@ -99,7 +99,7 @@ def shared_once(lines: list[Line], order: list[str], starts: dict[str, float] | 
     out = list(lines)
     for line in sorted(lines, key=lambda l: (start_of(l), rank.get(l.chapter, len(rank)), position[id(l)])):
         start = start_of(line)
-        earlier = lambda done: [c for s, c, chapter in done if s < start or chapter == line.chapter]
+        earlier = lambda done, start=start, own=line.chapter: [c for s, c, chapter in done if s < start or chapter == own]
         shared_images = shared_pairs = 0
         for key, count in line.image_work:
             done = max(earlier(images_done.get(key, [])), default=0)

@@ -3,11 +3,10 @@ decomposition over a grid. Each returns a tidy table the chapters show."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
-
 import pandas as pd
 
 from . import diagnostics, experiment, stats

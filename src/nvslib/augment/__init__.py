@@ -29,8 +29,20 @@ synthesizer, the seed), so their features are cached too. Scores are the grid's
 from ..experiment import scores
 from .arms import ARM_ROLES, Exact, MotionSpec, Synthesized, ViewSource, controls, draw_motions, street_sources, view_slot
 from .database import POOLING, Augmented, augment, pairwise_parts, place_similarity, pool, pooled_similarity, top1, top1_correct
-from .study import (StreetStudy, by_arm, changes, consistency, hold_out, query_changes, real_dataset_changes, run_arms,
-                    street_study, summarize, sweep, verdict_lines)
+from .study import (
+                    StreetStudy,
+                    by_arm,
+                    changes,
+                    consistency,
+                    hold_out,
+                    query_changes,
+                    real_dataset_changes,
+                    run_arms,
+                    street_study,
+                    summarize,
+                    sweep,
+                    verdict_lines,
+)
 
 __all__ = ["ARM_ROLES", "Augmented", "Exact", "MotionSpec", "POOLING", "StreetStudy", "Synthesized", "ViewSource", "augment", "by_arm",
            "changes", "consistency", "controls", "draw_motions", "hold_out", "pairwise_parts", "place_similarity", "pool",

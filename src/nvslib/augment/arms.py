@@ -3,9 +3,10 @@ extra-views study (:class:`Synthesized`, :class:`Exact`, the controls)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -67,7 +68,7 @@ class ViewSource(Protocol):
     label: str
     role: str
 
-    def bind(self, dataset: Dataset) -> "ViewSource":
+    def bind(self, dataset: Dataset) -> ViewSource:
         """This source configured for ``dataset`` (its synthesizer bound to it)."""
 
     def view_file(self, dataset: Dataset, index: int, motion: Motion, seed: int, make: bool = True) -> Path:
@@ -103,7 +104,7 @@ class Synthesized:
     def __post_init__(self) -> None:
         check_role(self.role)
 
-    def bind(self, dataset: Dataset) -> "Synthesized":
+    def bind(self, dataset: Dataset) -> Synthesized:
         """This arm with its synthesizer bound to ``dataset``."""
         return replace(self, synthesizer=self.synthesizer.bind(dataset))
 
@@ -130,7 +131,7 @@ class Exact:
     label: str = "oracle"
     role: str = "oracle"
 
-    def bind(self, dataset: Dataset) -> "Exact":
+    def bind(self, dataset: Dataset) -> Exact:
         """This arm, unchanged: the exact renderer needs no binding."""
         return self
 

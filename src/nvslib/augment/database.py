@@ -3,9 +3,9 @@ by the best of its images, ``max``, or the mean of its best two, ``top2``)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -63,7 +63,7 @@ def make_views(dataset: Dataset, arms: Sequence[tuple[ViewSource, Sequence[Seque
     from ..paths import cache_dir
     from ..progress import tqdm
 
-    for source, motions, _ in arms:
+    for _, motions, _ in arms:
         if len(motions) != dataset.n_reference:
             raise ConfigError(f"motions are given for {len(motions)} places, {dataset.name} has {dataset.n_reference}")
     todo = [(source, dataset, i, m, seed) for source, motions, seed in arms for i, place in enumerate(motions)

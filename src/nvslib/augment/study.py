@@ -3,8 +3,8 @@ seed; the rendered street's sweep over the query traverse's offset; real dataset
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -17,7 +17,17 @@ from ..experiment import scores
 from ..features import describe_paths
 from ..synthesis import Motion
 from .arms import MotionSpec, Synthesized, ViewSource, controls, draw_motions, street_sources
-from .database import POOLING, Augmented, augment, augmented_with, make_views, pairwise_parts, pooled_similarity, top1, top1_correct
+from .database import (
+    POOLING,
+    Augmented,
+    augment,
+    augmented_with,
+    make_views,
+    pairwise_parts,
+    pooled_similarity,
+    top1,
+    top1_correct,
+)
 
 # ---------------------------------------------------------------------- the experiment
 

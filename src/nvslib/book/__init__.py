@@ -7,8 +7,16 @@
   ``python -m nvslib.book`` runs it. A chapter never imports it.
 """
 
-from .chapter import (Chapter, load_datasets, load_depth_sources, load_descriptors, open_chapter, scene_of,
-                      setup_chapter, what_made_this)
+from .chapter import (
+                      Chapter,
+                      load_datasets,
+                      load_depth_sources,
+                      load_descriptors,
+                      open_chapter,
+                      scene_of,
+                      setup_chapter,
+                      what_made_this,
+)
 from .profiles import PROFILES
 
 __all__ = ["Chapter", "PROFILES", "load_datasets", "load_depth_sources", "load_descriptors", "open_chapter", "scene_of",

@@ -24,12 +24,22 @@ from .. import __version__
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
-from ..stopping import Stopped, end_after_stop, process_pool, stop_on_signals
 from ..scheduling import SHARED_BASES, after_bases, launch_order, next_to_start, sharing, slots_of, wall_seconds
+from ..stopping import Stopped, end_after_stop, process_pool, stop_on_signals
 from .chapter import UNAVAILABLE_ENV, load_descriptors
 from .fingerprints import chapter_fingerprint, data_fingerprint, source_fingerprint
-from .inputs import (check_cluster, choose_profile, cluster_plan_line, compute_shared_bases, fetch_inputs, not_counted,
-                     plan_lines, write_build_summary, write_registry_tables, write_town_strip)
+from .inputs import (
+    check_cluster,
+    choose_profile,
+    cluster_plan_line,
+    compute_shared_bases,
+    fetch_inputs,
+    not_counted,
+    plan_lines,
+    write_build_summary,
+    write_registry_tables,
+    write_town_strip,
+)
 from .parameters import parse_overrides, with_overrides
 from .profiles import DATASET_LISTS, DESCRIPTOR_LISTS, PROFILE_ENV, PROFILES, chapters_of, inputs_of
 from .runner import ROOT_ENV, _run_one, book_root
@@ -78,7 +88,6 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     from concurrent.futures import FIRST_COMPLETED, wait
 
     from .. import plan
-
     from ..descriptors.weights import WEIGHTS, is_present
 
     record_path, record = build_record()

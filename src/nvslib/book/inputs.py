@@ -68,8 +68,7 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     from contextlib import nullcontext
 
     from .. import calibration, plan
-    from ..scheduling import (SHARED_BASES, after_bases, launch_order, schedule, shared_bases, shared_once, sharing,
-                              slots_of)
+    from ..scheduling import SHARED_BASES, after_bases, launch_order, schedule, shared_bases, shared_once, sharing, slots_of
 
     with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
         lines = _plan_lines(chapters, min(jobs or 1, len(chapters) or 1), start_s)

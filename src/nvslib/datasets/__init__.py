@@ -21,12 +21,34 @@ Examples
 from ..images import IMAGE_SUFFIXES, list_images, load_image, natural_key
 from ..paths import data_root
 from .dataset import Dataset, Scene
-from .groundtruth import (SOFT_TOLERANCE_ROWS, GroundTruth, PublishedFile, dilate_rows, gt_identity, gt_npz, gt_npz_hard,
-                          gt_vprbench)
-from .loading import download, inspect, load, verify_bundled
 from .folders import load_folder
-from .registry import (DATASETS, ESSEX3IN1_GT_URL, DatasetSpec, available, folder_label, folder_of, is_folder, key_of, name_folder,
-                       name_of, named_folders, present, registered, spec)
+from .groundtruth import (
+                          SOFT_TOLERANCE_ROWS,
+                          GroundTruth,
+                          PublishedFile,
+                          dilate_rows,
+                          gt_identity,
+                          gt_npz,
+                          gt_npz_hard,
+                          gt_vprbench,
+)
+from .loading import download, inspect, load, verify_bundled
+from .registry import (
+                          DATASETS,
+                          ESSEX3IN1_GT_URL,
+                          DatasetSpec,
+                          available,
+                          folder_label,
+                          folder_of,
+                          is_folder,
+                          key_of,
+                          name_folder,
+                          name_of,
+                          named_folders,
+                          present,
+                          registered,
+                          spec,
+)
 from .sources import ArchiveSource, FileListSource, RenderedSource
 from .street import street_dataset, write_street_dataset
 from .vprbench import VPRBENCH_PRECOMPUTED, vprbench_matrix

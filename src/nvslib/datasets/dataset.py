@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Iterator, Sequence
 
 import numpy as np
 
@@ -132,7 +132,7 @@ class Dataset:
         return stable_hash({"name": self.name, "references": [str(p) for p in self.base_references],
                             "held_out": [str(p) for p in self.held_out_paths], "scene": repr(self.scene)})
 
-    def base(self) -> "Dataset":
+    def base(self) -> Dataset:
         """The dataset an injected one extends (its own images and ground truth); the dataset itself otherwise."""
         n = len(self.injected_sources)
         if not self.injected_target or n == 0:
@@ -161,7 +161,7 @@ class Dataset:
         """Decode the images of one side lazily, in order."""
         return (load_image(p) for p in self.paths(side))
 
-    def subset(self, reference: Sequence[int] | None = None, query: Sequence[int] | None = None) -> "Dataset":
+    def subset(self, reference: Sequence[int] | None = None, query: Sequence[int] | None = None) -> Dataset:
         """A dataset restricted to the given reference and query indices."""
         ref = np.arange(self.n_reference) if reference is None else np.asarray(reference)
         qry = np.arange(self.n_query) if query is None else np.asarray(query)

@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import csv
 import glob
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import yaml
@@ -194,7 +194,7 @@ class FolderSpec:
     spec: dict
 
     @classmethod
-    def read(cls, folder: Path) -> "FolderSpec":
+    def read(cls, folder: Path) -> FolderSpec:
         path = folder / SPEC_FILE
         try:
             spec = yaml.safe_load(path.read_text()) or {}

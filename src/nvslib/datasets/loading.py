@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from ..errors import ConfigError, DatasetError
@@ -95,7 +95,7 @@ def download(name: str, root: str | os.PathLike | None = None) -> Path:
     return folder
 
 
-@lru_cache(maxsize=None)
+@cache
 def _verified_bundle(name: str, folder: str) -> None:
     s = DATASETS[name]
     from ..download import sha256_of

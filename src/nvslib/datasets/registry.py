@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Callable
 
 from ..errors import ConfigError
 from ..paths import cache_dir, data_root
@@ -41,7 +41,7 @@ class DatasetSpec:
     second_traverse: str | None = None  # a folder beside the reference: the same places from a lateral offset
     extra_view_moves: dict = field(default_factory=dict)  # nvslib.augment.MotionSpec fields for this dataset's places
     held_out_dir: str | None = None  # a folder of images of places in neither set (distractors)
-    factory: Callable[[], "object"] | None = None  # a plugin's function that returns the Dataset (no files to find)
+    factory: Callable[[], object] | None = None  # a plugin's function that returns the Dataset (no files to find)
     plugin: str = ""  # the distribution that registered it ("name version"), for a plugin's dataset
 
     def _holds(self, folder: Path) -> bool:

@@ -15,6 +15,7 @@ from .groundtruth import dilate_rows
 from .loading import load
 from .registry import DATASETS
 
+
 def write_street_dataset(folder: str | os.PathLike, n: int = 200, lateral: float | None = None,
                          strength: float | None = None, held_out: int = 0) -> Dataset:
     """Render (:func:`nvslib.street.write_images`) and load a two-traverse dataset of the rendered town in ``folder``:

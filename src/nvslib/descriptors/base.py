@@ -7,13 +7,14 @@ feature sets into a similarity matrix of shape ``(n_reference, n_query)``
 
 from __future__ import annotations
 
-from typing import Callable, ClassVar, Sequence
+from collections.abc import Callable, Sequence
+from typing import ClassVar
 
 import numpy as np
 
 from ..registry import Configurable, Registry
 
-DESCRIPTORS: Registry["Descriptor"] = Registry("descriptor", group="nvslib.descriptors")
+DESCRIPTORS: Registry[Descriptor] = Registry("descriptor", group="nvslib.descriptors")
 register = DESCRIPTORS.register
 get = DESCRIPTORS.get
 available = DESCRIPTORS.available

@@ -3,7 +3,7 @@ machine has them, source and licence."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import pandas as pd
 

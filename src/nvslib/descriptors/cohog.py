@@ -25,7 +25,7 @@ Corridor matrix, which ``tests/test_vprbench.py`` reproduces.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import cv2
 import numpy as np

@@ -32,8 +32,8 @@ and is tested against the installed OpenCV's own ``SIFT.compute``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import cv2
 import numpy as np
@@ -346,7 +346,7 @@ class DenseVLAD(Descriptor):
             self.config["vocabulary"] = f"file:{file_hash(path)[:16]}"
             self.config["n_words"] = len(centroids)
 
-    def for_dataset(self, dataset) -> "DenseVLAD":
+    def for_dataset(self, dataset) -> DenseVLAD:
         """This descriptor with its vocabulary learned from ``dataset``'s reference images (cached on disk)."""
         if self._centroids is not None:
             return self

@@ -17,9 +17,9 @@ Upstream commit read: stschubert/VPR_Tutorial@28136448d096e592548647d781529c6730
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
 
 import cv2
 import numpy as np

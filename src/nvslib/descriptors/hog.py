@@ -18,7 +18,7 @@ Upstream commit read: MubarizZaffar/VPR-Bench@1f78cf83661886840ba4ef9ac3d66a01db
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import cv2
 import numpy as np

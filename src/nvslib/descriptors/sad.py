@@ -15,7 +15,7 @@ Upstream commit read: stschubert/VPR_Tutorial@5ced9458273a4fbef7d8a9c6bc58bc2a22
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from PIL import Image

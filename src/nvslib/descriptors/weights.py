@@ -137,7 +137,7 @@ def fetch(key: str) -> Path:
     return path
 
 
-def _fetch_tfhub(entry: "Checkpoint", folder: Path) -> None:
+def _fetch_tfhub(entry: Checkpoint, folder: Path) -> None:
     """Download TF Hub's ``.tar.gz`` of a SavedModel and unpack it into ``folder`` (atomically)."""
     import shutil
     import tarfile

@@ -4,11 +4,34 @@ One file per kind: :mod:`~nvslib.figures.images` (novel views, matches, the simi
 rendered street) and :mod:`~nvslib.figures.curves` (PR and recall@N curves, AUC changes, controls, extra views).
 """
 
-from .curves import (ARM_COLOURS, CONTROL_COLOURS, DEPTH_COLOURS, augmentation_curves, control_bands, curve_rows,
-                     delta_against_k, fp_share_figure, ground_psnr_figure, interval_panels, pr_curves, rank_curves,
-                     sweep_curves)
-from .images import (MATCH_COLOURS, edge_rule_figure, framed, image_grid, match_examples, novel_view_panel,
-                     query_change_examples, similarity_image, stereo_figure, street_view_panel, view_matches)
+from .curves import (
+                     ARM_COLOURS,
+                     CONTROL_COLOURS,
+                     DEPTH_COLOURS,
+                     augmentation_curves,
+                     control_bands,
+                     curve_rows,
+                     delta_against_k,
+                     fp_share_figure,
+                     ground_psnr_figure,
+                     interval_panels,
+                     pr_curves,
+                     rank_curves,
+                     sweep_curves,
+)
+from .images import (
+                     MATCH_COLOURS,
+                     edge_rule_figure,
+                     framed,
+                     image_grid,
+                     match_examples,
+                     novel_view_panel,
+                     query_change_examples,
+                     similarity_image,
+                     stereo_figure,
+                     street_view_panel,
+                     view_matches,
+)
 
 __all__ = ["ARM_COLOURS", "CONTROL_COLOURS", "DEPTH_COLOURS", "MATCH_COLOURS", "augmentation_curves", "control_bands",
            "curve_rows", "delta_against_k", "edge_rule_figure", "fp_share_figure", "framed", "ground_psnr_figure",

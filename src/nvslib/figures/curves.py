@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from .. import metrics
 from ..datasets import Dataset
+
 
 def pr_curves(curves: dict[str, tuple[np.ndarray, Dataset]], title: str = "", ax=None):
     """Precision-recall curves, one line per label: ``{label: (S, dataset)}`` -> axis."""

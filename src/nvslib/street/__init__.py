@@ -15,9 +15,26 @@ Not a paper dataset; see :data:`nvslib.datasets.DATASETS` ``"rendered"``.
 from .layout import GROUND_Y, TownSpec, town
 from .renderer import SKY_DEPTH, render
 from .shading import DAY, DUSK, Condition, condition
-from .traverse import (HELD_OUT, PLACES, QUERY_LATERAL, QUERY_STRENGTH, SHAPE, SOFT_ROWS, SPACING, YAW_JITTER, along,
-                       contains, exact_view, intrinsics_of, place_pose, query_yaw, scene_prior, traverse_pose, true_depth,
-                       write_images)
+from .traverse import (
+                       HELD_OUT,
+                       PLACES,
+                       QUERY_LATERAL,
+                       QUERY_STRENGTH,
+                       SHAPE,
+                       SOFT_ROWS,
+                       SPACING,
+                       YAW_JITTER,
+                       along,
+                       contains,
+                       exact_view,
+                       intrinsics_of,
+                       place_pose,
+                       query_yaw,
+                       scene_prior,
+                       traverse_pose,
+                       true_depth,
+                       write_images,
+)
 
 VERSION = 5  # the rendered images: 5 = the town (4: its first calibration; 3: the curved street of nvslib 0.3); RenderedSource.version follows it
 

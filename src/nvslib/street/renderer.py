@@ -8,7 +8,8 @@ from functools import lru_cache
 import numpy as np
 
 from . import raycast, shading, surfaces
-from .layout import Town, TownSpec, town as lay_out
+from .layout import Town, TownSpec
+from .layout import town as lay_out
 from .shading import DAY, Condition
 
 SKY_DEPTH = 60.0  # the depth written for sky pixels (a far backdrop), metres

@@ -17,7 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .layout import (BACKDROP, CANOPY, CAR, FACADE, POLE, ROOF, SIDE_WALL, SIGN, TRUNK, Town)
+from .layout import BACKDROP, CANOPY, CAR, FACADE, POLE, ROOF, SIDE_WALL, SIGN, TRUNK, Town
 
 
 @dataclass(frozen=True)

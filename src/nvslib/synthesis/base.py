@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Sequence
+from typing import ClassVar
 
 import numpy as np
 from PIL import Image
@@ -14,7 +15,7 @@ from ..errors import ConfigError
 from ..registry import Configurable, Registry
 from .camera import CameraMove
 
-SYNTHESIZERS: Registry["Synthesizer"] = Registry("synthesizer", group="nvslib.synthesizers")
+SYNTHESIZERS: Registry[Synthesizer] = Registry("synthesizer", group="nvslib.synthesizers")
 
 
 @dataclass
@@ -88,7 +89,7 @@ class Synthesizer(Configurable):
         injects other real images; ``slot`` tells a place's views apart); ``None`` (the default): synthesise."""
         return None
 
-    def with_frame(self, mask: np.ndarray | None, **options) -> "Synthesizer":
+    def with_frame(self, mask: np.ndarray | None, **options) -> Synthesizer:
         """A copy of this synthesizer (with ``options`` changed) bound to the camera frame ``mask``
         (``None``: no frame); the one place a synthesizer's frame is set."""
         bound = type(self)(**{**self.config, **options})
@@ -178,7 +179,7 @@ class FarPlace(Synthesizer):
         """Half the route away from ``source``, shifted by ``slot`` (a place's several views: different places)."""
         return (source + n_images // 2 + slot) % n_images
 
-    def for_dataset(self, dataset) -> "FarPlace":
+    def for_dataset(self, dataset) -> FarPlace:
         if self.config["pool"] == "dataset":
             return self
         if not dataset.held_out_paths:

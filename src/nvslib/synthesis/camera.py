@@ -17,8 +17,9 @@ OpenCV axes; :func:`opengl_relative_view` gives GenWarp's own matrix.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 

@@ -29,15 +29,14 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable
 
 import numpy as np
 
-from ..paths import offline
-
 from ..errors import ConfigError, WeightsError
+from ..paths import offline
 
 Estimator = Callable[..., np.ndarray]
 

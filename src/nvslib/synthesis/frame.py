@@ -18,7 +18,7 @@ least ``min_valid`` of it), every pixel is valid.
 from __future__ import annotations
 
 import inspect
-from typing import Iterable
+from collections.abc import Iterable
 
 import cv2
 import numpy as np

@@ -135,7 +135,7 @@ class GenWarpSynthesizer(Synthesizer):
         self._depth_model = None
         self._frame_mask: np.ndarray | None = None
 
-    def for_dataset(self, dataset) -> "GenWarpSynthesizer":
+    def for_dataset(self, dataset) -> GenWarpSynthesizer:
         """This synthesizer, keeping the frame of ``dataset``'s camera when its scene declares one."""
         mask = dataset_frame_mask(dataset)
         if mask is None:

@@ -33,8 +33,8 @@ new view shows the source's own frame there.
 from __future__ import annotations
 
 import weakref
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Callable
 
 import cv2
 import numpy as np
@@ -295,7 +295,7 @@ class Warp(Synthesizer):
         intrinsics(2, 2, c["fovy_deg"])  # validates the field of view
         self._frame_mask: np.ndarray | None = None
 
-    def for_dataset(self, dataset) -> "Warp":
+    def for_dataset(self, dataset) -> Warp:
         """This synthesizer with ``depth="scene"`` and ``frame="scene"`` resolved for ``dataset``.
 
         The depth prior and its parameters come from ``dataset.scene`` (the
