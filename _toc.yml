@@ -43,6 +43,7 @@ parts:
           - file: book/api/metrics
           - file: book/api/augment
           - file: book/api/studies
+          - file: book/api/work
           - file: book/api/tables
           - file: book/api/figures
           - file: book/api/diagnostics

@@ -20,9 +20,9 @@ from pathlib import Path
 import yaml
 
 CHAPTERS = [
-    {"name": "baseline", "part": "paper", "notebook": "notebooks/01_baseline.ipynb",
+    {"name": "baseline", "part": "paper", "study": "base matrices", "notebook": "notebooks/01_baseline.ipynb",
      "parameters": {"datasets": ["corridor"], "descriptors_used": ["sad", "hog", "hdc-sift", "cohog"]}},
-    {"name": "grid", "part": "paper", "notebook": "notebooks/04_grid.ipynb",
+    {"name": "grid", "part": "paper", "study": "injection grid", "figures": ["delta_against_k"], "notebook": "notebooks/04_grid.ipynb",
      "parameters": {"datasets": ["corridor"], "descriptors_used": ["sad", "hog", "hdc-sift", "cohog"], "ks": [10, 50],
                     "levels": ["medium"], "seeds": [0], "synthesizer_name": "warp", "synthesizer_options": {}}},
 ]

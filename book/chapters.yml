@@ -2,6 +2,9 @@
 # one spelling in every chapter: lists are plural (datasets, descriptors_used, targets, ks, levels, seeds), also
 # where a chapter takes one value (ks: [10]); the one case a chapter studies is singular (dataset, descriptor, target).
 # part: paper (the paper's tables and figures) or beyond; the profiles (nvslib.book.PROFILES) read it.
+# study: what the chapter computes, a study of nvslib.work.studies() (or a list of them): the plan asks it what it will
+# compute from the chapter's parameters; figures: the nvslib.figures functions the notebook draws, once per call (each
+# counts its own panels). A chapter without a study is planned as its start alone.
 # `make book` runs papermill over this list; the notebooks' own defaults are the small, fast ones nbval uses.
 # Descriptors are selected from the registry: a list of names, {tags: [...], names: [...]} or all (every registered
 # descriptor, plugins included). Tags: paper (the paper's seven), vprbench (VPR-Bench's baselines), modern (today's
@@ -18,6 +21,7 @@ chapters:
     part: paper
     notebook: notebooks/01_baseline.ipynb
     output: book/results/01_baseline.ipynb
+    study: base matrices
     parameters:
       <<: *defaults
   - name: inclusion
@@ -31,6 +35,7 @@ chapters:
     part: paper
     notebook: notebooks/03_query_vs_reference.ipynb
     output: book/results/03_query_vs_reference.ipynb
+    study: injection grid
     parameters:
       <<: *defaults
       synthesizer_name: warp
@@ -45,6 +50,8 @@ chapters:
     title: "Table IV: number of views and size of viewpoint change"
     notebook: notebooks/04_grid.ipynb
     output: book/results/04_grid.ipynb
+    study: injection grid
+    figures: [delta_against_k]
     parameters:
       <<: *defaults
       synthesizer_name: warp
@@ -59,6 +66,8 @@ chapters:
     title: Reference injection grid
     notebook: notebooks/04_grid.ipynb   # the grid notebook, with the views injected into the reference set
     output: book/results/12_reference_grid.ipynb
+    study: injection grid
+    figures: [delta_against_k]
     parameters:
       <<: *defaults
       synthesizer_name: warp
@@ -72,6 +81,8 @@ chapters:
     part: paper
     notebook: notebooks/05_novel_views.ipynb
     output: book/results/05_novel_views.ipynb
+    study: novel views
+    figures: [novel_view_panel]
     parameters:
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
       synthesizer_name: warp
@@ -83,6 +94,8 @@ chapters:
     part: paper
     notebook: notebooks/06_pr_curves.ipynb
     output: book/results/06_pr_curves.ipynb
+    study: pr curves
+    figures: [curve_rows]
     parameters:
       <<: *defaults
       synthesizer_name: warp
@@ -94,6 +107,7 @@ chapters:
     part: paper
     notebook: notebooks/15_reproduction.ipynb
     output: book/results/15_reproduction.ipynb
+    study: base matrices
     parameters:
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1]
       descriptors_used: {tags: [paper]}
@@ -101,6 +115,7 @@ chapters:
     part: paper
     notebook: notebooks/07_descriptors.ipynb
     output: book/results/07_descriptors.ipynb
+    study: base matrices
     parameters:
       descriptors_used: all
       datasets: [corridor]
@@ -108,6 +123,8 @@ chapters:
     part: beyond
     notebook: notebooks/08_uncertainty.ipynb
     output: book/results/08_uncertainty.ipynb
+    study: injection grid
+    figures: [interval_panels]
     parameters:
       <<: *seeded
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
@@ -120,6 +137,8 @@ chapters:
     part: beyond
     notebook: notebooks/09_controls.ipynb
     output: book/results/09_controls.ipynb
+    study: control grid
+    figures: [control_bands]
     parameters:
       <<: *seeded
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
@@ -132,6 +151,8 @@ chapters:
     part: beyond
     notebook: notebooks/10_wide_viewpoints.ipynb
     output: book/results/10_wide_viewpoints.ipynb
+    study: viewpoint sweep
+    figures: [sweep_curves]
     parameters:
       <<: *seeded
       datasets: [gardenspoint, sfu, stlucia, corridor, essex3in1, rendered]
@@ -144,6 +165,8 @@ chapters:
     part: beyond
     notebook: notebooks/11_fidelity.ipynb
     output: book/results/11_fidelity.ipynb
+    study: view fidelity
+    figures: [ground_psnr_figure, street_view_panel, stereo_figure, edge_rule_figure]
     parameters:
       descriptors_used: {tags: [quick], names: [alexnet, netvlad, cosplace, eigenplaces]}
       positions: [0.0, 12.0, 15.0, 18.0, 24.0]   # metres from the town's first place: orbits to 20 deg stay in the open
@@ -153,6 +176,8 @@ chapters:
     part: beyond
     notebook: notebooks/13_why_auc_moves.ipynb
     output: book/results/13_why_auc_moves.ipynb
+    study: auc decomposition
+    figures: [view_matches, match_examples, match_examples, similarity_image, similarity_image, fp_share_figure, rank_curves]
     parameters:
       dataset: corridor           # the one case this chapter studies: a dataset, a descriptor, a target set
       descriptor: sad
@@ -167,6 +192,8 @@ chapters:
     part: beyond
     notebook: notebooks/14_extra_views.ipynb
     output: book/results/14_extra_views.ipynb
+    study: extra views
+    figures: [augmentation_curves, query_change_examples]
     parameters:
       descriptors_used: {tags: [quick]}
       query_offsets: [0.0, 0.5, 1.0, 2.0]

@@ -267,26 +267,6 @@ def seconds_per_view_check(dataset) -> float:
                       measure)
 
 
-def seconds_of_fidelity_fixed_studies(descriptors, angles) -> float:
-    """Seconds of the fidelity chapter's studies that no parameter but ``angles`` and the descriptors sizes: the
-    ground study at the chapter's viewpoints, the stereo pair's study (every depth map, each descriptor's gain) and
-    its depth-edge rules (:mod:`nvslib.fidelity`), run once as the chapter runs them and cached."""
-    from . import fidelity
-    from .synthesis import Viewpoint
-
-    def measure() -> float:
-        start = time.perf_counter()
-        viewpoints = [Viewpoint(0, a, 0.1) for a in angles] + [Viewpoint(a, 0, 0.1) for a in angles]
-        fidelity.ground_study(fidelity.ground_synthesizers(), viewpoints)
-        pair = fidelity.motorcycle()
-        fidelity.stereo_study(pair, fidelity.stereo_depths(pair), descriptors)
-        fidelity.edge_rule_study(pair)
-        return time.perf_counter() - start
-
-    fields = {"descriptors": sorted(f"{d.name}-{d.config_hash}" for d in descriptors), "angles": list(angles)}
-    return calibrated("fidelity-fixed", fields, "seconds", measure)
-
-
 EXACT_VIEW_USES = ("moved", "traverse", "orbit")
 
 

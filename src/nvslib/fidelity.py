@@ -29,6 +29,7 @@ from .progress import tqdm
 from .synthesis import Synthesizer, Viewpoint, intrinsics, relative_pose
 from .synthesis.raster import RAMP
 from .synthesis.warp import forward_warp, push_pull_fill
+from .work import Work, study
 
 
 def masked_psnr_ssim(image: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
@@ -72,7 +73,7 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
     rows = []
     jobs = [(z, vp) for z in positions for vp in viewpoints]
     sources = {}  # position -> (pose, image, depth): rendered once per position
-    for z, vp in tqdm(jobs, desc="fidelity", disable=not progress):
+    for z, vp in tqdm(jobs, desc="rendered study", disable=not progress):
         if z not in sources:
             pose = street.traverse_pose(street.along(0) + z)
             sources[z] = (pose, *street.render(pose, K, shape))
@@ -390,3 +391,66 @@ def offset_traverse(dataset: datasets.Dataset) -> datasets.Dataset | None:
         return None
     return datasets.Dataset(dataset.name, dataset.reference_paths, other, dataset.gt_hard, dataset.gt_soft,
                             scene=dataset.scene)
+
+
+# ---------------------------------------------------------------------- the work the chapter's studies will do
+
+
+def orbit_viewpoints(angles: Sequence[float], radius: float = 0.1) -> list[Viewpoint]:
+    """The fidelity sweeps' viewpoints: each angle in elevation (azimuth 0), then each in azimuth (elevation 0)."""
+    return [Viewpoint(0, a, radius) for a in angles] + [Viewpoint(a, 0, radius) for a in angles]
+
+
+RENDERED_PIVOTS = 4  # rendered_study's distinct true views per viewpoint: one per depth its synthesizers orbit about
+RENDERED_SHAPE = (120, 160)  # rendered_study's image size
+
+
+def rendered_study_work(synthesizers: dict, viewpoints: Sequence[Viewpoint], descriptors: Sequence[Descriptor],
+                        positions: Sequence[float]) -> list[Work]:
+    """What :func:`rendered_study` computes: per position one source render; per position and viewpoint every
+    synthesizer's view and a true render per orbit pivot; each descriptor describes every (view, truth) pair and each
+    (source, truth) once."""
+    from .synthesis import get
+
+    town = datasets.load("rendered")
+    views = len(positions) * len(viewpoints) * len(synthesizers)
+    truths = len(positions) * (1 + len(viewpoints) * RENDERED_PIVOTS)
+    described = 2 * views + 2 * len(positions) * len(viewpoints) * RENDERED_PIVOTS
+    return [Work("exact", "rendered street", "(views: exact)", truths, by="orbit"),
+            Work("view", "rendered street", "(views: warp)", views, by=get("warp"), on=town),
+            *(Work("describe", "rendered street", d.name, described, by=d.bind(town), on=town, shape=RENDERED_SHAPE,
+                   sample=town.reference_paths) for d in descriptors)]
+
+
+def fixed_studies_seconds(descriptors: Sequence[Descriptor], angles: Sequence[float]) -> float:
+    """Seconds of the chapter's studies that no parameter but ``angles`` and the descriptors sizes: the ground study
+    at the chapter's viewpoints, the stereo pair's study (every depth map, each descriptor's gain) and its depth-edge
+    rules, run once as the chapter runs them and cached (:func:`nvslib.calibration.calibrated`)."""
+    import time
+
+    from .calibration import calibrated
+
+    def measure() -> float:
+        start = time.perf_counter()
+        ground_study(ground_synthesizers(), orbit_viewpoints(angles))
+        pair = motorcycle()
+        stereo_study(pair, stereo_depths(pair), descriptors)
+        edge_rule_study(pair)
+        return time.perf_counter() - start
+
+    fields = {"descriptors": sorted(f"{d.name}-{d.config_hash}" for d in descriptors), "angles": list(angles)}
+    return calibrated("fidelity-fixed", fields, "seconds", measure)
+
+
+@study("view fidelity")
+def _fidelity(parameters: dict, loaded: dict, descriptors: dict) -> list[Work]:
+    """The chapter's street study at its ``positions`` and ``angles`` (the learned depth sources whose weights are on
+    disk), and its ground, stereo and edge studies, timed as a whole."""
+    from .synthesis import depth as depth_sources
+
+    used = [descriptors[n] for n in parameters.get("descriptors_used", []) if n in descriptors]
+    angles = parameters.get("angles", [])
+    learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
+    return [*rendered_study_work(street_synthesizers(learned), orbit_viewpoints(angles), used, parameters.get("positions", [])),
+            Work("measured", "motorcycle pair", "(ground, stereo, edge studies)", 1,
+                 by=lambda: fixed_studies_seconds(used, angles))]

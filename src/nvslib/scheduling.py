@@ -7,9 +7,26 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .plan import Line, chapter_seconds, html_line, packed_seconds
+from .plan import Line, html_line
 
 SHARED_BASES = "(shared bases)"  # the build's first step: the bases several chapters need, on every slot
+
+
+def chapter_seconds(lines: list[Line]) -> dict[str, float]:
+    """The plan's estimate per chapter: the sum of its lines, its start included."""
+    out: dict[str, float] = {}
+    for line in lines:
+        out[line.chapter] = out.get(line.chapter, 0.0) + line.seconds
+    return out
+
+
+def packed_seconds(lines: list[Line], slots: int) -> float:
+    """Wall seconds of ``lines`` run ``slots`` at a time, each on the least loaded slot, longest first (the
+    build's first step: its shared bases on every slot)."""
+    loads = [0.0] * max(1, slots)
+    for seconds in sorted((line.seconds for line in lines), reverse=True):
+        loads[loads.index(min(loads))] += seconds
+    return max(loads)
 
 
 def slots_of(chapter: dict, jobs: int) -> int:
@@ -150,7 +167,7 @@ def after_bases(lines: list[Line]) -> dict[str, float]:
 
 def wall_seconds(lines: list[Line], jobs: int) -> float:
     """The build's wall seconds by the plan, its steps one after the other as the build runs them: the shared bases
-    packed on ``jobs`` slots (:func:`nvslib.plan.packed_seconds`), the chapters launched longest first, each as soon
+    packed on ``jobs`` slots (:func:`packed_seconds`), the chapters launched longest first, each as soon
     as its slots are free (a chapter with its own worker processes holds that many: :func:`schedule`) until the last
     one ends, then Jupyter Book's build. Not total / jobs: a chapter on two processes holds both slots. What the
     ``auto`` profile holds to its budget."""

@@ -13,6 +13,7 @@ from . import diagnostics, experiment, stats
 from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .synthesis import Synthesizer, Viewpoint, get
+from .work import Work, chapter_inputs, chapter_synthesizer, study
 
 CONTROL_ARMS = ("duplicate", "synthetic", "different place")
 
@@ -22,10 +23,24 @@ def control_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor],
     """The query-injection grid three times with the same sources and seeds (column ``arm``): ``duplicate`` (the
     source itself, the registered ``identity``), ``synthetic`` (``synthesizer``'s view) and ``different place``
     (a real image half the route away, the registered ``far-place``, given the source's ground truth)."""
-    arms = dict(zip(CONTROL_ARMS, (get("identity"), synthesizer, get("far-place"))))
+    arms = control_arms(synthesizer)
     frames = [experiment.run_grid(datasets, descriptors, s, targets=["query"], ks=ks, levels=[level], seeds=seeds,
                                   n_jobs=n_jobs, progress=False).assign(arm=arm) for arm, s in arms.items()]
     return pd.concat(frames, ignore_index=True)
+
+
+def control_arms(synthesizer: Synthesizer) -> dict[str, Synthesizer]:
+    """The three arms of :func:`control_grid` by name: the identity, ``synthesizer`` and the far-place control."""
+    return dict(zip(CONTROL_ARMS, (get("identity"), synthesizer, get("far-place"))))
+
+
+@study("control grid")
+def _control_grid(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
+    """:func:`control_grid`'s three grids at the chapter's first level (``levels[0]``)."""
+    chosen = chapter_inputs(parameters, datasets, descriptors)
+    return [w for arm in control_arms(chapter_synthesizer(parameters)).values()
+            for w in experiment.grid_work(*chosen, arm, targets=["query"], ks=parameters["ks"], levels=parameters["levels"][:1],
+                                          seeds=parameters["seeds"])]
 
 
 def control_positions(summary: pd.DataFrame) -> pd.DataFrame:
@@ -40,9 +55,8 @@ def viewpoint_sweep(datasets: Sequence[Dataset], descriptors: Sequence[Descripto
                     angles: Sequence[float], seeds: Sequence[int], n_jobs: int = 1) -> pd.DataFrame:
     """Query injections of ``k`` views from one fixed viewpoint each, swept in elevation (azimuth 0) and in azimuth
     (elevation 0) over ``angles``, radius 0: the grid's rows with ``axis``, ``angle`` and ``delta_recall@1``."""
-    sweeps = {"elevation": [Viewpoint(0, a, 0) for a in angles], "azimuth": [Viewpoint(a, 0, 0) for a in angles]}
     frames = []
-    for axis, viewpoints in sweeps.items():
+    for axis, viewpoints in sweep_viewpoints(angles).items():
         g = experiment.run_grid(datasets, descriptors, synthesizer, targets=["query"], ks=[k], levels=viewpoints,
                                 seeds=seeds, n_jobs=n_jobs, progress=False)
         angle = {experiment.level_label(vp): a for vp, a in zip(viewpoints, angles)}
@@ -50,6 +64,21 @@ def viewpoint_sweep(datasets: Sequence[Dataset], descriptors: Sequence[Descripto
     sweep = pd.concat(frames, ignore_index=True)
     sweep["delta_recall@1"] = sweep["recall@1"] - sweep["base_recall@1"]
     return sweep
+
+
+def sweep_viewpoints(angles: Sequence[float]) -> dict[str, list[Viewpoint]]:
+    """:func:`viewpoint_sweep`'s fixed viewpoints per axis: elevation (azimuth 0) and azimuth (elevation 0), radius 0."""
+    return {"elevation": [Viewpoint(0, a, 0) for a in angles], "azimuth": [Viewpoint(a, 0, 0) for a in angles]}
+
+
+@study("viewpoint sweep")
+def _viewpoint_sweep(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
+    """:func:`viewpoint_sweep` with ``k = max(ks)`` over the chapter's ``angles``: one grid per axis (the two axes
+    meet at angle 0, one view file and one row, counted once)."""
+    chosen, synth = chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters)
+    return [w for viewpoints in sweep_viewpoints(parameters["angles"]).values()
+            for w in experiment.grid_work(*chosen, synth, targets=["query"], ks=[max(parameters["ks"])], levels=viewpoints,
+                                          seeds=parameters["seeds"])]
 
 
 def sweep_changes(sweep: pd.DataFrame) -> pd.DataFrame:
@@ -75,8 +104,30 @@ def decomposition_grid(dataset: Dataset, descriptor: Descriptor, synthesizer: Sy
     return pd.DataFrame(rows)
 
 
+@study("auc decomposition")
+def _decomposition(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
+    """:func:`decomposition_grid` of the chapter's one case (``dataset``, ``descriptor``, ``target``) over its ``ks``
+    and ``levels`` with its first seed, whose draws :func:`injection_case` opens up again (the largest k): each
+    injected matrix from the features (:func:`nvslib.experiment.similarity_matrix`), no grid rows."""
+    return experiment.grid_work(*chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters),
+                                targets=[parameters["target"]], ks=parameters["ks"], levels=parameters["levels"],
+                                seeds=parameters["seeds"][:1], read_back=True)
+
+
+@study("novel views")
+def _novel_views(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
+    """Per dataset one view per level (:func:`nvslib.figures.novel_view_panel`) and :func:`warped_share`'s views."""
+    synth, levels = chapter_synthesizer(parameters), parameters.get("levels", [])
+    chosen, _ = chapter_inputs(parameters, datasets, descriptors)
+    return [Work("view", ds.name, f"(views: {synth.name})", len(levels) * (1 + min(WARPED_SHARE_QUERIES, ds.n_query)),
+                 by=synth, on=ds) for ds in chosen]
+
+
+WARPED_SHARE_QUERIES = 20
+
+
 def warped_share(datasets: Sequence[Dataset], synthesizer: Synthesizer, levels: Sequence[str], seed: int = 0,
-                 n: int = 20) -> pd.DataFrame:
+                 n: int = WARPED_SHARE_QUERIES) -> pd.DataFrame:
     """The share of each view's picture area warped from the source rather than filled, per dataset and level, over
     ``n`` random queries (one viewpoint of the level each): datasets x levels."""
     from .synthesis import sample_viewpoints

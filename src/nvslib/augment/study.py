@@ -4,7 +4,7 @@ seed; the rendered street's sweep over the query traverse's offset; real dataset
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pandas as pd
@@ -16,6 +16,7 @@ from ..determinism import fixed_threads
 from ..experiment import scores
 from ..features import describe_paths
 from ..synthesis import Motion
+from ..work import Work, chapter_inputs, study
 from .arms import MotionSpec, Synthesized, ViewSource, controls, draw_motions, street_sources
 from .database import (
     POOLING,
@@ -175,8 +176,6 @@ def hold_out(dataset: Dataset, fraction: float = 0.5) -> Dataset:
     keep = int(round(dataset.n_reference * (1 - fraction)))
     queries = np.flatnonzero(dataset.gt_hard[:keep].any(axis=0) & ~dataset.gt_hard[keep:].any(axis=0))
     kept = dataset.subset(range(keep), queries)
-    from dataclasses import replace
-
     return replace(kept, held_out_paths=dataset.reference_paths[keep:])
 
 
@@ -187,20 +186,31 @@ def real_dataset_changes(loaded: Sequence[Dataset], descriptors: Sequence[Descri
     second half of its places held out (:func:`hold_out`: the far-place control's distractors, in no database); the
     moves its registry entry declares (``extra_view_moves``); the warp synthesizer with the dataset's prior and each
     learned depth source, and the controls. Returns the recall@1 changes (:func:`changes`) by dataset name."""
-    from .. import synthesis
-    from ..datasets import DATASETS
-
-    arms = [Synthesized(synthesis.get("warp"), "synthetic, prior depth"),
-            *[Synthesized(synthesis.get("warp", depth=name), f"synthetic, {name}") for name in learned_depth], *controls()]
+    arms = real_dataset_arms(learned_depth)
     out = {}
     for ds in loaded:
         pair = study_pair(ds)
         if pair is None:
             continue
-        spec = DATASETS.get(ds.name)
-        moves = MotionSpec(per_place=per_place, **(spec.extra_view_moves if spec is not None else {}))
-        out[ds.name] = changes(run_arms(pair, descriptors, arms, moves, seeds, n_jobs=n_jobs))
+        out[ds.name] = changes(run_arms(pair, descriptors, arms, real_dataset_moves(ds, per_place), seeds, n_jobs=n_jobs))
     return out
+
+
+def real_dataset_arms(learned_depth: Sequence[str]) -> list[ViewSource]:
+    """:func:`real_dataset_changes`'s arms: the warp synthesizer with the dataset's prior and with each learned depth
+    source, and the two controls."""
+    from .. import synthesis
+
+    return [Synthesized(synthesis.get("warp"), "synthetic, prior depth"),
+            *[Synthesized(synthesis.get("warp", depth=name), f"synthetic, {name}") for name in learned_depth], *controls()]
+
+
+def real_dataset_moves(ds: Dataset, per_place: int) -> MotionSpec:
+    """The moves :func:`real_dataset_changes` draws on ``ds``: ``per_place`` views, as its registry entry declares."""
+    from ..datasets import DATASETS
+
+    spec = DATASETS.get(ds.name)
+    return MotionSpec(per_place=per_place, **(spec.extra_view_moves if spec is not None else {}))
 
 
 def study_pair(ds: Dataset) -> Dataset | None:
@@ -258,3 +268,133 @@ def verdict_lines(change: pd.DataFrame, dataset_label: str) -> list[str]:
             line += f" Share of the oracle's gain reached: {share}."
         lines.append(line)
     return lines
+
+
+# ---------------------------------------------------------------------- the work it will do, before it runs
+
+
+def scored_images(places: int, views: int, seeds: Sequence[int], far: list[set]) -> int:
+    """Images the study scores, each on its own, against one query traverse: the references once, then per seed each
+    arm's distinct images (``views``: every synthesised or rendered view of all seeds; the far places that seed
+    draws), and a duplicate per place once (every seed's duplicates are the same files' contents, so their scored
+    block is the scores cache's after the first seed, :func:`nvslib.experiment.pairwise_scores`)."""
+    return places + views + places + sum(len(f) for f in far)
+
+
+def far_places_drawn(dataset: Dataset, spec: MotionSpec, seeds: Sequence[int]) -> list[set]:
+    """Per seed, the distinct images the far-place control gives ``dataset``'s views (drawn as :func:`run_arms` draws
+    them, :func:`~nvslib.augment.arms.draw_motions`): each is described and scored once."""
+    far = controls()[1].bind(dataset)
+    return [{far.view_file(dataset, i, m, seed, make=False) for i, place in enumerate(draw_motions(dataset.n_reference, spec, seed))
+             for m in place} for seed in seeds]
+
+
+def _image_shape(dataset: Dataset) -> tuple[int, int]:
+    from ..images import load_image
+
+    return load_image(dataset.query_paths[0]).shape[:2]
+
+
+def real_dataset_work(ds: Dataset, descriptors: Sequence[Descriptor], learned_depth: Sequence[str], per_place: int,
+                      seeds: Sequence[int]) -> list[Work]:
+    """What :func:`real_dataset_changes` computes on ``ds``: the places and queries kept (:func:`study_pair`; the held-out
+    places are described as the dataset's base and are the far places), ``per_place`` views per kept place and seed for
+    each synthesising arm (:func:`real_dataset_arms`), a duplicate's file per kept place; per (arm, seed) the kept
+    references and the arm's views scored on their own against the kept queries."""
+    from ..experiment import cached_count
+
+    pair = study_pair(ds)
+    if pair is None:
+        return []
+    arms = real_dataset_arms(learned_depth)
+    synthesising = [a for a in arms if a.role == "synthetic"]
+    views = pair.n_reference * per_place * len(seeds)
+    far = far_places_drawn(pair, real_dataset_moves(ds, per_place), seeds)
+    scored = pair.n_query * scored_images(pair.n_reference, len(synthesising) * views, seeds, far)
+    base, shape = [*ds.reference_paths, *ds.query_paths], _image_shape(ds)
+    out = [Work("view", ds.name, "(views: warp)", len(synthesising) * views, by=synthesising[0].synthesizer, on=ds)]
+    for d in descriptors:
+        descriptor = d.bind(ds)
+        cached = cached_count(descriptor, base)
+        out.append(Work("describe", ds.name, d.name, len(base) + len(synthesising) * views + pair.n_reference, cached, scored,
+                        descriptor, ds, shape, ds.query_paths, pair.n_query,
+                        image_work=((("base", ds.name, descriptor.config_hash), len(base) - cached),)))
+    return out
+
+
+def street_work(street, query_offsets: Sequence[float], places: int, descriptors: Sequence[Descriptor], per_place: int,
+                seeds: Sequence[int], learned_depth: Sequence[str] = (), genwarp: bool = False) -> list[Work]:
+    """What :func:`street_study` computes (``street``: the registered rendered town): per query traverse the first
+    ``places`` places, ``per_place`` views per place and seed for each arm of :func:`street_sources` (views by the
+    synthesising arms, exact renders for the oracle), the query traverses other than the registered one rendered;
+    the controls' images (a duplicate's file per place, the held-out places drawn), described once each; every image
+    scored on its own against each traverse's queries; every arm's views looked up at each offset (before the
+    missing ones are made and again as each arm's images are listed, in the study's own process)."""
+    from ..experiment import cached_count
+    from ..street import QUERY_LATERAL
+
+    places = min(places, street.n_reference)
+    views = places * per_place * len(seeds)
+    offsets = len(query_offsets)
+    sources = street_sources(learned_depth, genwarp=genwarp)
+    synthesising = [s for s in sources if s.role == "synthetic"]
+    n_controls = sum(s.role == "control" for s in sources)
+    # the traverse at the registered offset, all places, is the rendered dataset itself (made when it is loaded)
+    registered = places == street.n_reference and any(abs(o - QUERY_LATERAL) < 1e-9 for o in query_offsets)
+    traverses = (offsets - registered) * places
+    out = [Work("view", "rendered street", f"(views: {s.synthesizer.name})", views, by=s.synthesizer, on=street)
+           for s in synthesising]
+    out = [*_merged_views(out), Work("exact", "rendered street", "(views: exact)", views, by="moved")]
+    if traverses:
+        out.append(Work("exact", "rendered street", "(traverses: exact)", traverses, by="traverse"))
+    shape, base = street.reference_image(0).shape[:2], list(street.reference_paths[:places])
+    far = far_places_drawn(street.subset(range(places), range(places)), MotionSpec(per_place=per_place), seeds)
+    controls_described = places + len(set().union(*far))  # a duplicate's file per place; the held-out places drawn
+    synthesised = len(synthesising) * views
+    scored = offsets * places * scored_images(places, synthesised + views, seeds, far)  # the oracle's views too
+    out.append(Work("lookup", "rendered street", "(view look-ups)", 2 * offsets * (len(synthesising) + n_controls) * views,
+                    on=street, serial=True))
+    arms = len(sources)
+    for d in descriptors:
+        descriptor = d.bind(street)  # as the study uses it (DenseVLAD learns its vocabulary, cached)
+        cached = cached_count(descriptor, base)
+        # the registered traverse (its references and queries) is the rendered dataset the grid chapters describe
+        shared = ((("base", street.name, descriptor.config_hash), 2 * places - cached),) if registered else ()
+        described = places + offsets * places + synthesised + views + controls_described
+        out.append(Work("describe", "rendered street", d.name, described, cached, scored, descriptor, street, shape,
+                        street.reference_paths, places, image_work=shared))
+        # at each offset every (arm, seed) reads its queries' and its images' features back, and the base its
+        # references' and queries': all but the ones described there and then
+        read = offsets * (arms * len(seeds) * places + arms * views + 2 * places) - described
+        out.append(Work("read", "rendered street", "(features read back)", max(read, 0), by=descriptor, shape=shape))
+    return out
+
+
+def _merged_views(works: list[Work]) -> list[Work]:
+    """Views of one synthesizer (by name) in one unit: the warp arms with the prior, true and learned depths."""
+    merged: dict[str, Work] = {}
+    for w in works:
+        merged[w.label] = replace(merged[w.label], count=merged[w.label].count + w.count) if w.label in merged else w
+    return list(merged.values())
+
+
+@study("extra views")
+def _extra_views(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
+    """:func:`street_study` on the rendered town (``query_offsets``, ``places``) and :func:`real_dataset_changes` on the
+    chapter's ``datasets``, with ``per_place`` views, ``seeds`` and the ``learned_depth`` sources whose weights are on
+    disk (GenWarp where it is set up), as the chapter runs them."""
+    from .. import synthesis
+    from ..datasets import load
+    from ..synthesis import depth as depth_sources
+
+    real, used = chapter_inputs(parameters, datasets, descriptors)
+    learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
+    per_place, seeds = parameters.get("per_place", 1), parameters.get("seeds", [0])
+    out = []
+    if parameters.get("query_offsets"):
+        street = datasets.get("rendered") or load("rendered")
+        out += street_work(street, parameters["query_offsets"], parameters.get("places", street.n_reference), used,
+                           per_place, seeds, learned, genwarp=synthesis.get("genwarp").unavailable_reason() is None)
+    for ds in real:
+        out += real_dataset_work(ds, used, learned, per_place, seeds)
+    return out

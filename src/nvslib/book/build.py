@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from .. import __version__
+from .. import __version__, scheduling
 from .. import datasets as datasets_module
 from ..cluster import SCHEDULER_ENV
 from ..errors import NvslibError
@@ -75,7 +75,7 @@ def run_chapters(chapters: list[dict], jobs: int | None = None, force: bool = Fa
     datasets and weights present are those of its last successful run (recorded
     in ``book/results/.build.json``). Pending chapters run longest first (by the
     last build's times), each in its own process and kernel. With ``estimates``
-    (the plan's seconds per chapter, :func:`nvslib.plan.chapter_seconds`), each
+    (the plan's seconds per chapter, :func:`nvslib.scheduling.chapter_seconds`), each
     finished chapter's line says how much is left (:func:`nvslib.plan.time_left`). The launch order
     (:func:`nvslib.scheduling.launch_order`) reads ``order_by`` (default ``estimates``): :func:`main` gives the plan's
     seconds of each chapter after the shared bases (:func:`nvslib.scheduling.after_bases`), the order its sharing
@@ -326,11 +326,11 @@ def build_book(argv: list[str] | None = None) -> int:
             if bases:
                 print(f"[book] {SHARED_BASES}: {len(bases)} bases (dataset x descriptor) that several chapters need, "
                       f"on {side_by_side} processes", flush=True)
-                steps_planned[SHARED_BASES] = plan.packed_seconds(bases, side_by_side)
+                steps_planned[SHARED_BASES] = scheduling.packed_seconds(bases, side_by_side)
                 steps_measured[SHARED_BASES] = compute_shared_bases(lines, side_by_side)
                 print(f"[book] {SHARED_BASES}: done in {steps_measured[SHARED_BASES]:.1f} s "
                       f"(plan {steps_planned[SHARED_BASES]:.0f} s on {side_by_side} processes)", flush=True)
-        timings = run_chapters(chapters, args.jobs, args.force, plan.chapter_seconds(lines), fetch=False,
+        timings = run_chapters(chapters, args.jobs, args.force, scheduling.chapter_seconds(lines), fetch=False,
                                order_by=first_build_order, shares=sharing(lines))
     except NvslibError as exc:
         print(f"[book] error: {exc}", file=sys.stderr)

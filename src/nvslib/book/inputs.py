@@ -67,8 +67,18 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     stub chapters' processes): :func:`cluster_plan_line` passes the building machine's."""
     from contextlib import nullcontext
 
-    from .. import calibration, plan
-    from ..scheduling import SHARED_BASES, after_bases, launch_order, schedule, shared_bases, shared_once, sharing, slots_of
+    from .. import calibration
+    from ..scheduling import (
+        SHARED_BASES,
+        after_bases,
+        chapter_seconds,
+        launch_order,
+        schedule,
+        shared_bases,
+        shared_once,
+        sharing,
+        slots_of,
+    )
 
     with calibration.chapter_threads(chapter_thread_count(jobs)) if jobs else nullcontext():
         lines = _plan_lines(chapters, min(jobs or 1, len(chapters) or 1), start_s)
@@ -76,7 +86,7 @@ def plan_lines(chapters: list[dict], jobs: int | None = None, measured: dict[str
     lines = shared_bases(lines) + lines  # computed first, on every slot
     order = launch_order(slots, measured or {}, after_bases(lines))
     order, slots = [SHARED_BASES, *order], {SHARED_BASES: jobs or 1, **slots}
-    first = plan.chapter_seconds(shared_once(lines, order))  # in order only: each chapter's time, to schedule them
+    first = chapter_seconds(shared_once(lines, order))  # in order only: each chapter's time, to schedule them
     if SHARED_BASES in first:
         first[SHARED_BASES] /= jobs or 1
     return shared_once(lines, order, schedule(order, {**first, **(measured or {})}, slots, jobs or 1, sharing(lines)))
@@ -119,8 +129,7 @@ def _plan_lines(chapters: list[dict], side_by_side: int = 1, start_s: float | No
     names, used = inputs_of(chapters)
     generated = [n for n, s in datasets_module.registered().items() if s.generated]  # rendered here, not downloaded
     loaded, _ = load_datasets([n for n in names if n not in generated], download=False)
-    if set(names) & set(generated) or any("query_offsets" in c.get("parameters", {}) for c in chapters):  # the street part
-        loaded += load_datasets(generated)[0]
+    loaded += load_datasets([n for n in names if n in generated])[0]  # a study loads what else it needs (the town)
     usable, _ = load_descriptors(used)
     if start_s is None:
         start_s = seconds_of_chapter_start(side_by_side) if chapters else 0.0

@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import metrics
 from ..datasets import Dataset
+from ..work import draws_panels
 
 
 def pr_curves(curves: dict[str, tuple[np.ndarray, Dataset]], title: str = "", ax=None):
@@ -24,6 +25,7 @@ def pr_curves(curves: dict[str, tuple[np.ndarray, Dataset]], title: str = "", ax
     return ax
 
 
+@draws_panels(lambda p, datasets, descriptors: 2)  # panels: recall@N and precision@N
 def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, title: str = "", axes=None,
                 rule: str = metrics.DEFAULT_RECALL_RULE):
     """recall@N and precision@N, N = 1..n_max, one line per label: ``{label: (S, dataset)}``, under the recall
@@ -44,6 +46,7 @@ def rank_curves(curves: dict[str, tuple[np.ndarray, Dataset]], n_max: int = 25, 
     return axes
 
 
+@draws_panels(lambda p, datasets, descriptors: 3 * descriptors * datasets)  # panels: PR, recall@N, precision@N per row
 def curve_rows(dataset: Dataset, injected: Dataset, descriptors, label: str):
     """One row per descriptor: the PR curve, recall@N and precision@N of ``dataset`` unaltered and injected."""
     from ..experiment import similarity_matrix
@@ -68,6 +71,7 @@ def arm_colours(change) -> dict[str, str]:
     return {arm: next(controls) if role == "control" else ARM_COLOURS[role] for arm, role in roles.items()}
 
 
+@draws_panels(lambda p, datasets, descriptors: descriptors)  # panels: a panel per descriptor
 def augmentation_curves(change, title: str = ""):
     """Recall@1 against the query traverse's lateral offset, per arm (one panel per descriptor), from
     :func:`nvslib.augment.changes`: the base as a grey line, each arm with its 95% interval over queries."""
@@ -99,6 +103,7 @@ def augmentation_curves(change, title: str = ""):
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: len(p.get("targets", ["query"])))  # panels: called once per target set
 def delta_against_k(grid, ks: Sequence[int], levels: Sequence[str], title: str = "AUC change against injection size"):
     """Mean AUC change against the number of injected views: colour per descriptor, line style per level."""
     fig, ax = plt.subplots(figsize=(7, 3.4), constrained_layout=True)
@@ -114,6 +119,7 @@ def delta_against_k(grid, ks: Sequence[int], levels: Sequence[str], title: str =
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: descriptors * datasets)
 def interval_panels(cells, levels: Sequence[str], ylabel: str):
     """One figure per dataset of :func:`nvslib.stats.summarize` cells (dataset, descriptor, k, level): per
     descriptor a panel of the mean change with its 95% interval against k, one marker series per level."""
@@ -139,6 +145,7 @@ def interval_panels(cells, levels: Sequence[str], ylabel: str):
 CONTROL_COLOURS = ["#1a7f37", "#0969da", "#cf222e"]
 
 
+@draws_panels(lambda p, datasets, descriptors: descriptors * datasets)
 def control_bands(summary, arms: Sequence[str]):
     """One figure per dataset: per descriptor, each control arm's mean AUC change against k with its 95% band."""
     figs = []
@@ -158,6 +165,7 @@ def control_bands(summary, arms: Sequence[str]):
     return figs
 
 
+@draws_panels(lambda p, datasets, descriptors: 2 * datasets)  # panels: AUC and recall@1
 def sweep_curves(sweep, k: int):
     """One figure per dataset of a fixed-viewpoint sweep (:func:`nvslib.studies.viewpoint_sweep`): AUC and recall@1
     against the angle, per descriptor and axis, with 95% bands over seeds and the base case dashed."""
@@ -179,6 +187,7 @@ def sweep_curves(sweep, k: int):
     return figs
 
 
+@draws_panels(lambda p, datasets, descriptors: 1)
 def fp_share_figure(share, new_share: float):
     """The share of false positives above each threshold that are new pairs, against recall (:func:`nvslib.diagnostics.fp_share`)."""
     fig, ax = plt.subplots(figsize=(5.2, 3.2), constrained_layout=True)
@@ -192,6 +201,7 @@ def fp_share_figure(share, new_share: float):
 DEPTH_COLOURS = {"true depth": "#1a7f37", "ground prior": "#8250df", "corridor box prior": "#cf222e"}
 
 
+@draws_panels(lambda p, datasets, descriptors: 2)  # panels: the elevation and the azimuth sweep
 def ground_psnr_figure(ground):
     """PSNR on the ground plane against the angle, per sweep: colour for the depth used, line for the renderer
     (mesh solid, splat dashed); the ground prior, this scene's exact geometry, with open markers."""

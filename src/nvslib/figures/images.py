@@ -9,6 +9,7 @@ import numpy as np
 
 from ..datasets import Dataset
 from ..synthesis import Synthesizer, Viewpoint, sample_viewpoints
+from ..work import draws_panels
 
 MATCH_COLOURS = {"true": (119, 172, 48), "tolerated": (230, 159, 0), "false": (162, 20, 47)}  # VPR_Tutorial's green and red
 
@@ -31,6 +32,7 @@ def _side_by_side(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.concatenate([a, gap, b], axis=1)
 
 
+@draws_panels(lambda p, datasets, descriptors: 3 * max(3, len(p.get("levels", []))) * datasets)  # panels: called per dataset
 def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: int = 0, seed: int = 0,
                      levels: Sequence[str] = ("small", "medium", "large"), preset: str = "paper"):
     """The paper's Fig. 3 and what made it, in three rows: the query, its ground-truth reference and
@@ -81,6 +83,7 @@ def novel_view_panel(dataset: Dataset, synthesizer: Synthesizer, query_index: in
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: 6)  # panels: three true and three false matches
 def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, threshold: float | None = None, title: str = ""):
     """True (green) and false (red) positives of ``S >= threshold`` (VPR_Tutorial's automatic
     threshold by default), ``n`` of each drawn with ``seed``: reference left, query right.
@@ -109,6 +112,7 @@ def match_examples(dataset: Dataset, S: np.ndarray, n: int = 3, seed: int = 0, t
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: 2 * -(-p.get("n_examples", 6) // 2))
 def view_matches(dataset: Dataset, report, n: int = 6, title: str = ""):
     """Injected views next to their best match, framed by the match's class
     (green: true, amber: tolerated, red: false). ``report`` is :func:`nvslib.diagnostics.view_report`."""
@@ -132,6 +136,7 @@ def view_matches(dataset: Dataset, report, n: int = 6, title: str = ""):
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: 1)
 def similarity_image(S: np.ndarray, dataset: Dataset, ax=None, title: str = ""):
     """``S`` as an image (reference x query) with the true matches outlined (white) and the
     tolerated band (grey); injected views are beyond the dashed line."""
@@ -164,6 +169,7 @@ def image_grid(panels: Sequence[tuple[np.ndarray, str]], columns: int = 3, width
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: 8)
 def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float] = (0.25, 0.5, 0.75)):
     """A stereo pair's left image, the right view synthesised with ``depth``, the real right image and the
     error map (grey-level difference where both views see; black where the synthesis left a hole), then
@@ -182,6 +188,7 @@ def stereo_figure(pair, depth: np.ndarray, label: str, fractions: Sequence[float
     return image_grid(panels, columns=4, width=10)
 
 
+@draws_panels(lambda p, datasets, descriptors: 3)  # panels: the two edge rules beside the real image
 def edge_rule_figure(pair, rules: dict[str, int] | None = None, rows: slice = slice(150, 450), cols: slice = slice(330, None)):
     """The right view synthesised from the true depth under each depth-edge rule, beside the real right
     image, cropped to ``rows``/``cols`` (the front wheel and fork of the motorcycle pair); black: not drawn."""
@@ -193,6 +200,7 @@ def edge_rule_figure(pair, rules: dict[str, int] | None = None, rows: slice = sl
     return image_grid(panels, columns=len(panels), width=10)
 
 
+@draws_panels(lambda p, datasets, descriptors: 18)  # panels: three queries gained and three lost, three images each
 def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, rule: str = "max", n: int = 3):
     """Queries an arm turned right and turned wrong (first seed): the query, the base's answer and the
     arm's answer (the place recall@1 takes, shown by its reference image), framed green when it is the
@@ -219,6 +227,7 @@ def query_change_examples(dataset: Dataset, results, descriptor: str, arm: str, 
     return fig
 
 
+@draws_panels(lambda p, datasets, descriptors: 6)  # panels: the source, the truth, four synthesizers' views
 def street_view_panel(synthesizers: dict, position: float, viewpoint, labels: Sequence[str], shape=(120, 160)):
     """The rendered street from ``position``: the source, the true view from ``viewpoint`` and the view of each of
     ``labels`` (keys of ``synthesizers``: ``(synthesizer, given the true depth)``)."""
