@@ -14,6 +14,7 @@ import pandas as pd
 from joblib import Parallel, delayed, parallel_config
 
 from . import metrics
+from .blocks import LARGE_PAIRS, streamed_similarity, summary_in_blocks
 from .cache import ArrayCache, Recent, file_hash, stable_hash
 from .datasets import Dataset
 from .descriptors.base import Descriptor
@@ -80,6 +81,8 @@ def similarity_matrix(dataset: Dataset, descriptor: Descriptor, use_cache: bool 
 def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
     """The metrics of :data:`METRIC_KEYS` for a similarity matrix (recall@K by the paper's rule,
     :data:`nvslib.metrics.RECALL_RULES`)."""
+    if S.size > LARGE_PAIRS:  # benchmark scale: the same values without a copy or a full sort of S
+        return summary_in_blocks(S, dataset.gt_hard, dataset.gt_soft)
     return metrics.summary(S, dataset.gt_hard, dataset.gt_soft)
 
 
@@ -93,7 +96,13 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
         :data:`METRIC_KEYS` and ``seconds`` (wall time, descriptors included).
     """
     start = time.perf_counter()
-    S = similarity_matrix(dataset, descriptor, use_cache=use_cache, progress=progress)
+    if dataset.n_reference * dataset.n_query > LARGE_PAIRS and not dataset.injected_target:
+        # benchmark scale: the references' features streamed block by block, the matrix not cached whole
+        bound = descriptor.bind(dataset)
+        S = np.asarray(bound.finalize_similarity(streamed_similarity(bound, dataset.reference_paths, dataset.query_paths,
+                                                                     use_cache=use_cache, progress=progress)), dtype=np.float64)
+    else:
+        S = similarity_matrix(dataset, descriptor, use_cache=use_cache, progress=progress)
     result: dict[str, Any] = {
         "dataset": dataset.name,
         "descriptor": descriptor.name,

@@ -77,9 +77,24 @@ def utm_of(path: Path, root: Path) -> tuple[float, float]:
 
 
 def within(references: np.ndarray, queries: np.ndarray, radius: float) -> np.ndarray:
-    """``(n_reference, n_query)``: is the reference within ``radius`` metres of the query (boundary included)."""
-    distance = np.sqrt(((references[:, None, :] - queries[None, :, :]) ** 2).sum(axis=2))
-    return distance <= radius
+    """``(n_reference, n_query)``: is the reference within ``radius`` metres of the query (boundary included).
+
+    The candidates come from a k-d tree over the references (radius neighbours, as VPR-methods-evaluation finds its
+    positives), so memory grows with the matches, not with references x queries; each candidate is then kept by the
+    distance ``sqrt(sum((r - q) ** 2)) <= radius``, the same arithmetic as the dense comparison, so the boundary is
+    decided exactly as before."""
+    from scipy.spatial import cKDTree
+
+    references, queries = np.asarray(references, dtype=float), np.asarray(queries, dtype=float)
+    out = np.zeros((len(references), len(queries)), dtype=bool)
+    if not len(references) or not len(queries):
+        return out
+    candidates = cKDTree(references).query_ball_point(queries, r=radius * (1 + 1e-9) + 1e-9)
+    for j, rows in enumerate(candidates):
+        rows = np.asarray(rows, dtype=np.intp)
+        if len(rows):
+            out[rows[np.sqrt(((references[rows] - queries[j]) ** 2).sum(axis=1)) <= radius], j] = True
+    return out
 
 
 def vpr_methods_root(path: Path) -> Path | None:

@@ -1,0 +1,64 @@
+"""Benchmark-scale evaluation (:mod:`nvslib.blocks`): the block path gives the dense path's values, on Corridor, the
+rendered town and random matrices with ties; the streamed matrix is the cached one bit for bit; a folder's ground
+truth from radius neighbours is the dense comparison's."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nvslib import blocks, descriptors, experiment, metrics
+from nvslib.datasets.folders import within
+
+
+def _equal(a: dict, b: dict):
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key] == b[key] or (np.isnan(a[key]) and np.isnan(b[key])), (key, a[key], b[key])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_block_metrics_are_the_dense_ones_on_random_matrices_with_ties(seed):
+    rng = np.random.default_rng(seed)
+    n_ref, n_query = rng.integers(5, 60, 2)
+    S = rng.integers(0, 6, (n_ref, n_query)).astype(float) / 5  # few levels: ties everywhere
+    hard = rng.random((n_ref, n_query)) < 0.1
+    hard[rng.integers(0, n_ref), :] |= rng.random(n_query) < 0.5
+    soft = hard | (rng.random((n_ref, n_query)) < 0.1)
+    for rule in metrics.RECALL_RULES:
+        for gt_soft in (soft, None):
+            dense = metrics.summary(S, hard, gt_soft, recall_rule=rule)
+            for rows in (1, 3, 7, int(n_ref)):
+                _equal(blocks.summary_in_blocks(S, hard, gt_soft, recall_rule=rule, rows=rows), dense)
+
+
+def test_the_block_metrics_are_the_dense_ones_on_corridor_and_the_town(corridor, town):
+    for ds in (corridor, town):
+        for name in ("sad", "hog"):
+            S = experiment.similarity_matrix(ds, descriptors.get(name), progress=False)
+            dense = metrics.summary(S, ds.gt_hard, ds.gt_soft)
+            for rows in (1, 17, 64):
+                _equal(blocks.summary_in_blocks(S, ds.gt_hard, ds.gt_soft, rows=rows), dense)
+
+
+def test_the_streamed_matrix_is_the_cached_one_bit_for_bit_and_evaluate_takes_the_block_path_at_scale(corridor, monkeypatch):
+    hog = descriptors.get("hog").bind(corridor)
+    cached = experiment.base_similarity(corridor, hog, progress=False)[0]
+    streamed = blocks.streamed_similarity(hog, corridor.reference_paths, corridor.query_paths, rows=10, progress=False)
+    assert np.array_equal(streamed, cached)
+    dense = experiment.evaluate(corridor, hog, progress=False)
+    monkeypatch.setattr(experiment, "LARGE_PAIRS", 1000)  # Corridor's 24,642 pairs count as large
+    called = []
+    monkeypatch.setattr(experiment, "streamed_similarity", lambda *a, **k: called.append(1) or blocks.streamed_similarity(*a, **k))
+    large = experiment.evaluate(corridor, hog, progress=False)
+    assert called and {m: large[m] for m in metrics.METRICS} == {m: dense[m] for m in metrics.METRICS}
+
+
+def test_a_folders_radius_neighbours_are_the_dense_comparison_boundary_included():
+    rng = np.random.default_rng(0)
+    references = rng.integers(0, 100, (300, 2)) + rng.choice([0.0, 0.25, 0.5], (300, 2))
+    queries = rng.integers(0, 100, (200, 2)).astype(float)
+    distance = np.sqrt(((references[:, None, :] - queries[None, :, :]) ** 2).sum(axis=2))
+    assert np.isclose(distance, 25).sum() > 0  # pairs exactly on the boundary
+    assert np.array_equal(within(references, queries, 25.0), distance <= 25.0)
+    assert within(references[:0], queries, 25.0).shape == (0, 200)
