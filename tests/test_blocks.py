@@ -62,3 +62,30 @@ def test_a_folders_radius_neighbours_are_the_dense_comparison_boundary_included(
     assert np.isclose(distance, 25).sum() > 0  # pairs exactly on the boundary
     assert np.array_equal(within(references, queries, 25.0), distance <= 25.0)
     assert within(references[:0], queries, 25.0).shape == (0, 200)
+
+
+def test_on_a_loopback_cluster_the_blocks_are_tasks_and_the_values_the_local_ones(corridor, monkeypatch, tmp_path):
+    """Corridor counted as large: its blocks of references as tasks of two worker processes, each reading its features
+    from the shared cache and returning only its range, then its counts and top-K lists; the values are the local
+    dense path's."""
+    distributed = pytest.importorskip("distributed")
+    from nvslib.paths import using_cache
+
+    hog = descriptors.get("hog")
+    local = experiment.evaluate(corridor, hog, progress=False)
+    monkeypatch.setattr(experiment, "LARGE_PAIRS", 1000)
+    monkeypatch.setattr(blocks, "BLOCK_ELEMENTS", 30 * corridor.n_query)  # four blocks of 30 references
+    from nvslib import cluster
+
+    tasks, real = [], cluster.map_in_cache
+
+    def counting(function, items, *args):
+        tasks.append((function.__name__, len(items)))
+        return real(function, items, *args)
+
+    monkeypatch.setattr(cluster, "map_in_cache", counting)
+    with using_cache(tmp_path / "cache"), distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                                                   dashboard_address=None) as lc, distributed.Client(lc):
+        on_cluster = experiment.evaluate(corridor, hog, progress=False, backend="dask")
+    assert tasks == [("_range_task", 4), ("_counts_task", 4)]
+    assert {m: on_cluster[m] for m in metrics.METRICS} == {m: local[m] for m in metrics.METRICS}

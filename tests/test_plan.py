@@ -181,7 +181,7 @@ def test_the_build_says_what_is_left_by_the_plan_scaled_by_the_chapters_so_far()
 def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     from types import SimpleNamespace
 
-    from nvslib import calibration, experiment, plan
+    from nvslib import calibration, grid_work, plan
     from nvslib.augment import study
 
     for name in ("seconds_per_view", "seconds_per_image", "seconds_per_row_pair"):
@@ -189,7 +189,7 @@ def test_the_plan_counts_the_extra_views_chapters_street_part(monkeypatch):
     monkeypatch.setattr(calibration, "seconds_per_exact_view", lambda use: {"moved": 2.0, "traverse": 3.0}[use])
     monkeypatch.setattr(calibration, "seconds_per_view_check", lambda ds: 0.5)
     monkeypatch.setattr(calibration, "seconds_per_feature_read", lambda d, shape: 0.25)
-    monkeypatch.setattr(experiment, "cached_count", lambda d, paths: 0)
+    monkeypatch.setattr(grid_work, "cached_count", lambda d, paths: 0)
     monkeypatch.setattr(study, "far_places_drawn", lambda ds, spec, seeds: [set(range(40)), set(range(30, 80))])
     street = SimpleNamespace(n_reference=200, reference_paths=[f"{i}.png" for i in range(200)],
                              reference_image=lambda i: np.zeros((120, 160, 3), np.uint8))
@@ -307,19 +307,19 @@ def test_the_extra_views_look_ups_and_the_fidelity_studies_are_timed_once_as_the
 def test_the_identity_controls_views_are_described_once_per_source_as_the_feature_cache_finds_them(monkeypatch, corridor):
     """Every identity view of one source is the same file content, so its feature is described once (the cache is
     keyed by content): the plan counts the distinct sources of the draws, checked on the views the grid makes."""
-    from nvslib import experiment, synthesis
+    from nvslib import experiment, grid_work, synthesis
     from nvslib.cache import file_hash
 
     small = corridor.subset(range(20), range(20))
     p = {"ks": [10, 15], "levels": ["medium"], "seeds": [0, 1, 2]}
     identity, warp = synthesis.get("identity"), synthesis.get("warp")
-    lines = experiment.grid_work([small], [descriptors.get("sad")], identity, **p)
+    lines = grid_work.grid_work([small], [descriptors.get("sad")], identity, **p)
     made = {file_hash(path) for seed in p["seeds"]
             for path in experiment.inject(small, "query", 15, "medium", seed, identity, progress=False).query_paths[-15:]}
     described = next(w for w in lines if w.label == "sad").count - 40  # the base: 20 + 20
     assert described == len(made) == len(set().union(*(experiment.injection_plan(20, 15, synthesis.Viewpoint(0, 0, 0), s)[0].tolist() for s in p["seeds"])))
     assert described < 45  # three draws of 15 from 20 sources overlap
-    views = next(w for w in experiment.grid_work([small], [descriptors.get("sad")], warp, **p) if w.label == "sad")
+    views = next(w for w in grid_work.grid_work([small], [descriptors.get("sad")], warp, **p) if w.label == "sad")
     assert views.count - 40 == 45  # a warped view depends on its viewpoint: each is its own
 
 

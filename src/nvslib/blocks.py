@@ -28,9 +28,10 @@ LARGE_PAIRS = 4_000_000  # a matrix of more pairs is scored and evaluated in blo
 BLOCK_ELEMENTS = 4_000_000  # about 32 MB of float64 per block of references x queries
 
 
-def block_rows(n_query: int, elements: int = BLOCK_ELEMENTS) -> int:
-    """References per block for ``n_query`` queries: about ``elements`` similarities a block, at least one."""
-    return max(1, elements // max(1, n_query))
+def block_rows(n_query: int, elements: int | None = None) -> int:
+    """References per block for ``n_query`` queries: about ``elements`` (:data:`BLOCK_ELEMENTS`) similarities a
+    block, at least one."""
+    return max(1, (elements or BLOCK_ELEMENTS) // max(1, n_query))
 
 
 def streamed_similarity(descriptor, reference_paths, query_paths, rows: int | None = None, use_cache: bool = True,
@@ -54,7 +55,7 @@ def streamed_similarity(descriptor, reference_paths, query_paths, rows: int | No
 
 
 def _blocks(n: int, rows: int):
-    return ((start, min(n, start + rows)) for start in range(0, n, rows))
+    return [(start, min(n, start + rows)) for start in range(0, n, rows)]
 
 
 def _as_bool(gt, shape, name: str) -> np.ndarray:
@@ -62,6 +63,80 @@ def _as_bool(gt, shape, name: str) -> np.ndarray:
     if gt.shape != shape:
         raise ConfigError(f"{name} has shape {gt.shape} but S has shape {shape}")
     return gt
+
+
+def block_range(block: np.ndarray, hard: np.ndarray, soft: np.ndarray | None) -> tuple[float, float, bool]:
+    """A block's part of ``createPR``'s range: its minimum, its maximum over the entries not set aside (true only in
+    ``soft``), and whether it sets any aside."""
+    block = np.asarray(block, dtype=np.float64)
+    if not np.all(np.isfinite(block)):
+        raise ConfigError("S contains NaN or infinite similarities")
+    aside = (soft & ~hard) if soft is not None else None
+    if aside is not None and aside.any():
+        kept = block[~aside]
+        return float(block.min()), float(kept.max()) if kept.size else -np.inf, True
+    return float(block.min()), float(block.max()), False
+
+
+def block_counts(block: np.ndarray, hard: np.ndarray, soft: np.ndarray | None, start: int, lowest: float,
+                 thresholds: np.ndarray, k: int, tolerant: bool) -> tuple:
+    """A block's true and false positives above each threshold (its tolerated entries at the global ``lowest``, as
+    ``createPR`` sets them) and each query's ``k`` best references of the block (``start``: its first reference's
+    index), as ``(tp, fp, scores, indices)``: the rows of each query's top-K in reference order."""
+    block = np.asarray(block, dtype=np.float64)
+    curve = np.where(soft & ~hard, lowest, block) if soft is not None else block
+    tp, fp = metrics.counts_above(curve.ravel(), hard.ravel(), thresholds)
+    ranked = curve if tolerant else block
+    return (tp, fp, *_top_k(ranked, np.broadcast_to(np.arange(start, start + len(block))[:, None], block.shape), k))
+
+
+def _top_k(scores: np.ndarray, index: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each column's ``k`` largest by (score, index), rows given in index order; returned in index order. A stable
+    sort keeps equal scores in index order, so the last ``k`` are those the dense path's stable sort takes."""
+    best = np.argsort(scores, axis=0, kind="stable")[-k:]
+    top_scores, top_index = np.take_along_axis(scores, best, axis=0), np.take_along_axis(index, best, axis=0)
+    by_index = np.argsort(top_index, axis=0, kind="stable")
+    return np.take_along_axis(top_scores, by_index, axis=0), np.take_along_axis(top_index, by_index, axis=0)
+
+
+def merged_summary(counts: list, hard: np.ndarray, n_ref: int, ks) -> dict[str, float]:
+    """:func:`nvslib.metrics.summary`'s values from the blocks' :func:`block_counts` (in reference order)."""
+    tp = np.sum([c[0] for c in counts], axis=0)
+    fp = np.sum([c[1] for c in counts], axis=0)
+    k = min(max(ks), n_ref)
+    top_scores, top_index = counts[0][2], counts[0][3]
+    for _, _, scores, index in counts[1:]:
+        top_scores, top_index = _top_k(np.concatenate([top_scores, scores]), np.concatenate([top_index, index]), k)
+    n_positives = int(hard.sum())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.concatenate([[1.0], tp / (tp + fp)])
+    recall = np.concatenate([[0.0], tp / n_positives])
+    out = {"auc": float(np.trapezoid(precision, recall))}
+    ranked_best = np.take_along_axis(top_index, np.argsort(top_scores, axis=0, kind="stable")[::-1], axis=0)  # best first
+    queries = np.flatnonzero(hard.any(axis=0))
+    for asked in ks:
+        kk = min(int(asked), n_ref)
+        out[f"recall@{asked}"] = float(hard[ranked_best[:kk][:, queries], queries[None, :]].any(axis=0).mean())
+    out["r@100p"] = float(recall[precision == 1].max())
+    return out
+
+
+def thresholds_of(ranges: list, n_thresh: int) -> tuple[float, np.ndarray]:
+    """The global minimum and ``createPR``'s ``n_thresh`` thresholds from the blocks' :func:`block_range`: from the
+    maximum of the matrix with its tolerated entries at the minimum down to the minimum."""
+    lowest = min(r[0] for r in ranges)
+    highest = max(r[1] for r in ranges)
+    if any(r[2] for r in ranges):
+        highest = max(highest, lowest)
+    return lowest, np.linspace(highest, lowest, n_thresh)
+
+
+def _checked(gt_hard, gt_soft, shape, recall_rule):
+    hard = _as_bool(gt_hard, shape, "gt_hard")
+    soft = _as_bool(gt_soft, shape, "gt_soft") if gt_soft is not None else None
+    if not hard.any():
+        raise ConfigError("ground truth has no positive match; precision-recall is undefined")
+    return hard, soft, metrics.check_recall_rule(recall_rule) == "tolerant"
 
 
 def summary_in_blocks(S, gt_hard, gt_soft=None, ks=metrics.SUMMARY_KS, recall_rule: str = metrics.DEFAULT_RECALL_RULE,
@@ -73,62 +148,79 @@ def summary_in_blocks(S, gt_hard, gt_soft=None, ks=metrics.SUMMARY_KS, recall_ru
     S = np.asarray(S)
     if S.ndim != 2:
         raise ConfigError(f"S must be two-dimensional (reference x query), got shape {S.shape}")
-    hard = _as_bool(gt_hard, S.shape, "gt_hard")
-    soft = _as_bool(gt_soft, S.shape, "gt_soft") if gt_soft is not None else None
-    tolerated_rule = metrics.check_recall_rule(recall_rule) == "tolerant"
-    n_ref, n_query = S.shape
-    rows = rows or block_rows(n_query)
-    # pass 1: the range of the matrix as createPR sees it (tolerated entries set to the global minimum)
-    lowest, highest, any_tolerated = np.inf, -np.inf, False
-    for a, b in _blocks(n_ref, rows):
-        block = S[a:b].astype(np.float64)
-        if not np.all(np.isfinite(block)):
-            raise ConfigError("S contains NaN or infinite similarities")
-        lowest = min(lowest, float(block.min()))
-        aside = (soft[a:b] & ~hard[a:b]) if soft is not None else None
-        if aside is not None and aside.any():
-            any_tolerated = True
-            kept = block[~aside]
-            highest = max(highest, float(kept.max()) if kept.size else -np.inf)
-        else:
-            highest = max(highest, float(block.max()))
-    if any_tolerated:
-        highest = max(highest, lowest)
-    n_positives = int(hard.sum())
-    if n_positives == 0:
-        raise ConfigError("ground truth has no positive match; precision-recall is undefined")
-    thresholds = np.linspace(highest, lowest, n_thresh)
-    # pass 2: counts above each threshold, and each query's k best references (score, then index: the dense order)
-    k = min(max(ks), n_ref)
-    tp, fp = np.zeros(n_thresh, dtype=np.int64), np.zeros(n_thresh, dtype=np.int64)
-    top_scores, top_index = np.empty((0, n_query)), np.empty((0, n_query), dtype=np.int64)
-    for a, b in _blocks(n_ref, rows):
-        block = S[a:b].astype(np.float64)
-        if soft is not None:
-            aside = soft[a:b] & ~hard[a:b]
-            curve_block = np.where(aside, lowest, block)
-        else:
-            curve_block = block
-        t, f = metrics.counts_above(curve_block.ravel(), hard[a:b].ravel(), thresholds)
-        tp += t
-        fp += f
-        ranked = curve_block if tolerated_rule else block
-        scores = np.concatenate([top_scores, ranked])
-        index = np.concatenate([top_index, np.broadcast_to(np.arange(a, b)[:, None], ranked.shape)])
-        best = np.argsort(scores, axis=0, kind="stable")[-k:]  # rows in index order: ties by index, as the dense sort
-        top_scores, top_index = np.take_along_axis(scores, best, axis=0), np.take_along_axis(index, best, axis=0)
-        by_index = np.argsort(top_index, axis=0, kind="stable")
-        top_scores, top_index = np.take_along_axis(top_scores, by_index, axis=0), np.take_along_axis(top_index, by_index, axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        precision = np.concatenate([[1.0], tp / (tp + fp)])
-    recall = np.concatenate([[0.0], tp / n_positives])
-    out = {"auc": float(np.trapezoid(precision, recall))}
-    with_match = hard.any(axis=0)
-    ranked_best = np.take_along_axis(top_index, np.argsort(top_scores, axis=0, kind="stable")[::-1], axis=0)  # best first
-    queries = np.flatnonzero(with_match)
-    for asked in ks:
-        kk = min(int(asked), n_ref)
-        hits = hard[ranked_best[:kk][:, queries], queries[None, :]].any(axis=0)
-        out[f"recall@{asked}"] = float(hits.mean())
-    out["r@100p"] = float(recall[precision == 1].max())
-    return out
+    hard, soft, tolerant = _checked(gt_hard, gt_soft, S.shape, recall_rule)
+    spans = _blocks(S.shape[0], rows or block_rows(S.shape[1]))
+    side = lambda gt, a, b: gt[a:b] if gt is not None else None
+    ranges = [block_range(S[a:b], hard[a:b], side(soft, a, b)) for a, b in spans]
+    lowest, thresholds = thresholds_of(ranges, n_thresh)
+    k = min(max(ks), S.shape[0])
+    counts = [block_counts(S[a:b], hard[a:b], side(soft, a, b), a, lowest, thresholds, k, tolerant) for a, b in spans]
+    return merged_summary(counts, hard, S.shape[0], ks)
+
+
+# ---------------------------------------------------------------------- past one machine: blocks as cluster tasks
+
+
+def _block_key(descriptor, reference_paths, query_paths) -> str:
+    from .cache import file_hash, stable_hash
+
+    return stable_hash({"descriptor": descriptor.config_hash, "reference": [file_hash(p) for p in reference_paths],
+                        "query": [file_hash(p) for p in query_paths], "scoring": "rows"})
+
+
+def _range_task(descriptor, reference_paths, query_paths, hard, soft):
+    """A cluster task: one block of references scored against every query from the shared feature cache, written to
+    the shared cache (``blocks/``) for the second pass; returns only its :func:`block_range`."""
+    from .cache import ArrayCache
+    from .features import describe_paths
+    from .scoring import score_rows
+
+    queries = describe_paths(descriptor, query_paths, progress=False)
+    block = score_rows(descriptor, describe_paths(descriptor, reference_paths, progress=False), queries)
+    ArrayCache("blocks").put(_block_key(descriptor, reference_paths, query_paths), block)
+    return block_range(block, hard, soft)
+
+
+def _counts_task(descriptor, reference_paths, query_paths, hard, soft, start, lowest, thresholds, k, tolerant):
+    """A cluster task: the block the first pass wrote, read back; returns only its :func:`block_counts`."""
+    from .cache import ArrayCache
+
+    block = ArrayCache("blocks").get(_block_key(descriptor, reference_paths, query_paths))
+    if block is None:  # the shared cache lost it (a worker's disk, not shared): score it again
+        from .features import describe_paths
+        from .scoring import score_rows
+
+        block = score_rows(descriptor, describe_paths(descriptor, reference_paths, progress=False),
+                           describe_paths(descriptor, query_paths, progress=False))
+    return block_counts(block, hard, soft, start, lowest, thresholds, k, tolerant)
+
+
+def finalizes_whole_matrix(descriptor) -> bool:
+    """Whether ``descriptor`` rescales the whole matrix after scoring (PatchNetVLAD's per-query z-score): its blocks
+    cannot be evaluated apart, so it is evaluated on the matrix held in one process."""
+    from .descriptors.base import Descriptor
+
+    return type(descriptor).finalize_similarity is not Descriptor.finalize_similarity
+
+
+def summary_on_cluster(dataset, descriptor, ks=metrics.SUMMARY_KS, recall_rule: str = metrics.DEFAULT_RECALL_RULE,
+                       n_thresh: int = 100, rows: int | None = None, progress: bool = True) -> dict[str, float]:
+    """:func:`summary_in_blocks` of ``dataset`` under ``descriptor`` (bound to it) with the blocks of references as
+    tasks of the current dask client (:func:`nvslib.cluster.map_in_cache`): each task reads its features from the shared
+    cache and returns only its range, then its counts and top-K lists; this process never holds the matrix. The same
+    values as the local path."""
+    from .cluster import map_in_cache
+    from .paths import cache_dir
+
+    shape = (dataset.n_reference, dataset.n_query)
+    hard, soft, tolerant = _checked(dataset.gt_hard, dataset.gt_soft, shape, recall_rule)
+    spans = _blocks(dataset.n_reference, rows or block_rows(dataset.n_query))
+    side = lambda gt, a, b: gt[a:b] if gt is not None else None
+    refs, queries, root = dataset.reference_paths, dataset.query_paths, str(cache_dir())
+    ranges = map_in_cache(_range_task, [(descriptor, refs[a:b], queries, hard[a:b], side(soft, a, b)) for a, b in spans],
+                          root, "blocks (range)", progress)
+    lowest, thresholds = thresholds_of(ranges, n_thresh)
+    k = min(max(ks), dataset.n_reference)
+    counts = map_in_cache(_counts_task, [(descriptor, refs[a:b], queries, hard[a:b], side(soft, a, b), a, lowest, thresholds, k,
+                                          tolerant) for a, b in spans], root, "blocks (counts)", progress)
+    return merged_summary(counts, hard, dataset.n_reference, ks)

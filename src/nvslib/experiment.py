@@ -6,7 +6,7 @@ import hashlib
 import time
 from collections.abc import Sequence
 from contextlib import nullcontext
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -14,18 +14,17 @@ import pandas as pd
 from joblib import Parallel, delayed, parallel_config
 
 from . import metrics
-from .blocks import LARGE_PAIRS, streamed_similarity, summary_in_blocks
+from .blocks import LARGE_PAIRS, finalizes_whole_matrix, streamed_similarity, summary_in_blocks, summary_on_cluster
 from .cache import ArrayCache, Recent, file_hash, stable_hash
 from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .errors import ConfigError
 from .features import describe_paths
+from .injection import TARGETS, _check_level, inject, injection_plan, level_label, view_seed  # noqa: F401 (the API)
 from .paths import cache_dir
 from .progress import tqdm
 from .scoring import score_rows
-from .synthesis import LEVELS, Synthesizer, Viewpoint, viewpoint_for
-from .views import synthesize_cached
-from .work import Work, chapter_inputs, chapter_synthesizer, study
+from .synthesis import Synthesizer, Viewpoint
 
 METRIC_KEYS = metrics.METRICS  # the metrics of every row
 
@@ -86,8 +85,15 @@ def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
     return metrics.summary(S, dataset.gt_hard, dataset.gt_soft)
 
 
-def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True) -> dict[str, Any]:
+def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True,
+             backend: str | None = None) -> dict[str, Any]:
     """Describe, match and score one dataset.
+
+    A dataset of more than :data:`nvslib.blocks.LARGE_PAIRS` (reference, query) pairs is scored with the references'
+    features streamed a block at a time and evaluated over blocks (:mod:`nvslib.blocks`: the same values); with
+    ``backend="dask"`` (or ``$NVSLIB_SCHEDULER`` set) its blocks are tasks of the cluster, each reading its features
+    from the shared cache, and this process never holds the matrix (a descriptor that rescales the whole matrix,
+    PatchNetVLAD, is evaluated here).
 
     Returns
     -------
@@ -96,8 +102,15 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
         :data:`METRIC_KEYS` and ``seconds`` (wall time, descriptors included).
     """
     start = time.perf_counter()
-    if dataset.n_reference * dataset.n_query > LARGE_PAIRS and not dataset.injected_target:
-        # benchmark scale: the references' features streamed block by block, the matrix not cached whole
+    large = dataset.n_reference * dataset.n_query > LARGE_PAIRS and not dataset.injected_target
+    from .cluster import default_backend
+
+    if large and use_cache and (backend or default_backend()) == "dask" and not finalizes_whole_matrix(descriptor):
+        # benchmark scale on a cluster: the blocks of references are tasks; no process holds the matrix
+        values = summary_on_cluster(dataset, descriptor.bind(dataset), progress=progress)
+        return {"dataset": dataset.name, "descriptor": descriptor.name, "n_reference": dataset.n_reference,
+                "n_query": dataset.n_query, **values, "seconds": time.perf_counter() - start}
+    if large:  # benchmark scale: the references' features streamed block by block, the matrix not cached whole
         bound = descriptor.bind(dataset)
         S = np.asarray(bound.finalize_similarity(streamed_similarity(bound, dataset.reference_paths, dataset.query_paths,
                                                                      use_cache=use_cache, progress=progress)), dtype=np.float64)
@@ -112,97 +125,6 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
     result.update(scores(S, dataset))
     result["seconds"] = time.perf_counter() - start
     return result
-
-
-# ------------------------------------------------------------------ injection
-
-TARGETS = ("query", "reference")
-
-
-def view_seed(seed: int, slot: int) -> int:
-    """The seed of injection slot ``slot``: a 32-bit integer drawn from ``(seed, slot)`` alone."""
-    return int(np.random.SeedSequence([int(seed), int(slot)]).generate_state(1)[0])
-
-
-def level_label(level: str | Viewpoint) -> str:
-    """``"medium"`` for a level name, ``"az0_el30_r0"`` for one fixed viewpoint."""
-    if isinstance(level, Viewpoint):
-        return f"az{level.azimuth:g}_el{level.elevation:g}_r{level.radius:g}"
-    return level
-
-
-def _check_level(level: str | Viewpoint) -> None:
-    if not isinstance(level, Viewpoint) and level not in LEVELS:
-        raise ConfigError(f"unknown level {level!r}; choose one of {', '.join(LEVELS)} or pass a Viewpoint")
-
-
-def injection_plan(n_images: int, k: int, level: str | Viewpoint, seed: int,
-                   preset: str = "paper") -> tuple[np.ndarray, list[Viewpoint]]:
-    """Source indices and viewpoints of a ``k``-view injection.
-
-    ``level`` is a level name (viewpoints drawn per :data:`~nvslib.synthesis.PRESETS`)
-    or one :class:`~nvslib.synthesis.Viewpoint` used for every view (sweeps).
-    Nested by construction: the sources are the first ``k`` of one seeded
-    permutation and slot ``i`` draws its viewpoint from its own generator, so
-    the plan for ``k=10`` is the first 10 entries of the plan for ``k=50``.
-    """
-    _check_level(level)
-    if not 0 <= k <= n_images:
-        raise ConfigError(f"cannot inject k={k} views: the set has {n_images} images (choose 0 <= k <= {n_images})")
-    order = np.random.default_rng(seed).permutation(n_images)[:k]
-    if isinstance(level, Viewpoint):
-        return order, [level] * k
-    return order, [viewpoint_for(level, seed, i, preset) for i in range(k)]
-
-
-def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthesizer: Synthesizer,
-           preset: str = "paper", progress: bool = True) -> Dataset:
-    """Append ``k`` synthetic views of randomly chosen ``target`` images to that set.
-
-    A new query copies its source query's ground-truth column; a new reference
-    copies its source reference's row. The originals are unchanged.
-
-    Parameters
-    ----------
-    dataset
-        The dataset to extend.
-    target
-        ``"query"`` or ``"reference"``.
-    k
-        Number of views; at most the size of the target set.
-    level
-        ``"small"``, ``"medium"`` or ``"large"`` (:data:`nvslib.synthesis.LEVELS`),
-        or one :class:`~nvslib.synthesis.Viewpoint` for every view.
-    seed
-        Seeds both the choice of sources and the viewpoints.
-    synthesizer
-        Any :class:`~nvslib.synthesis.Synthesizer`, bound to this dataset here (its depth prior and frame;
-        one already bound is used as it is); views are cached on disk (:mod:`nvslib.views`).
-        A stochastic one gets the seed :func:`view_seed` ``(seed, slot)`` for
-        the view of slot ``slot``, so a plan always gives the same views.
-    preset
-        How viewpoints are drawn (:data:`nvslib.synthesis.PRESETS`).
-    """
-    if target not in TARGETS:
-        raise ConfigError(f"target must be 'query' or 'reference', got {target!r}")
-    paths = dataset.paths(target)
-    sources, viewpoints = injection_plan(len(paths), k, level, seed, preset)
-    bound = synthesizer.bind(dataset) if k else synthesizer
-    new_paths = [
-        bound.real_view(paths, int(s)) or synthesize_cached(bound, paths[s], vp, view_seed(seed, slot))
-        for slot, (s, vp) in enumerate(tqdm(list(zip(sources, viewpoints)), desc=f"{synthesizer.name} {dataset.name} {target}",
-                                            unit="view", disable=not progress or k == 0))
-    ]
-    if target == "query":
-        ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
-        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[:, sources]], axis=1)
-        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[:, sources]], axis=1)
-    else:
-        ref, qry = dataset.reference_paths + new_paths, dataset.query_paths
-        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[sources, :]], axis=0)
-        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[sources, :]], axis=0)
-    return replace(dataset, reference_paths=ref, query_paths=qry, gt_hard=hard, gt_soft=soft, injected_target=target,
-                   injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints))
 
 
 # ------------------------------------------------------------------ the grid
@@ -451,112 +373,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
     return table.sort_values(["dataset", "descriptor", "target", "level", "seed", "k"], kind="stable").reset_index(drop=True)
 
 
-# ------------------------------------------------------------------ the work a grid will do, before it runs
-
-
-def cached_count(descriptor: Descriptor, paths) -> int:
-    """How many of ``paths`` the feature cache already holds for ``descriptor``."""
-    from .features import feature_cache
-
-    store = feature_cache(descriptor)
-    return sum(store.path(file_hash(p)).is_file() for p in paths)
-
-
-def _image_shape(dataset: Dataset) -> tuple[int, int]:
-    from .images import load_image
-
-    return load_image(dataset.query_paths[0]).shape[:2]
-
-
-def base_work(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor]) -> list[Work]:
-    """What :func:`evaluate` (or :func:`similarity_matrix`) of every dataset with every descriptor computes: each
-    image described (those the cache lacks), every (reference, query) pair scored, and every feature read back to
-    build the matrix."""
-    out = []
-    for ds in datasets:
-        shape, base = _image_shape(ds), [*ds.reference_paths, *ds.query_paths]
-        for d in descriptors:
-            descriptor = d.bind(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
-            cached = cached_count(descriptor, base)
-            key = ("base", ds.name, descriptor.config_hash)
-            out += [Work("describe", ds.name, d.name, len(base), cached, ds.n_reference * ds.n_query, descriptor, ds,
-                         shape, ds.query_paths, ds.n_query, image_work=((key, len(base) - cached),),
-                         pair_work=((key, ds.n_reference * ds.n_query),)),
-                    Work("read", ds.name, "(features read back)", len(base), by=descriptor, shape=shape)]
-    return out
-
-
-def injection_draws(dataset: Dataset, spec: GridSpec) -> list[tuple[str, str | Viewpoint, int, list[int]]]:
-    """``(target, level, seed, ks)`` of every draw of ``spec`` on ``dataset`` (its cells' views, nested in k: a
-    smaller k uses the first views of the largest, :func:`injection_plan`), each k at most the target set's size."""
-    return [(t, level, seed, sorted({min(k, len(dataset.paths(t))) for k in spec.ks if k}))
-            for t in spec.targets for level in spec.levels for seed in spec.seeds if max(spec.ks)]
-
-
-def grid_work(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], synthesizer: Synthesizer,
-              spec: GridSpec | None = None, *, read_back: bool = False, **fields) -> list[Work]:
-    """What :func:`run_grid` with the same arguments will compute, before it runs: per dataset the views of each
-    draw (:func:`injection_draws`; none for a control that injects real images), and per descriptor the base, the
-    views' features and scored blocks, and each grid row's own work (its metrics, its views' features read back),
-    keyed so that chapters sharing a piece count it once (:func:`nvslib.scheduling.shared_once`). ``read_back``: the
-    chapter builds each injected matrix from the features instead (:func:`similarity_matrix`, the PR curves), so
-    every image's feature is read back and there are no rows. A view of its source alone (the identity control)
-    is one file content per source, described once."""
-    spec = grid_spec(spec, fields)
-    out = []
-    for ds in datasets:
-        draws, shape = injection_draws(ds, spec), _image_shape(ds)
-        real = synthesizer.bind(ds).real_view(ds.query_paths, 0) is not None
-        made, new_content = _distinct_views(ds, draws, synthesizer, spec.preset)
-        tag = lambda draw: (draw[0], level_label(draw[1]), draw[2])
-        view_key = (ds.name, synthesizer.name, synthesizer.config_hash)
-        if sum(made.values()) and not real:
-            out.append(Work("view", ds.name, f"(views: {synthesizer.name})", sum(made.values()), by=synthesizer, on=ds,
-                            image_work=tuple((("views", *view_key, *tag(d)), made[i]) for i, d in enumerate(draws))))
-        added = 0 if real else sum(new_content.values())
-        for d in descriptors:
-            base, features = base_work([ds], [d])
-            descriptor = base.by
-            other = {"query": ds.n_reference, "reference": ds.n_query}  # a view's new column or row
-            view_features = () if real else tuple((("features", *view_key, descriptor.config_hash, *tag(draw)), new_content[i])
-                                                  for i, draw in enumerate(draws))
-            blocks = tuple((("block", *view_key, descriptor.config_hash, *tag(draw), k), k * other[draw[0]])
-                           for draw in draws for k in draw[3])
-            out.append(replace(base, count=base.count + added, pairs=base.pairs + sum(n for _, n in blocks),
-                               image_work=base.image_work + view_features, pair_work=base.pair_work + blocks))
-            if read_back:
-                out.append(replace(features, count=features.count + added))
-                continue
-            rows = [(("row", *view_key, descriptor.config_hash, *tag(draw), k), k) for draw in draws for k in draw[3]]
-            if rows:  # a row cached by an earlier chapter (the same cell) costs nothing
-                out.append(Work("row", ds.name, "(grid rows)", sum(k for _, k in rows), 0, len(rows), descriptor, ds, shape,
-                                image_work=tuple((("read", *key[1:]), k) for key, k in rows),
-                                pair_work=tuple((key, 1) for key, _ in rows)))
-    return out
-
-
-def _distinct_views(ds: Dataset, draws: list, synthesizer: Synthesizer, preset: str) -> tuple[dict, dict]:
-    """Per draw (by index), the views it makes that no earlier draw made, and the images among them of new content:
-    from the draws' own sources and viewpoints (:func:`injection_plan`). A view is a file per source, viewpoint and,
-    for a stochastic synthesizer, seed (:func:`nvslib.views.view_path`), so a fixed viewpoint's draws of two seeds
-    share the sources both drew; a view of its source alone (the identity) has that source's content, described
-    once whatever its viewpoint (features are cached by content)."""
-    seen_views, seen_content, made, new_content = set(), set(), {}, {}
-    for i, (target, level, seed, ks) in enumerate(draws):
-        sources, viewpoints = injection_plan(len(ds.paths(target)), max(ks), level, seed, preset)
-        keys = [(target, int(s), tuple(sorted(vp.as_dict().items())), view_seed(seed, slot) if synthesizer.stochastic else None)
-                for slot, (s, vp) in enumerate(zip(sources, viewpoints))]
-        new = [key for key in dict.fromkeys(keys) if key not in seen_views]
-        seen_views.update(new)
-        content = {key[:2] if synthesizer.source_only else key for key in new} - seen_content
-        made[i], new_content[i] = len(new), len(content)
-        seen_content |= content
-    return made, new_content
-
-
 def grid_spec(spec: GridSpec | None, fields: dict) -> GridSpec:
     """A :class:`GridSpec`: ``spec``, or one made of its ``fields`` (not both): how :func:`run_grid` and
-    :func:`grid_work` read their arguments."""
+    :func:`nvslib.grid_work.grid_work` read their arguments."""
     if spec is None:
         unknown = set(fields) - set(GridSpec.__dataclass_fields__)
         if unknown:
@@ -566,26 +385,3 @@ def grid_spec(spec: GridSpec | None, fields: dict) -> GridSpec:
     if fields:
         raise ConfigError(f"give run_grid either a GridSpec or its fields ({sorted(fields)}), not both")
     return spec
-
-
-def spec_of(parameters: dict) -> GridSpec:
-    """The :class:`GridSpec` a chapter's parameters give (``targets``, ``ks``, ``levels``, ``seeds``, ``preset``),
-    as its notebook passes them to :func:`run_grid`."""
-    return GridSpec(**{f: parameters[f] for f in GridSpec.__dataclass_fields__ if f in parameters})
-
-
-@study("base matrices")
-def _base_matrices(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
-    return base_work(*chapter_inputs(parameters, datasets, descriptors))
-
-
-@study("injection grid")
-def _injection_grid(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
-    return grid_work(*chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters), spec_of(parameters))
-
-
-@study("pr curves")
-def _pr_curves(parameters: dict, datasets: dict, descriptors: dict) -> list[Work]:
-    """The injected dataset's matrix of every descriptor from the features (:func:`similarity_matrix`)."""
-    return grid_work(*chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters), spec_of(parameters),
-                     read_back=True)

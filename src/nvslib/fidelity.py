@@ -15,6 +15,7 @@ camera at the new pose sees?).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -23,7 +24,7 @@ import numpy as np
 import pandas as pd
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
 
-from . import datasets, scenes, street
+from . import datasets, scenes, street, synthesis
 from .descriptors.base import Descriptor
 from .progress import tqdm
 from .synthesis import Synthesizer, Viewpoint, intrinsics, relative_pose
@@ -103,8 +104,6 @@ def rendered_study(synthesizers: dict[str, tuple[Synthesizer, bool]], viewpoints
 def ground_synthesizers() -> dict[str, tuple[Synthesizer, bool]]:
     """The synthesizers the ground-plane study compares (``label: (synthesizer, given the true depth)``): each
     renderer with the true depth, the ground prior (this scene's geometry) and Corridor's box prior (a wrong guess)."""
-    from . import synthesis
-
     corridor_box = datasets.spec("corridor").scene
     out = {}
     for renderer in ("splat", "mesh"):
@@ -119,7 +118,6 @@ def street_synthesizers(learned: Sequence[str] = ()) -> dict[str, tuple[Synthesi
     """The synthesizers the rendered-street study compares: each renderer with the true depth, the street's box
     prior, the ground prior and a plane at 10 m; the mesh renderer with each learned depth source present; and the
     source itself (``identity``)."""
-    from . import synthesis
 
     street_box = street_scene()
     out = {}
@@ -407,27 +405,21 @@ RENDERED_SHAPE = (120, 160)  # rendered_study's image size
 
 def rendered_study_work(synthesizers: dict, viewpoints: Sequence[Viewpoint], descriptors: Sequence[Descriptor],
                         positions: Sequence[float]) -> list[Work]:
-    """What :func:`rendered_study` computes: per position one source render; per position and viewpoint every
-    synthesizer's view and a true render per orbit pivot; each descriptor describes every (view, truth) pair and each
-    (source, truth) once."""
-    from .synthesis import get
-
-    town = datasets.load("rendered")
+    """What :func:`rendered_study` computes: a source render per position; per position and viewpoint each synthesizer's
+    view and a true render per orbit pivot; each descriptor describes every (view, truth) and (source, truth) pair."""
+    town, warp = datasets.load("rendered"), synthesis.get("warp")
     views = len(positions) * len(viewpoints) * len(synthesizers)
     truths = len(positions) * (1 + len(viewpoints) * RENDERED_PIVOTS)
     described = 2 * views + 2 * len(positions) * len(viewpoints) * RENDERED_PIVOTS
     return [Work("exact", "rendered street", "(views: exact)", truths, by="orbit"),
-            Work("view", "rendered street", "(views: warp)", views, by=get("warp"), on=town),
+            Work("view", "rendered street", "(views: warp)", views, by=warp, on=town),
             *(Work("describe", "rendered street", d.name, described, by=d.bind(town), on=town, shape=RENDERED_SHAPE,
                    sample=town.reference_paths) for d in descriptors)]
 
 
 def fixed_studies_seconds(descriptors: Sequence[Descriptor], angles: Sequence[float]) -> float:
-    """Seconds of the chapter's studies that no parameter but ``angles`` and the descriptors sizes: the ground study
-    at the chapter's viewpoints, the stereo pair's study (every depth map, each descriptor's gain) and its depth-edge
-    rules, run once as the chapter runs them and cached (:func:`nvslib.calibration.calibrated`)."""
-    import time
-
+    """Seconds of the ground study at the chapter's ``angles``, the stereo pair's study and its depth-edge rules (sized
+    by ``angles`` and the descriptors alone), run once as the chapter runs them, cached (:mod:`nvslib.calibration`)."""
     from .calibration import calibrated
 
     def measure() -> float:
@@ -444,13 +436,11 @@ def fixed_studies_seconds(descriptors: Sequence[Descriptor], angles: Sequence[fl
 
 @study("view fidelity")
 def _fidelity(parameters: dict, loaded: dict, descriptors: dict) -> list[Work]:
-    """The chapter's street study at its ``positions`` and ``angles`` (the learned depth sources whose weights are on
-    disk), and its ground, stereo and edge studies, timed as a whole."""
-    from .synthesis import depth as depth_sources
-
+    """The street study at the chapter's ``positions`` and ``angles`` (learned depths whose weights are on disk), and
+    its ground, stereo and edge studies, timed as a whole."""
     used = [descriptors[n] for n in parameters.get("descriptors_used", []) if n in descriptors]
     angles = parameters.get("angles", [])
-    learned = [n for n in parameters.get("learned_depth", []) if depth_sources.weights_present(n)]
+    learned = [n for n in parameters.get("learned_depth", []) if synthesis.depth.weights_present(n)]
     return [*rendered_study_work(street_synthesizers(learned), orbit_viewpoints(angles), used, parameters.get("positions", [])),
             Work("measured", "motorcycle pair", "(ground, stereo, edge studies)", 1,
                  by=lambda: fixed_studies_seconds(used, angles))]

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from . import diagnostics, experiment, stats
+from . import diagnostics, experiment, grid_work, stats
 from .datasets import Dataset
 from .descriptors.base import Descriptor
 from .synthesis import Synthesizer, Viewpoint, get
@@ -39,7 +39,7 @@ def _control_grid(parameters: dict, datasets: dict, descriptors: dict) -> list[W
     """:func:`control_grid`'s three grids at the chapter's first level (``levels[0]``)."""
     chosen = chapter_inputs(parameters, datasets, descriptors)
     return [w for arm in control_arms(chapter_synthesizer(parameters)).values()
-            for w in experiment.grid_work(*chosen, arm, targets=["query"], ks=parameters["ks"], levels=parameters["levels"][:1],
+            for w in grid_work.grid_work(*chosen, arm, targets=["query"], ks=parameters["ks"], levels=parameters["levels"][:1],
                                           seeds=parameters["seeds"])]
 
 
@@ -77,7 +77,7 @@ def _viewpoint_sweep(parameters: dict, datasets: dict, descriptors: dict) -> lis
     meet at angle 0, one view file and one row, counted once)."""
     chosen, synth = chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters)
     return [w for viewpoints in sweep_viewpoints(parameters["angles"]).values()
-            for w in experiment.grid_work(*chosen, synth, targets=["query"], ks=[max(parameters["ks"])], levels=viewpoints,
+            for w in grid_work.grid_work(*chosen, synth, targets=["query"], ks=[max(parameters["ks"])], levels=viewpoints,
                                           seeds=parameters["seeds"])]
 
 
@@ -109,7 +109,7 @@ def _decomposition(parameters: dict, datasets: dict, descriptors: dict) -> list[
     """:func:`decomposition_grid` of the chapter's one case (``dataset``, ``descriptor``, ``target``) over its ``ks``
     and ``levels`` with its first seed, whose draws :func:`injection_case` opens up again (the largest k): each
     injected matrix from the features (:func:`nvslib.experiment.similarity_matrix`), no grid rows."""
-    return experiment.grid_work(*chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters),
+    return grid_work.grid_work(*chapter_inputs(parameters, datasets, descriptors), chapter_synthesizer(parameters),
                                 targets=[parameters["target"]], ks=parameters["ks"], levels=parameters["levels"],
                                 seeds=parameters["seeds"][:1], read_back=True)
 

@@ -88,7 +88,10 @@ class Work:
 StudyWork = Callable[[dict, dict, dict], list[Work]]
 STUDIES: dict[str, StudyWork] = {}
 # the modules whose studies register themselves when imported (a plugin's register with study() when it loads)
-STUDY_MODULES = ("nvslib.experiment", "nvslib.studies", "nvslib.augment.study", "nvslib.fidelity")
+STUDY_MODULES = ("nvslib.grid_work", "nvslib.studies", "nvslib.augment.study", "nvslib.fidelity")
+PanelCount = Callable[[dict, int, int], int]
+FIGURES: dict[str, PanelCount] = {}  # a figure function's name -> its panel count (draws_panels)
+FIGURE_MODULES = ("nvslib.figures",)  # the modules whose figures register their panel counts when imported
 
 
 def study(name: str) -> Callable[[StudyWork], StudyWork]:
@@ -125,6 +128,7 @@ def draws_panels(count: Callable[..., int]) -> Callable:
     :func:`panel_work` when the chapter names the figure in ``book/chapters.yml``."""
     def attach(function):
         function.panels = count
+        FIGURES[function.__name__] = count
         return function
 
     return attach
@@ -132,15 +136,14 @@ def draws_panels(count: Callable[..., int]) -> Callable:
 
 def panel_work(figure_names: Sequence[str], parameters: dict, datasets: int, descriptors: int) -> list[Work]:
     """The panels of a chapter's ``figures`` (names of :mod:`nvslib.figures` functions), one unit of work."""
-    from . import figures
-
+    for module in FIGURE_MODULES:
+        importlib.import_module(module)
     total = 0
     for name in figure_names or []:
-        function = getattr(figures, name, None)
-        if function is None or not hasattr(function, "panels"):
+        if name not in FIGURES:
             raise ConfigError(f"book/chapters.yml names figure {name!r}, which is no figure of nvslib.figures that "
                               "counts its panels (@draws_panels)")
-        total += function.panels(parameters, datasets, descriptors)
+        total += FIGURES[name](parameters, datasets, descriptors)
     return [Work("panel", "-", "(figures)", total)] if total else []
 
 

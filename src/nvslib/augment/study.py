@@ -301,7 +301,7 @@ def real_dataset_work(ds: Dataset, descriptors: Sequence[Descriptor], learned_de
     places are described as the dataset's base and are the far places), ``per_place`` views per kept place and seed for
     each synthesising arm (:func:`real_dataset_arms`), a duplicate's file per kept place; per (arm, seed) the kept
     references and the arm's views scored on their own against the kept queries."""
-    from ..experiment import cached_count
+    from ..grid_work import cached_count
 
     pair = study_pair(ds)
     if pair is None:
@@ -330,7 +330,7 @@ def street_work(street, query_offsets: Sequence[float], places: int, descriptors
     the controls' images (a duplicate's file per place, the held-out places drawn), described once each; every image
     scored on its own against each traverse's queries; every arm's views looked up at each offset (before the
     missing ones are made and again as each arm's images are listed, in the study's own process)."""
-    from ..experiment import cached_count
+    from ..grid_work import cached_count
     from ..street import QUERY_LATERAL
 
     places = min(places, street.n_reference)
