@@ -41,17 +41,31 @@ def test_the_block_metrics_are_the_dense_ones_on_corridor_and_the_town(corridor,
                 _equal(blocks.summary_in_blocks(S, ds.gt_hard, ds.gt_soft, rows=rows), dense)
 
 
-def test_the_streamed_matrix_is_the_cached_one_bit_for_bit_and_evaluate_takes_the_block_path_at_scale(corridor, monkeypatch):
+def test_the_streamed_matrix_is_the_cached_one_bit_for_bit_and_evaluate_takes_the_block_path_at_scale(corridor, monkeypatch,
+                                                                                                         tmp_path):
+    """Corridor counted as large: evaluate scores it block by block without the matrix (the blocks written to the
+    cache between the two passes, then removed), or, without the cache, holds the streamed matrix; both give the
+    dense path's values."""
+    from nvslib.paths import using_cache
+
     hog = descriptors.get("hog").bind(corridor)
     cached = experiment.base_similarity(corridor, hog, progress=False)[0]
     streamed = blocks.streamed_similarity(hog, corridor.reference_paths, corridor.query_paths, rows=10, progress=False)
     assert np.array_equal(streamed, cached)
     dense = experiment.evaluate(corridor, hog, progress=False)
-    monkeypatch.setattr(experiment, "LARGE_PAIRS", 1000)  # Corridor's 24,642 pairs count as large
+    monkeypatch.setattr(experiment, "LARGE_PAIRS", 1000)  # Corridor's 12,321 pairs count as large
+    monkeypatch.setattr(blocks, "BLOCK_ELEMENTS", 25 * corridor.n_query)
     called = []
-    monkeypatch.setattr(experiment, "streamed_similarity", lambda *a, **k: called.append(1) or blocks.streamed_similarity(*a, **k))
-    large = experiment.evaluate(corridor, hog, progress=False)
-    assert called and {m: large[m] for m in metrics.METRICS} == {m: dense[m] for m in metrics.METRICS}
+    for name in ("summary_streamed", "streamed_similarity"):
+        real = getattr(experiment, name)
+        monkeypatch.setattr(experiment, name, lambda *a, _real=real, _name=name, **k: called.append(_name) or _real(*a, **k))
+    with using_cache(tmp_path):
+        large = experiment.evaluate(corridor, hog, progress=False)
+        assert not [f for f in (tmp_path / "blocks").rglob("*") if f.is_file()]  # the matrix is not kept
+    uncached = experiment.evaluate(corridor, hog, use_cache=False, progress=False)
+    assert called == ["summary_streamed", "streamed_similarity"]
+    for values in (large, uncached):
+        assert {m: values[m] for m in metrics.METRICS} == {m: dense[m] for m in metrics.METRICS}
 
 
 def test_a_folders_radius_neighbours_are_the_dense_comparison_boundary_included():

@@ -13,8 +13,11 @@ layout) does not need every image's feature at once, nor the copies and full sor
   bit) and recall@K by a running top-K per query (the k largest by score, then by reference index: the order of the
   dense path's stable sort, so ties break the same way).
 
-:func:`nvslib.experiment.scores` and :func:`nvslib.experiment.evaluate` take this path for a matrix of more than
-:data:`LARGE_PAIRS` pairs; the paper's datasets and the rendered town (at most 0.2 M pairs) keep the dense one.
+:func:`summary_streamed` does both without the matrix in memory: each block is scored, its range kept and the
+block written to the cache, then read back for its counts (here, or as tasks of a dask cluster, each reading its
+features from the shared cache). :func:`nvslib.experiment.evaluate` takes it for a dataset of more than
+:data:`LARGE_PAIRS` pairs, :func:`nvslib.experiment.scores` the block metrics for such a matrix; the paper's
+datasets and the rendered town (at most 0.2 M pairs) keep the dense path.
 """
 
 from __future__ import annotations
@@ -158,40 +161,47 @@ def summary_in_blocks(S, gt_hard, gt_soft=None, ks=metrics.SUMMARY_KS, recall_ru
     return merged_summary(counts, hard, S.shape[0], ks)
 
 
-# ---------------------------------------------------------------------- past one machine: blocks as cluster tasks
+# ---------------------------------------------------------------------- one block at a time, here or on a cluster
 
 
-def _block_key(descriptor, reference_paths, query_paths) -> str:
-    from .cache import file_hash, stable_hash
-
-    return stable_hash({"descriptor": descriptor.config_hash, "reference": [file_hash(p) for p in reference_paths],
-                        "query": [file_hash(p) for p in query_paths], "scoring": "rows"})
-
-
-def _range_task(descriptor, reference_paths, query_paths, hard, soft):
-    """A cluster task: one block of references scored against every query from the shared feature cache, written to
-    the shared cache (``blocks/``) for the second pass; returns only its :func:`block_range`."""
-    from .cache import ArrayCache
+def _score_block(descriptor, reference_paths, queries) -> np.ndarray:
+    """One block of references scored against every query; ``queries``: their features, or their image files (a
+    cluster task reads their features from the shared cache)."""
     from .features import describe_paths
     from .scoring import score_rows
 
-    queries = describe_paths(descriptor, query_paths, progress=False)
-    block = score_rows(descriptor, describe_paths(descriptor, reference_paths, progress=False), queries)
-    ArrayCache("blocks").put(_block_key(descriptor, reference_paths, query_paths), block)
+    if not isinstance(queries, np.ndarray):
+        queries = describe_paths(descriptor, queries, progress=False)
+    return score_rows(descriptor, describe_paths(descriptor, reference_paths, progress=False), queries)
+
+
+def _block_key(descriptor, reference_paths, query_key: str) -> str:
+    from .cache import file_hash, stable_hash
+
+    return stable_hash({"descriptor": descriptor.config_hash, "reference": [file_hash(p) for p in reference_paths],
+                        "query": query_key, "scoring": "rows"})
+
+
+def _range_task(descriptor, reference_paths, queries, query_key, hard, soft):
+    """First pass, one block: scored, written to the cache (``blocks/``) for the second pass; returns only its
+    :func:`block_range`."""
+    from .cache import ArrayCache
+
+    block = _score_block(descriptor, reference_paths, queries)
+    ArrayCache("blocks").put(_block_key(descriptor, reference_paths, query_key), block)
     return block_range(block, hard, soft)
 
 
-def _counts_task(descriptor, reference_paths, query_paths, hard, soft, start, lowest, thresholds, k, tolerant):
-    """A cluster task: the block the first pass wrote, read back; returns only its :func:`block_counts`."""
+def _counts_task(descriptor, reference_paths, queries, query_key, hard, soft, start, lowest, thresholds, k, tolerant):
+    """Second pass, one block: the first pass's block read back (and removed: the cache keeps features, not
+    matrices), or scored again where it is missing; returns only its :func:`block_counts`."""
     from .cache import ArrayCache
 
-    block = ArrayCache("blocks").get(_block_key(descriptor, reference_paths, query_paths))
-    if block is None:  # the shared cache lost it (a worker's disk, not shared): score it again
-        from .features import describe_paths
-        from .scoring import score_rows
-
-        block = score_rows(descriptor, describe_paths(descriptor, reference_paths, progress=False),
-                           describe_paths(descriptor, query_paths, progress=False))
+    store, key = ArrayCache("blocks"), _block_key(descriptor, reference_paths, query_key)
+    block = store.get(key)
+    if block is None:  # the cache lost it (a worker whose cache folder is not shared): score it again
+        block = _score_block(descriptor, reference_paths, queries)
+    store.path(key).unlink(missing_ok=True)
     return block_counts(block, hard, soft, start, lowest, thresholds, k, tolerant)
 
 
@@ -203,24 +213,39 @@ def finalizes_whole_matrix(descriptor) -> bool:
     return type(descriptor).finalize_similarity is not Descriptor.finalize_similarity
 
 
-def summary_on_cluster(dataset, descriptor, ks=metrics.SUMMARY_KS, recall_rule: str = metrics.DEFAULT_RECALL_RULE,
-                       n_thresh: int = 100, rows: int | None = None, progress: bool = True) -> dict[str, float]:
-    """:func:`summary_in_blocks` of ``dataset`` under ``descriptor`` (bound to it) with the blocks of references as
-    tasks of the current dask client (:func:`nvslib.cluster.map_in_cache`): each task reads its features from the shared
-    cache and returns only its range, then its counts and top-K lists; this process never holds the matrix. The same
-    values as the local path."""
-    from .cluster import map_in_cache
+def summary_streamed(dataset, descriptor, ks=metrics.SUMMARY_KS, recall_rule: str = metrics.DEFAULT_RECALL_RULE,
+                     n_thresh: int = 100, rows: int | None = None, on_cluster: bool = False,
+                     progress: bool = True) -> dict[str, float]:
+    """:func:`summary_in_blocks` of ``dataset`` under ``descriptor`` (bound to it) without the matrix in memory: each
+    block of references is scored (its features read from the cache) and its range kept, then read back for its
+    counts and top-K lists. Here, the queries' features are read once; ``on_cluster``, the blocks are tasks of the
+    current dask client (:func:`nvslib.cluster.map_in_cache`), each reading its features from the shared cache and
+    returning only its range, then its counts and top-K, and this process never holds the matrix. The same values
+    as the dense path."""
+    from .cache import file_hash, stable_hash
     from .paths import cache_dir
+    from .progress import tqdm
 
     shape = (dataset.n_reference, dataset.n_query)
     hard, soft, tolerant = _checked(dataset.gt_hard, dataset.gt_soft, shape, recall_rule)
-    spans = _blocks(dataset.n_reference, rows or block_rows(dataset.n_query))
+    n_ref = dataset.n_reference
+    spans = _blocks(n_ref, rows or (max(block_rows(dataset.n_query), -(-n_ref // 64)) if on_cluster else block_rows(dataset.n_query)))
     side = lambda gt, a, b: gt[a:b] if gt is not None else None
-    refs, queries, root = dataset.reference_paths, dataset.query_paths, str(cache_dir())
-    ranges = map_in_cache(_range_task, [(descriptor, refs[a:b], queries, hard[a:b], side(soft, a, b)) for a, b in spans],
-                          root, "blocks (range)", progress)
+    refs, query_key = dataset.reference_paths, stable_hash([file_hash(p) for p in dataset.query_paths])
+    if on_cluster:
+        from .cluster import map_in_cache
+
+        queries, root = dataset.query_paths, str(cache_dir())
+        run = lambda task, items, desc: map_in_cache(task, items, root, desc, progress)
+    else:
+        from .features import describe_paths
+
+        queries = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
+        run = lambda task, items, desc: [task(*item) for item in tqdm(items, desc=desc, unit="block", disable=not progress)]
+    ranges = run(_range_task, [(descriptor, refs[a:b], queries, query_key, hard[a:b], side(soft, a, b)) for a, b in spans],
+                 f"{descriptor.name}: blocks scored")
     lowest, thresholds = thresholds_of(ranges, n_thresh)
-    k = min(max(ks), dataset.n_reference)
-    counts = map_in_cache(_counts_task, [(descriptor, refs[a:b], queries, hard[a:b], side(soft, a, b), a, lowest, thresholds, k,
-                                          tolerant) for a, b in spans], root, "blocks (counts)", progress)
-    return merged_summary(counts, hard, dataset.n_reference, ks)
+    k = min(max(ks), n_ref)
+    counts = run(_counts_task, [(descriptor, refs[a:b], queries, query_key, hard[a:b], side(soft, a, b), a, lowest, thresholds,
+                                 k, tolerant) for a, b in spans], f"{descriptor.name}: blocks counted")
+    return merged_summary(counts, hard, n_ref, ks)

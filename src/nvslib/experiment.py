@@ -14,7 +14,7 @@ import pandas as pd
 from joblib import Parallel, delayed, parallel_config
 
 from . import metrics
-from .blocks import LARGE_PAIRS, finalizes_whole_matrix, streamed_similarity, summary_in_blocks, summary_on_cluster
+from .blocks import LARGE_PAIRS, finalizes_whole_matrix, streamed_similarity, summary_in_blocks, summary_streamed
 from .cache import ArrayCache, Recent, file_hash, stable_hash
 from .datasets import Dataset
 from .descriptors.base import Descriptor
@@ -92,8 +92,8 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
     A dataset of more than :data:`nvslib.blocks.LARGE_PAIRS` (reference, query) pairs is scored with the references'
     features streamed a block at a time and evaluated over blocks (:mod:`nvslib.blocks`: the same values); with
     ``backend="dask"`` (or ``$NVSLIB_SCHEDULER`` set) its blocks are tasks of the cluster, each reading its features
-    from the shared cache, and this process never holds the matrix (a descriptor that rescales the whole matrix,
-    PatchNetVLAD, is evaluated here).
+    from the shared cache; the matrix is never held (but for a descriptor that rescales the whole matrix,
+    PatchNetVLAD, or without the cache: then it is held here, its features still streamed).
 
     Returns
     -------
@@ -105,12 +105,13 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
     large = dataset.n_reference * dataset.n_query > LARGE_PAIRS and not dataset.injected_target
     from .cluster import default_backend
 
-    if large and use_cache and (backend or default_backend()) == "dask" and not finalizes_whole_matrix(descriptor):
-        # benchmark scale on a cluster: the blocks of references are tasks; no process holds the matrix
-        values = summary_on_cluster(dataset, descriptor.bind(dataset), progress=progress)
+    if large and use_cache and not finalizes_whole_matrix(descriptor):
+        # benchmark scale: block by block, the matrix never held (on the cluster's workers with backend "dask")
+        values = summary_streamed(dataset, descriptor.bind(dataset), on_cluster=(backend or default_backend()) == "dask",
+                                  progress=progress)
         return {"dataset": dataset.name, "descriptor": descriptor.name, "n_reference": dataset.n_reference,
                 "n_query": dataset.n_query, **values, "seconds": time.perf_counter() - start}
-    if large:  # benchmark scale: the references' features streamed block by block, the matrix not cached whole
+    if large:  # a whole-matrix rescaling (PatchNetVLAD), or no cache: the features streamed, the matrix held here
         bound = descriptor.bind(dataset)
         S = np.asarray(bound.finalize_similarity(streamed_similarity(bound, dataset.reference_paths, dataset.query_paths,
                                                                      use_cache=use_cache, progress=progress)), dtype=np.float64)
