@@ -2,7 +2,7 @@
 studies that state it (:func:`study`).
 
 Each study states its work beside the code that does it, from the same arguments (the injection grid in
-:mod:`nvslib.experiment`, the controls, sweeps and decomposition in :mod:`nvslib.studies`, the extra-views study in
+:mod:`nvslib.grid_work`, the controls, sweeps and decomposition in :mod:`nvslib.studies`, the extra-views study in
 :mod:`nvslib.augment.study`, the fidelity studies in :mod:`nvslib.fidelity`), and each figure function counts its
 own panels (:func:`draws_panels`). A chapter's entry in ``book/chapters.yml`` names its ``study`` and its
 ``figures``; the plan (:mod:`nvslib.plan`) asks them and turns their work into seconds with the calibration. A
