@@ -45,15 +45,13 @@ def streamed_similarity(descriptor, reference_paths, query_paths, rows: int | No
     :func:`nvslib.experiment.base_similarity` (the one scoring path scores each reference on its own)."""
     from .features import describe_paths
     from .progress import tqdm
-    from .scoring import score_rows
 
     query_features = describe_paths(descriptor, query_paths, use_cache=use_cache, progress=progress, label="query")
     rows = rows or block_rows(len(query_paths))
     S = np.empty((len(reference_paths), len(query_paths)), dtype=np.float64)
     for start in tqdm(range(0, len(reference_paths), rows), desc=f"{descriptor.name} references in blocks", unit="block",
                       disable=not progress):
-        features = describe_paths(descriptor, reference_paths[start:start + rows], use_cache=use_cache, progress=False)
-        S[start:start + rows] = score_rows(descriptor, features, query_features)
+        S[start:start + rows] = _score_block(descriptor, reference_paths[start:start + rows], query_features, use_cache)
     return S
 
 
@@ -164,15 +162,15 @@ def summary_in_blocks(S, gt_hard, gt_soft=None, ks=metrics.SUMMARY_KS, recall_ru
 # ---------------------------------------------------------------------- one block at a time, here or on a cluster
 
 
-def _score_block(descriptor, reference_paths, queries) -> np.ndarray:
+def _score_block(descriptor, reference_paths, queries, use_cache: bool = True) -> np.ndarray:
     """One block of references scored against every query; ``queries``: their features, or their image files (a
     cluster task reads their features from the shared cache)."""
     from .features import describe_paths
     from .scoring import score_rows
 
     if not isinstance(queries, np.ndarray):
-        queries = describe_paths(descriptor, queries, progress=False)
-    return score_rows(descriptor, describe_paths(descriptor, reference_paths, progress=False), queries)
+        queries = describe_paths(descriptor, queries, use_cache=use_cache, progress=False)
+    return score_rows(descriptor, describe_paths(descriptor, reference_paths, use_cache=use_cache, progress=False), queries)
 
 
 def _block_key(descriptor, reference_paths, query_key: str) -> str:

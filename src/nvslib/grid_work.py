@@ -25,7 +25,8 @@ def cached_count(descriptor: Descriptor, paths) -> int:
     return sum(store.path(file_hash(p)).is_file() for p in paths)
 
 
-def _image_shape(dataset: Dataset) -> tuple[int, int]:
+def image_shape(dataset: Dataset) -> tuple[int, int]:
+    """The (H, W) of ``dataset``'s images (its first query's), what the calibration times a unit of work at."""
     from .images import load_image
 
     return load_image(dataset.query_paths[0]).shape[:2]
@@ -37,7 +38,7 @@ def base_work(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor]) ->
     build the matrix."""
     out = []
     for ds in datasets:
-        shape, base = _image_shape(ds), [*ds.reference_paths, *ds.query_paths]
+        shape, base = image_shape(ds), [*ds.reference_paths, *ds.query_paths]
         for d in descriptors:
             descriptor = d.bind(ds)  # as the chapters use it (DenseVLAD learns its vocabulary, cached)
             cached = cached_count(descriptor, base)
@@ -68,7 +69,7 @@ def grid_work(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], sy
     spec = grid_spec(spec, fields)
     out = []
     for ds in datasets:
-        draws, shape = injection_draws(ds, spec), _image_shape(ds)
+        draws, shape = injection_draws(ds, spec), image_shape(ds)
         real = synthesizer.bind(ds).real_view(ds.query_paths, 0) is not None
         made, new_content = _distinct_views(ds, draws, synthesizer, spec.preset)
         tag = lambda draw: (draw[0], level_label(draw[1]), draw[2])

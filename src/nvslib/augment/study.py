@@ -289,19 +289,13 @@ def far_places_drawn(dataset: Dataset, spec: MotionSpec, seeds: Sequence[int]) -
              for m in place} for seed in seeds]
 
 
-def _image_shape(dataset: Dataset) -> tuple[int, int]:
-    from ..images import load_image
-
-    return load_image(dataset.query_paths[0]).shape[:2]
-
-
 def real_dataset_work(ds: Dataset, descriptors: Sequence[Descriptor], learned_depth: Sequence[str], per_place: int,
                       seeds: Sequence[int]) -> list[Work]:
     """What :func:`real_dataset_changes` computes on ``ds``: the places and queries kept (:func:`study_pair`; the held-out
     places are described as the dataset's base and are the far places), ``per_place`` views per kept place and seed for
     each synthesising arm (:func:`real_dataset_arms`), a duplicate's file per kept place; per (arm, seed) the kept
     references and the arm's views scored on their own against the kept queries."""
-    from ..grid_work import cached_count
+    from ..grid_work import cached_count, image_shape
 
     pair = study_pair(ds)
     if pair is None:
@@ -311,7 +305,7 @@ def real_dataset_work(ds: Dataset, descriptors: Sequence[Descriptor], learned_de
     views = pair.n_reference * per_place * len(seeds)
     far = far_places_drawn(pair, real_dataset_moves(ds, per_place), seeds)
     scored = pair.n_query * scored_images(pair.n_reference, len(synthesising) * views, seeds, far)
-    base, shape = [*ds.reference_paths, *ds.query_paths], _image_shape(ds)
+    base, shape = [*ds.reference_paths, *ds.query_paths], image_shape(ds)
     out = [Work("view", ds.name, "(views: warp)", len(synthesising) * views, by=synthesising[0].synthesizer, on=ds)]
     for d in descriptors:
         descriptor = d.bind(ds)
