@@ -31,6 +31,7 @@ parts:
       - file: book/results/11_fidelity
       - file: book/results/13_why_auc_moves
       - file: book/results/14_extra_views
+      - file: book/results/16_ground_to_air
   - caption: Reference
     chapters:
       - file: book/results/07_descriptors
@@ -42,6 +43,7 @@ parts:
           - file: book/api/experiment
           - file: book/api/metrics
           - file: book/api/augment
+          - file: book/api/aerial
           - file: book/api/studies
           - file: book/api/work
           - file: book/api/tables

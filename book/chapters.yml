@@ -203,3 +203,17 @@ chapters:
       learned_depth: [zoedepth, depth-anything]
       datasets: [corridor, gardenspoint]
       n_jobs: 2
+  - name: ground_to_air
+    part: beyond
+    notebook: notebooks/16_ground_to_air.ipynb
+    output: book/results/16_ground_to_air.ipynb
+    study: ground to air
+    figures: [altitude_curves, aerial_examples]
+    parameters:
+      descriptors_used: {tags: [quick]}   # DenseVLAD adds about 5 minutes on two cores (its dense SIFT)
+      altitudes: [1.6, 3.0, 6.0, 12.0, 25.0]   # metres above the road: the ground camera's own height, then a drone's
+      places: 200
+      learned_depth: [zoedepth, depth-anything]
+      example_places: [40, 120]
+      example_altitude: 12.0
+      n_jobs: 2

@@ -267,7 +267,7 @@ def seconds_per_view_check(dataset) -> float:
                       measure)
 
 
-EXACT_VIEW_USES = ("moved", "traverse", "orbit")
+EXACT_VIEW_USES = ("moved", "traverse", "orbit", "aerial")
 
 
 def seconds_per_exact_view(use: str = "moved") -> float:
@@ -278,7 +278,9 @@ def seconds_per_exact_view(use: str = "moved") -> float:
     * ``traverse``: a query traverse's image and its true depth at another offset, both written
       (:func:`nvslib.street.write_images`, the extra-views chapter's other traverses);
     * ``orbit``: the image and depth from a camera orbiting about the town's first places at the fidelity
-      chapter's angles, not written (:func:`nvslib.fidelity.rendered_study`'s truths).
+      chapter's angles, not written (:func:`nvslib.fidelity.rendered_study`'s truths);
+    * ``aerial``: from a place's camera raised to 6, 12 and 25 m (:func:`nvslib.street.climb`), the image alone,
+      written (the ground-to-air chapter's database and oracle).
 
     What a view shows moves its time (the ground's texture, the sky, the shadow rays): an orbit's image took
     1.4-1.8x a moved one's here, so each use is timed on its own poses."""
@@ -320,10 +322,19 @@ def seconds_per_exact_view(use: str = "moved") -> float:
             street.render(pose, K, shape)
         return (time.perf_counter() - start) / min(len(poses), CALIBRATION_IMAGES)
 
+    def aerial() -> float:
+        street.exact_view(0, street.climb(12.0))  # warm-up
+        with _view_files() as save:
+            start = time.perf_counter()
+            for i, altitude in zip(range(CALIBRATION_IMAGES), (6.0, 12.0, 25.0)):
+                save(street.exact_view(i + 1, street.climb(altitude)))
+            return (time.perf_counter() - start) / CALIBRATION_IMAGES
+
     fields = {"shape": list(street.SHAPE), "street": street.VERSION, "written": "png"}
     if use != "moved":  # the oracle's calibration kept its key
         fields["use"] = use
-    return calibrated("view-exact", fields, "seconds_per_view", {"moved": moved, "traverse": traverse, "orbit": orbit}[use])
+    return calibrated("view-exact", fields, "seconds_per_view", {"moved": moved, "traverse": traverse, "orbit": orbit,
+                                                                      "aerial": aerial}[use])
 
 
 FIGURE_PANEL_VERSION = 2  # the calibration figure below; a change of it re-measures

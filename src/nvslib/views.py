@@ -12,13 +12,13 @@ import numpy as np
 
 from .cache import file_hash, stable_hash
 from .paths import cache_dir
-from .synthesis import CameraMove, Motion, Synthesizer, View, save_view
+from .synthesis import CameraMove, Lift, Motion, Synthesizer, View, save_view
 
 
 def view_path(maker: str, source: Path, pose: CameraMove, seed: int | None = None) -> Path:
     """Where the view of ``source`` from ``pose`` made by ``maker`` (a synthesizer's :func:`maker_key`) is cached:
     a PNG keyed by the source's content, the pose and ``seed`` (``None`` for a deterministic maker)."""
-    kind = "motion" if isinstance(pose, Motion) else "viewpoint"
+    kind = "motion" if isinstance(pose, Motion) else "lift" if isinstance(pose, Lift) else "viewpoint"
     fields = {"source": file_hash(source), kind: pose.as_dict()}
     if seed is not None:
         fields["seed"] = seed

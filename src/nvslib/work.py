@@ -3,7 +3,8 @@ studies that state it (:func:`study`).
 
 Each study states its work beside the code that does it, from the same arguments (the injection grid in
 :mod:`nvslib.grid_work`, the controls, sweeps and decomposition in :mod:`nvslib.studies`, the extra-views study in
-:mod:`nvslib.augment.study`, the fidelity studies in :mod:`nvslib.fidelity`), and each figure function counts its
+:mod:`nvslib.augment.study`, the fidelity studies in :mod:`nvslib.fidelity`, the ground-to-air study in
+:mod:`nvslib.aerial`), and each figure function counts its
 own panels (:func:`draws_panels`). A chapter's entry in ``book/chapters.yml`` names its ``study`` and its
 ``figures``; the plan (:mod:`nvslib.plan`) asks them and turns their work into seconds with the calibration. A
 researcher's own chapter is planned the same way, with no change to the library.
@@ -88,7 +89,7 @@ class Work:
 StudyWork = Callable[[dict, dict, dict], list[Work]]
 STUDIES: dict[str, StudyWork] = {}
 # the modules whose studies register themselves when imported (a plugin's register with study() when it loads)
-STUDY_MODULES = ("nvslib.grid_work", "nvslib.studies", "nvslib.augment.study", "nvslib.fidelity")
+STUDY_MODULES = ("nvslib.grid_work", "nvslib.studies", "nvslib.augment.study", "nvslib.fidelity", "nvslib.aerial")
 PanelCount = Callable[[dict, int, int], int]
 FIGURES: dict[str, PanelCount] = {}  # a figure function's name -> its panel count (draws_panels)
 FIGURE_MODULES = ("nvslib.figures",)  # the modules whose figures register their panel counts when imported

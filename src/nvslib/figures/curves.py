@@ -217,3 +217,37 @@ def ground_psnr_figure(ground):
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8)
     return fig
+
+
+@draws_panels(lambda p, datasets, descriptors: descriptors)  # panels: a panel per descriptor
+def altitude_curves(results, value: str = "recall@1", title: str = ""):
+    """``value`` against the aerial database's altitude, one line per arm with its 95% interval over queries (one
+    panel per descriptor), from :func:`nvslib.aerial.ground_to_air`'s results: the ground image grey, the oracle
+    green, the lifted views blue (a line style each), the reverse dotted."""
+    from ..tables import descriptor_label
+
+    names = list(dict.fromkeys(results.descriptor))
+    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.4), constrained_layout=True, squeeze=False,
+                             sharey=True)
+    styles = iter(["-", "--", "-.", (0, (5, 1, 1, 1))] * 3)
+    look = {}
+    for arm, role in dict(zip(results.arm, results.role)).items():
+        look[arm] = ({"color": ARM_COLOURS["control"][2], "ls": ":"} if role == "reverse" else
+                     {"color": ARM_COLOURS[role], "ls": next(styles) if role == "synthetic" else "-"})
+    for ax, name in zip(axes[0], names):
+        for arm, line in results[results.descriptor == name].groupby("arm", sort=False):
+            line = line.sort_values("altitude")
+            ax.plot(line.altitude, line[value], marker="o", ms=3.5, label=arm, lw=2.5 if arm == "ground image" else 1.6,
+                    **look[arm])
+            if f"{value} low" in line:
+                ax.fill_between(line.altitude, line[f"{value} low"], line[f"{value} high"], color=look[arm]["color"],
+                                alpha=0.1)
+        ax.set(title=descriptor_label(name), xlabel="altitude above the road (m)", xscale="log", ylim=(0, 1.02))
+        ax.set_xticks(sorted(results.altitude.unique()), [f"{a:g}" for a in sorted(results.altitude.unique())])
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel(value)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig

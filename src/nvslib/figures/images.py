@@ -243,3 +243,24 @@ def street_view_panel(synthesizers: dict, position: float, viewpoint, labels: Se
         s, with_depth = synthesizers[label]
         panels.append((s.synthesize(src, viewpoint, depth=depth if with_depth else None).image, label))
     return image_grid(panels, columns=3)
+
+
+@draws_panels(lambda p, datasets, descriptors: 5 * len(p.get("example_places", [0, 1])))  # panels: five per place
+def aerial_examples(study, places: Sequence[int], altitude: float):
+    """Per place of ``places``: the ground query, its lifted views with the prior and with the true depth, the
+    oracle's exact view from the lifted pose and the aerial database's image of the place, at ``altitude``
+    (from :func:`nvslib.aerial.ground_to_air`)."""
+    from ..images import load_image
+
+    columns = [("ground image", "ground query"), ("lifted, prior depth", "lifted, prior depth"),
+               ("lifted, true depth", "lifted, true depth"), ("oracle", "oracle (exact, query light)")]
+    fig, axes = plt.subplots(len(places), 5, figsize=(10, 1.75 * len(places) + 0.4), constrained_layout=True, squeeze=False)
+    for row, place in zip(axes, places):
+        panels = [(load_image(study.queries[(arm, altitude)][place]), label) for arm, label in columns]
+        panels.append((load_image(study.databases[altitude][place]), "aerial database"))
+        for ax, (image, label) in zip(row, panels):
+            ax.imshow(image)
+            ax.set_title(f"{label}, place {place}" if label == "ground query" else label, fontsize=8)
+            ax.axis("off")
+    fig.suptitle(f"At {altitude:g} m above the road", fontsize=10)
+    return fig

@@ -7,7 +7,8 @@ so every novel view has its exact truth, under two conditions of light.
 * :mod:`~nvslib.street.shading`: materials (scikit-image's photographs, windows, road markings) and light (the
   day's, and dusk's at a named strength, with cast shadows and lit windows);
 * :mod:`~nvslib.street.renderer`: an image and its depth from any pose;
-* :mod:`~nvslib.street.traverse`: the dataset: places 3 m apart, two traverses, held-out places.
+* :mod:`~nvslib.street.traverse`: the dataset: places 3 m apart, two traverses, held-out places; the cameras
+  raised above them (:func:`climb`, :func:`aerial_pose`).
 
 Not a paper dataset; see :data:`nvslib.datasets.DATASETS` ``"rendered"``.
 """
@@ -16,6 +17,7 @@ from .layout import GROUND_Y, TownSpec, town
 from .renderer import SKY_DEPTH, render
 from .shading import DAY, DUSK, Condition, condition
 from .traverse import (
+                       AIM_AHEAD,
                        HELD_OUT,
                        PLACES,
                        QUERY_LATERAL,
@@ -24,7 +26,9 @@ from .traverse import (
                        SOFT_ROWS,
                        SPACING,
                        YAW_JITTER,
+                       aerial_pose,
                        along,
+                       climb,
                        contains,
                        exact_view,
                        intrinsics_of,
@@ -38,7 +42,7 @@ from .traverse import (
 
 VERSION = 5  # the rendered images: 5 = the town (4: its first calibration; 3: the curved street of nvslib 0.3); RenderedSource.version follows it
 
-__all__ = ["Condition", "DAY", "DUSK", "GROUND_Y", "HELD_OUT", "PLACES", "QUERY_LATERAL", "QUERY_STRENGTH", "SHAPE",
-           "SKY_DEPTH", "SOFT_ROWS", "SPACING", "TownSpec", "VERSION", "YAW_JITTER", "along", "condition", "contains", "exact_view",
+__all__ = ["AIM_AHEAD", "Condition", "DAY", "DUSK", "GROUND_Y", "HELD_OUT", "PLACES", "QUERY_LATERAL", "QUERY_STRENGTH", "SHAPE",
+           "SKY_DEPTH", "SOFT_ROWS", "SPACING", "TownSpec", "VERSION", "YAW_JITTER", "aerial_pose", "along", "climb", "condition", "contains", "exact_view",
            "intrinsics_of", "place_pose", "query_yaw", "render", "scene_prior", "town", "traverse_pose", "true_depth",
            "write_images"]

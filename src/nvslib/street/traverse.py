@@ -10,6 +10,7 @@ radius VPR benchmarks use for a true match); ``gt_hard`` the place itself.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from pathlib import Path
 
@@ -30,6 +31,9 @@ QUERY_STRENGTH = 0.5  # its light: this far from the day's towards dusk (nvslib.
 YAW_JITTER = 3.0  # degrees: the query camera's heading wanders by up to this much, per place
 SHAPE = (120, 160)
 SEED = 5  # the query traverse's jitter
+AIM_AHEAD = 15.0  # metres: a camera raised above a place pitches down to look at the point this far ahead at the
+# ground camera's eye height (level at the ground camera's own height; 57 deg down at 25 m, where the road still runs
+# up the image and the sky has left it)
 
 
 def along(index: int) -> float:
@@ -53,6 +57,25 @@ def traverse_pose(s: float, lateral: float = 0.0, yaw_deg: float = 0.0, spec: To
     town, _ = scene_of(spec)
     xz, heading = town.route.frame(s, lateral)
     return camera_pose(xz, float(heading), yaw_deg)
+
+
+def climb(altitude: float):
+    """The :class:`~nvslib.synthesis.Lift` that takes a camera at the ground camera's height (:data:`GROUND_Y` above
+    the road) to ``altitude`` metres above the road: up by the difference, pitched down to look at the point
+    :data:`AIM_AHEAD` metres ahead at the ground camera's eye height (rounded: 1 mm, 0.01 deg)."""
+    from ..errors import ConfigError
+    from ..synthesis import Lift
+
+    up = float(altitude) - GROUND_Y
+    if not up >= 0:
+        raise ConfigError(f"altitude {altitude!r} m is below the ground camera's own height ({GROUND_Y} m above the road)")
+    return Lift(round(up, 3), round(math.degrees(math.atan2(up, AIM_AHEAD)), 2))
+
+
+def aerial_pose(index: int, altitude: float) -> np.ndarray:
+    """World-to-camera pose of the aerial camera of place ``index``: above the reference camera (the centre line),
+    ``altitude`` metres above the road, pitched down by :func:`climb`'s rule."""
+    return climb(altitude).pose() @ place_pose(index)
 
 
 def intrinsics_of(shape=SHAPE) -> np.ndarray:
@@ -120,12 +143,13 @@ def true_depth(image_path: str | Path) -> np.ndarray:
 def exact_view(index: int, motion, lateral: float = 0.0, yaw_deg: float = 0.0, light: Condition = DAY,
                shape=SHAPE) -> np.ndarray:
     """The exact image from place ``index``'s camera (``lateral`` m right, turned ``yaw_deg``) moved by ``motion`` (a
-    :class:`~nvslib.synthesis.Motion`, or an orbit about the true mean depth), under ``light``."""
-    from ..synthesis import relative_pose
+    :class:`~nvslib.synthesis.Motion` or :class:`~nvslib.synthesis.Lift`, or an orbit about the true mean depth),
+    under ``light``."""
+    from ..synthesis import Viewpoint, relative_pose
 
     K = intrinsics_of(shape)
     source = place_pose(index, lateral, yaw_deg)
-    pivot = _mean_depth(index, lateral, yaw_deg, tuple(shape)) if not hasattr(motion, "right") else 0.0
+    pivot = _mean_depth(index, lateral, yaw_deg, tuple(shape)) if isinstance(motion, Viewpoint) else 0.0
     return image_of(relative_pose(motion, pivot) @ source, K, shape, light)
 
 

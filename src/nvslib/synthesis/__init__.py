@@ -14,6 +14,7 @@ from .camera import (
     LEVELS,
     PRESETS,
     CameraMove,
+    Lift,
     Motion,
     Viewpoint,
     camera_center,
@@ -28,7 +29,7 @@ get = SYNTHESIZERS.get
 available = SYNTHESIZERS.available
 
 __all__ = [
-    "CameraMove", "DEFAULT_FOVY_DEG", "LEVELS", "Motion", "PRESETS", "SYNTHESIZERS", "Synthesizer", "View", "Viewpoint", "available",
+    "CameraMove", "DEFAULT_FOVY_DEG", "LEVELS", "Lift", "Motion", "PRESETS", "SYNTHESIZERS", "Synthesizer", "View", "Viewpoint", "available",
     "camera_center", "get", "intrinsics", "opengl_relative_view", "relative_pose", "sample_viewpoints",
     "save_view", "viewpoint_for",
 ]

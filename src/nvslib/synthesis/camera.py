@@ -115,6 +115,43 @@ class Motion:
 
 
 @dataclass(frozen=True)
+class Lift:
+    """A climb of the camera: ``up`` metres straight up (against its own y axis, the image's down), then pitched
+    down by ``pitch`` degrees about its own x axis (no pivot: a ground robot's image raised to a drone's height).
+
+    Accepted wherever a :class:`Viewpoint` is (``Synthesizer.synthesize``, :func:`relative_pose`).
+    """
+
+    up: float = 0.0
+    pitch: float = 0.0
+
+    def __post_init__(self) -> None:
+        for label, value in (("up", self.up), ("pitch", self.pitch)):
+            if not math.isfinite(value):
+                raise ConfigError(f"lift {label} must be a finite number, got {value!r}")
+        if not 0 <= self.pitch <= MAX_ABS_ELEVATION:
+            raise ConfigError(f"lift pitch {self.pitch} deg is outside [0, {MAX_ABS_ELEVATION:g}] (down from level)")
+
+    @property
+    def is_zero(self) -> bool:
+        """True when the camera stays where it is."""
+        return self.up == 0 and self.pitch == 0
+
+    def as_dict(self) -> dict[str, float]:
+        """``{"up", "pitch"}`` as floats (tables, cache keys)."""
+        return {"up": float(self.up), "pitch": float(self.pitch)}
+
+    def pose(self, pivot_depth: float = 0.0) -> np.ndarray:
+        """The 4x4 world-to-camera pose of the raised, pitched camera (``pivot_depth`` unused: a lift has no pivot)."""
+        p = math.radians(self.pitch)
+        R = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(p), -math.sin(p)], [0.0, math.sin(p), math.cos(p)]])
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = -R @ np.array([0.0, -self.up, 0.0])
+        return T
+
+
+@dataclass(frozen=True)
 class Level:
     """A viewpoint-change level: ranges of angle (degrees) and radius (depth units)."""
 
@@ -236,7 +273,8 @@ def look_at(center: np.ndarray, target: np.ndarray) -> np.ndarray:
 class CameraMove(Protocol):
     """A view's camera move from its source image, the one type every runner takes (the injection grid, the
     extra-views study, the view cache, ``Synthesizer.synthesize``): the paper's orbit about a pivot
-    (:class:`Viewpoint`) or a robot's move on the street (:class:`Motion`), each a frozen dataclass with these."""
+    (:class:`Viewpoint`), a robot's move on the street (:class:`Motion`) or a climb (:class:`Lift`), each a frozen
+    dataclass with these."""
 
     @property
     def is_zero(self) -> bool:
