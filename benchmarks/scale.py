@@ -9,8 +9,9 @@ cached features (streamed a block of references at a time above 4 M pairs, :mod:
 Each run is its own process; its peak RSS is that process's (``ru_maxrss``). Descriptors: HOG (35,721-D) and the
 example plugin's gradient thumbnail at 32 x 16 (512-D, cosine).
 
-Run: .venv/bin/python benchmarks/scale.py [--sizes 5000 10000 20000 40000 80000] [--src DIR]
-(``--src``: another checkout's ``src`` folder, to measure an older version on the same folders.)
+Run: .venv/bin/python benchmarks/scale.py [--sizes 5000 10000 20000 40000 80000] [--src DIR] [--grid]
+(``--src``: another checkout's ``src`` folder, to measure an older version on the same folders; ``--grid``: a grid
+row, 10 warp views injected into the queries, and its base, by ``run_grid``, instead of ``evaluate``.)
 """
 
 from __future__ import annotations
@@ -38,9 +39,14 @@ if sys.argv[2] == "thumbnail-512":
     d = GradientThumbnail(width=32, height=16)
 else:
     d = descriptors.get(sys.argv[2])
-result = experiment.evaluate(ds, d, progress=False)
-print(json.dumps({"load_s": loaded, "wall_s": time.perf_counter() - start, "auc": result["auc"],
-                  "recall@1": result["recall@1"], "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}))
+if sys.argv[4] == "grid":  # one grid row: 10 views injected into the queries, and the base
+    from nvslib import synthesis
+    result = experiment.run_grid([ds], [d], synthesis.get("warp"), targets=["query"], ks=[10], levels=["medium"],
+                                 seeds=[0], progress=False).iloc[0]
+else:
+    result = experiment.evaluate(ds, d, progress=False)
+print(json.dumps({"load_s": loaded, "wall_s": time.perf_counter() - start, "auc": float(result["auc"]),
+                  "recall@1": float(result["recall@1"]), "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20}))
 """
 
 
@@ -60,10 +66,10 @@ def make_folder(root: Path, n_reference: int) -> Path:
     return folder
 
 
-def run(folder: Path, descriptor: str, src: Path, cache: Path) -> dict:
+def run(folder: Path, descriptor: str, src: Path, cache: Path, what: str = "evaluate") -> dict:
     env = {**os.environ, "NVSLIB_CACHE": str(cache), "NVSLIB_OFFLINE": "1", "PYTHONPATH": str(src)}
     plugin = REPO / "examples" / "nvslib-example-plugin" / "src"
-    out = subprocess.run([sys.executable, "-c", CHILD, str(folder), descriptor, str(plugin)], env=env, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", CHILD, str(folder), descriptor, str(plugin), what], env=env, capture_output=True,
                          text=True)
     if out.returncode:
         return {"error": out.stderr.strip().splitlines()[-1] if out.stderr.strip() else f"exit {out.returncode}"}
@@ -75,6 +81,8 @@ def main(argv=None):
     parser.add_argument("--sizes", type=int, nargs="+", default=[5000, 10000, 20000, 40000, 80000])
     parser.add_argument("--descriptors", nargs="+", default=["hog", "thumbnail-512"])
     parser.add_argument("--src", type=Path, default=REPO / "src")
+    parser.add_argument("--grid", action="store_true", help="a grid row (10 views injected into the queries) and its base, "
+                        "by run_grid, instead of evaluate")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "cache"
@@ -86,7 +94,7 @@ def main(argv=None):
             folder = make_folder(Path(tmp), n)
             for descriptor in args.descriptors:
                 row = {"references": n, "queries": n // 10, "pairs (M)": n * (n // 10) / 1e6, "descriptor": descriptor,
-                       **run(folder, descriptor, args.src, cache)}
+                       **run(folder, descriptor, args.src, cache, "grid" if args.grid else "evaluate")}
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     import pandas as pd

@@ -103,3 +103,26 @@ def test_on_a_loopback_cluster_the_blocks_are_tasks_and_the_values_the_local_one
         on_cluster = experiment.evaluate(corridor, hog, progress=False, backend="dask")
     assert tasks == [("_range_task", 4), ("_counts_task", 4)]
     assert {m: on_cluster[m] for m in metrics.METRICS} == {m: local[m] for m in metrics.METRICS}
+
+
+def test_a_grid_at_benchmark_scale_streams_its_base_and_every_row_and_gives_the_dense_grids_rows(corridor, monkeypatch,
+                                                                                                  tmp_path):
+    """Corridor counted as large: run_grid scores the base and every injected row block by block (the matrix never
+    held: no base_similarity), query and reference injection, and its rows are the dense grid's, value for value."""
+    from nvslib import synthesis
+    from nvslib.paths import using_cache
+
+    sad, warp = descriptors.get("sad"), synthesis.get("warp")
+    grid = dict(targets=["query", "reference"], ks=[5, 10], levels=["medium"], seeds=[0], progress=False)
+    dense = experiment.run_grid([corridor], [sad], warp, **grid)
+    monkeypatch.setattr(experiment, "LARGE_PAIRS", 1000)
+    monkeypatch.setattr(blocks, "BLOCK_ELEMENTS", 30 * corridor.n_query)  # four blocks of 30 references
+    called = []
+    real = experiment.summary_streamed
+    monkeypatch.setattr(experiment, "summary_streamed", lambda *a, **k: called.append(a[0].injected_target) or real(*a, **k))
+    monkeypatch.setattr(experiment, "base_similarity", lambda *a, **k: pytest.fail("the matrix was held"))
+    with using_cache(tmp_path):
+        streamed = experiment.run_grid([corridor], [sad], warp, **grid)
+    assert sorted(called, key=str) == [None, "query", "query", "reference", "reference"]
+    columns = [*metrics.METRICS, "base_auc", "delta_auc"]
+    assert streamed[columns].equals(dense[columns]), (streamed[columns] - dense[columns]).abs().max()

@@ -85,6 +85,15 @@ def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
     return metrics.summary(S, dataset.gt_hard, dataset.gt_soft)
 
 
+def streams(dataset: Dataset, descriptor: Descriptor) -> bool:
+    """True when ``dataset`` (its base, for an injected one) is of benchmark scale, more than
+    :data:`~nvslib.blocks.LARGE_PAIRS` pairs, and ``descriptor`` scores pairs on their own (no whole-matrix rescaling):
+    its evaluation and its grid rows are then scored and counted block by block (:func:`nvslib.blocks.summary_streamed`,
+    the same values), the matrix never held."""
+    base = dataset.base()
+    return base.n_reference * base.n_query > LARGE_PAIRS and not finalizes_whole_matrix(descriptor)
+
+
 def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True,
              backend: str | None = None) -> dict[str, Any]:
     """Describe, match and score one dataset.
@@ -102,7 +111,7 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
         :data:`METRIC_KEYS` and ``seconds`` (wall time, descriptors included).
     """
     start = time.perf_counter()
-    large = dataset.n_reference * dataset.n_query > LARGE_PAIRS and not dataset.injected_target
+    large = dataset.n_reference * dataset.n_query > LARGE_PAIRS  # an injected dataset too: its blocks are its pairs
     from .cluster import default_backend
 
     if large and use_cache and not finalizes_whole_matrix(descriptor):
@@ -242,13 +251,17 @@ def _run_cell(cell: Cell, dataset: Dataset, descriptor: Descriptor, synthesizer:
             todo.append((k, key))
         else:
             rows.append((k, cached))
+    streamed = streams(dataset, descriptor)
     if todo:
-        S_base, ref, qry = base if base is not None else base_similarity(dataset, descriptor, progress=False)
+        S_base, ref, qry = (None,) * 3 if streamed else base or base_similarity(dataset, descriptor, progress=False)
         for k, key in todo:  # largest k first renders every view once, smaller k reuse them
             start = time.perf_counter()
             injected = inject(dataset, cell.target, k, cell.level, cell.seed, synthesizer, preset, progress=progress)
-            S = _extend_similarity(S_base, (ref, qry), injected, descriptor, progress)
-            values = scores(descriptor.finalize_similarity(S), injected)
+            if streamed:  # benchmark scale: the injected dataset's blocks scored and counted, no matrix held
+                values = summary_streamed(injected, descriptor, progress=False)
+            else:
+                S = _extend_similarity(S_base, (ref, qry), injected, descriptor, progress)
+                values = scores(descriptor.finalize_similarity(S), injected)
             row = metrics.metric_row(values, time.perf_counter() - start)
             results.put(key, row)
             rows.append((k, row))
@@ -307,7 +320,9 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
 
     Views and descriptors are cached on disk, so each view is synthesised once
     and each image described once per descriptor; an injected dataset only adds
-    the new rows or columns to the base similarity matrix. Every finished
+    the new rows or columns to the base similarity matrix (a dataset of benchmark
+    scale, :func:`streams`, is scored and counted block by block instead, its
+    base and every row, the matrix never held). Every finished
     configuration is cached, so a grid killed half-way resumes where it stopped
     and gives the same table as an uninterrupted run. Every option is checked
     before any work starts.
@@ -347,7 +362,10 @@ def run_grid(datasets: Sequence[Dataset], descriptors: Sequence[Descriptor], syn
             key = stable_hash({"data": fingerprints[ds.name], "descriptor": d.config_hash, "base": True,
                                "metrics": metrics.RULES_VERSION, "fields": METRIC_KEYS})
             base = results_cache.get(key)
-            if base is None:  # a warm grid needs neither the base features nor S
+            if base is None and streams(ds, d):  # benchmark scale: the base in blocks too, its matrix never held
+                base = metrics.metric_row(summary_streamed(ds, d, progress=progress))
+                results_cache.put(key, base)
+            elif base is None:  # a warm grid needs neither the base features nor S
                 bases[ds.name, d.name] = base_similarity(ds, d, progress=progress)
                 base = metrics.metric_row(scores(d.finalize_similarity(bases[ds.name, d.name][0]), ds))
                 results_cache.put(key, base)
