@@ -75,7 +75,9 @@ def test_a_folders_radius_neighbours_are_the_dense_comparison_boundary_included(
     distance = np.sqrt(((references[:, None, :] - queries[None, :, :]) ** 2).sum(axis=2))
     assert np.isclose(distance, 25).sum() > 0  # pairs exactly on the boundary
     assert np.array_equal(within(references, queries, 25.0), distance <= 25.0)
+    assert np.array_equal(within(references, queries, 25.0, sparse=True).toarray(), distance <= 25.0)
     assert within(references[:0], queries, 25.0).shape == (0, 200)
+    assert within(references[:0], queries, 25.0, sparse=True).shape == (0, 200)
 
 
 def test_on_a_loopback_cluster_the_blocks_are_tasks_and_the_values_the_local_ones(corridor, monkeypatch, tmp_path):
@@ -126,3 +128,46 @@ def test_a_grid_at_benchmark_scale_streams_its_base_and_every_row_and_gives_the_
     assert sorted(called, key=str) == [None, "query", "query", "reference", "reference"]
     columns = [*metrics.METRICS, "base_auc", "delta_auc"]
     assert streamed[columns].equals(dense[columns]), (streamed[columns] - dense[columns]).abs().max()
+
+
+def test_a_benchmark_scale_folder_keeps_sparse_positives_and_gives_the_dense_values(corridor, monkeypatch, tmp_path):
+    """Corridor as a VPR-methods-evaluation folder (10 m apart, 25 m: +/-2 places), counted as large: its ground truth
+    is sparse positives, the same as the dense one; evaluate and a grid (query and reference injection) give the
+    dense folder's values; a small subset and a small injected copy are dense again."""
+    import shutil
+
+    from conftest import utm_name
+
+    from nvslib import datasets, synthesis
+    from nvslib.datasets import folders, groundtruth
+    from nvslib.paths import using_cache
+
+    folder = tmp_path / "corridor-folder"
+    for side, paths in (("database", corridor.reference_paths), ("queries", corridor.query_paths)):
+        (folder / side).mkdir(parents=True)
+        for i, path in enumerate(paths):
+            shutil.copyfile(path, folder / side / utm_name(i))
+    dense_ds = datasets.load(str(folder))
+    hog, warp = descriptors.get("hog"), synthesis.get("warp")
+    grid = dict(targets=["query", "reference"], ks=[5], levels=["medium"], seeds=[0], progress=False)
+    dense_values = experiment.evaluate(dense_ds, hog, progress=False)
+    dense_grid = experiment.run_grid([dense_ds], [hog], warp, **grid)
+    for module in (folders, groundtruth, experiment):
+        monkeypatch.setattr(module, "LARGE_PAIRS", 1000)
+    monkeypatch.setattr(blocks, "BLOCK_ELEMENTS", 30 * corridor.n_query)
+    large = datasets.load(str(folder))
+    assert groundtruth.is_sparse(large.gt_hard) and groundtruth.is_sparse(large.gt_soft)
+    assert np.array_equal(large.gt_hard.toarray(), dense_ds.gt_hard) and np.array_equal(large.gt_soft.toarray(), dense_ds.gt_soft)
+    assert experiment.dataset_fingerprint(large) != experiment.dataset_fingerprint(dense_ds)  # its own keys
+    values = experiment.evaluate(large, hog, progress=False)
+    assert {m: values[m] for m in metrics.METRICS} == {m: dense_values[m] for m in metrics.METRICS}
+    with using_cache(tmp_path / "cache"):
+        streamed = experiment.run_grid([large], [hog], warp, **grid)
+    columns = [*metrics.METRICS, "base_auc", "delta_auc"]
+    assert streamed[columns].equals(dense_grid[columns])
+    small = large.subset(range(20), range(20))
+    assert not groundtruth.is_sparse(small.gt_hard) and np.array_equal(small.gt_hard, dense_ds.gt_hard[:20, :20])
+    injected = experiment.inject(large, "query", 5, "medium", 0, warp, progress=False)
+    expected = experiment.inject(dense_ds, "query", 5, "medium", 0, warp, progress=False)
+    assert groundtruth.is_sparse(injected.gt_hard)
+    assert np.array_equal(injected.gt_hard.toarray(), expected.gt_hard) and np.array_equal(injected.base().gt_soft.toarray(), dense_ds.gt_soft)

@@ -25,9 +25,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import metrics
+from .datasets.groundtruth import LARGE_PAIRS, dense_rows, has_positive, hits, is_sparse, matched_queries  # noqa: F401 (LARGE_PAIRS: the API)
 from .errors import ConfigError
 
-LARGE_PAIRS = 4_000_000  # a matrix of more pairs is scored and evaluated in blocks (the paper's largest: 0.2 M)
 BLOCK_ELEMENTS = 4_000_000  # about 32 MB of float64 per block of references x queries
 
 
@@ -59,8 +59,10 @@ def _blocks(n: int, rows: int):
     return [(start, min(n, start + rows)) for start in range(0, n, rows)]
 
 
-def _as_bool(gt, shape, name: str) -> np.ndarray:
-    gt = np.asarray(gt).astype(bool, copy=False)
+def _as_bool(gt, shape, name: str):
+    """``gt`` checked against ``shape``: a dense boolean matrix, or a sparse one kept sparse (its blocks are made
+    dense one at a time, :func:`~nvslib.datasets.groundtruth.dense_rows`)."""
+    gt = gt if is_sparse(gt) else np.asarray(gt).astype(bool, copy=False)
     if gt.shape != shape:
         raise ConfigError(f"{name} has shape {gt.shape} but S has shape {shape}")
     return gt
@@ -114,10 +116,10 @@ def merged_summary(counts: list, hard: np.ndarray, n_ref: int, ks) -> dict[str, 
     recall = np.concatenate([[0.0], tp / n_positives])
     out = {"auc": float(np.trapezoid(precision, recall))}
     ranked_best = np.take_along_axis(top_index, np.argsort(top_scores, axis=0, kind="stable")[::-1], axis=0)  # best first
-    queries = np.flatnonzero(hard.any(axis=0))
+    queries = np.flatnonzero(matched_queries(hard))
     for asked in ks:
         kk = min(int(asked), n_ref)
-        out[f"recall@{asked}"] = float(hard[ranked_best[:kk][:, queries], queries[None, :]].any(axis=0).mean())
+        out[f"recall@{asked}"] = float(hits(hard, ranked_best[:kk][:, queries], queries).any(axis=0).mean())
     out["r@100p"] = float(recall[precision == 1].max())
     return out
 
@@ -135,7 +137,7 @@ def thresholds_of(ranges: list, n_thresh: int) -> tuple[float, np.ndarray]:
 def _checked(gt_hard, gt_soft, shape, recall_rule):
     hard = _as_bool(gt_hard, shape, "gt_hard")
     soft = _as_bool(gt_soft, shape, "gt_soft") if gt_soft is not None else None
-    if not hard.any():
+    if not has_positive(hard):
         raise ConfigError("ground truth has no positive match; precision-recall is undefined")
     return hard, soft, metrics.check_recall_rule(recall_rule) == "tolerant"
 
@@ -151,11 +153,11 @@ def summary_in_blocks(S, gt_hard, gt_soft=None, ks=metrics.SUMMARY_KS, recall_ru
         raise ConfigError(f"S must be two-dimensional (reference x query), got shape {S.shape}")
     hard, soft, tolerant = _checked(gt_hard, gt_soft, S.shape, recall_rule)
     spans = _blocks(S.shape[0], rows or block_rows(S.shape[1]))
-    side = lambda gt, a, b: gt[a:b] if gt is not None else None
-    ranges = [block_range(S[a:b], hard[a:b], side(soft, a, b)) for a, b in spans]
+    side = lambda gt, a, b: dense_rows(gt, a, b) if gt is not None else None
+    ranges = [block_range(S[a:b], side(hard, a, b), side(soft, a, b)) for a, b in spans]
     lowest, thresholds = thresholds_of(ranges, n_thresh)
     k = min(max(ks), S.shape[0])
-    counts = [block_counts(S[a:b], hard[a:b], side(soft, a, b), a, lowest, thresholds, k, tolerant) for a, b in spans]
+    counts = [block_counts(S[a:b], side(hard, a, b), side(soft, a, b), a, lowest, thresholds, k, tolerant) for a, b in spans]
     return merged_summary(counts, hard, S.shape[0], ks)
 
 
@@ -228,7 +230,7 @@ def summary_streamed(dataset, descriptor, ks=metrics.SUMMARY_KS, recall_rule: st
     hard, soft, tolerant = _checked(dataset.gt_hard, dataset.gt_soft, shape, recall_rule)
     n_ref = dataset.n_reference
     spans = _blocks(n_ref, rows or (max(block_rows(dataset.n_query), -(-n_ref // 64)) if on_cluster else block_rows(dataset.n_query)))
-    side = lambda gt, a, b: gt[a:b] if gt is not None else None
+    side = lambda gt, a, b: dense_rows(gt, a, b) if gt is not None else None
     refs, query_key = dataset.reference_paths, stable_hash([file_hash(p) for p in dataset.query_paths])
     if on_cluster:
         from .cluster import map_in_cache
@@ -240,10 +242,11 @@ def summary_streamed(dataset, descriptor, ks=metrics.SUMMARY_KS, recall_rule: st
 
         queries = describe_paths(descriptor, dataset.query_paths, progress=progress, label="query")
         run = lambda task, items, desc: [task(*item) for item in tqdm(items, desc=desc, unit="block", disable=not progress)]
-    ranges = run(_range_task, [(descriptor, refs[a:b], queries, query_key, hard[a:b], side(soft, a, b)) for a, b in spans],
+    ranges = run(_range_task, [(descriptor, refs[a:b], queries, query_key, side(hard, a, b), side(soft, a, b))
+                                for a, b in spans],
                  f"{descriptor.name}: blocks scored")
     lowest, thresholds = thresholds_of(ranges, n_thresh)
     k = min(max(ks), n_ref)
-    counts = run(_counts_task, [(descriptor, refs[a:b], queries, query_key, hard[a:b], side(soft, a, b), a, lowest, thresholds,
+    counts = run(_counts_task, [(descriptor, refs[a:b], queries, query_key, side(hard, a, b), side(soft, a, b), a, lowest, thresholds,
                                  k, tolerant) for a, b in spans], f"{descriptor.name}: blocks counted")
     return merged_summary(counts, hard, n_ref, ks)

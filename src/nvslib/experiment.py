@@ -17,6 +17,7 @@ from . import metrics
 from .blocks import LARGE_PAIRS, finalizes_whole_matrix, streamed_similarity, summary_in_blocks, summary_streamed
 from .cache import ArrayCache, Recent, file_hash, stable_hash
 from .datasets import Dataset
+from .datasets.groundtruth import digest
 from .descriptors.base import Descriptor
 from .errors import ConfigError
 from .features import describe_paths
@@ -164,7 +165,7 @@ def _extend_similarity(S_base, base_features, injected: Dataset, descriptor: Des
 def dataset_fingerprint(dataset: Dataset) -> str:
     """Hash of every image's content and of the ground truth."""
     files = [file_hash(p) for p in [*dataset.reference_paths, *dataset.query_paths]]
-    gt = hashlib.sha256(np.packbits(dataset.gt_hard).tobytes() + np.packbits(dataset.gt_soft).tobytes()).hexdigest()
+    gt = hashlib.sha256(digest(dataset.gt_hard) + digest(dataset.gt_soft)).hexdigest()  # dense: its packed bits
     return stable_hash({"name": dataset.name, "files": files, "gt": gt})
 
 

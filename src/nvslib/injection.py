@@ -8,6 +8,7 @@ from dataclasses import replace
 import numpy as np
 
 from .datasets import Dataset
+from .datasets.groundtruth import extended
 from .errors import ConfigError
 from .progress import tqdm
 from .synthesis import LEVELS, Synthesizer, Viewpoint, viewpoint_for
@@ -92,11 +93,9 @@ def inject(dataset: Dataset, target: str, k: int, level: str, seed: int, synthes
     ]
     if target == "query":
         ref, qry = dataset.reference_paths, dataset.query_paths + new_paths
-        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[:, sources]], axis=1)
-        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[:, sources]], axis=1)
+        hard, soft = extended(dataset.gt_hard, sources, axis=1), extended(dataset.gt_soft, sources, axis=1)
     else:
         ref, qry = dataset.reference_paths + new_paths, dataset.query_paths
-        hard = np.concatenate([dataset.gt_hard, dataset.gt_hard[sources, :]], axis=0)
-        soft = np.concatenate([dataset.gt_soft, dataset.gt_soft[sources, :]], axis=0)
+        hard, soft = extended(dataset.gt_hard, sources, axis=0), extended(dataset.gt_soft, sources, axis=0)
     return replace(dataset, reference_paths=ref, query_paths=qry, gt_hard=hard, gt_soft=soft, injected_target=target,
                    injected_sources=tuple(int(s) for s in sources), injected_viewpoints=tuple(viewpoints))

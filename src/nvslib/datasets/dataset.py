@@ -11,6 +11,7 @@ import numpy as np
 from ..cache import stable_hash
 from ..errors import ConfigError, DatasetError
 from ..images import load_image
+from .groundtruth import as_ground_truth, select, union
 
 
 @dataclass(frozen=True)
@@ -95,8 +96,8 @@ class Dataset:
         self.reference_paths = [as_path(p) for p in self.reference_paths]
         self.query_paths = [as_path(p) for p in self.query_paths]
         self.held_out_paths = [as_path(p) for p in self.held_out_paths]
-        self.gt_hard = np.asarray(self.gt_hard).astype(bool)
-        self.gt_soft = np.asarray(self.gt_soft).astype(bool)
+        self.gt_hard = as_ground_truth(self.gt_hard)  # dense, or sparse positives at benchmark scale (groundtruth)
+        self.gt_soft = as_ground_truth(self.gt_soft)
         expected = (len(self.reference_paths), len(self.query_paths))
         for label, gt in (("gt_hard", self.gt_hard), ("gt_soft", self.gt_soft)):
             if gt.shape != expected:
@@ -105,8 +106,7 @@ class Dataset:
                     f"reference and {expected[1]} query images (expected {expected}); "
                     "the ground-truth file does not match the image folders"
                 )
-        if np.any(self.gt_hard & ~self.gt_soft):
-            self.gt_soft = self.gt_soft | self.gt_hard  # a hard match is always tolerated
+        self.gt_soft = union(self.gt_hard, self.gt_soft)  # a hard match is always tolerated
 
     @property
     def n_reference(self) -> int:
@@ -169,8 +169,8 @@ class Dataset:
             self,
             reference_paths=[self.reference_paths[i] for i in ref],
             query_paths=[self.query_paths[i] for i in qry],
-            gt_hard=self.gt_hard[np.ix_(ref, qry)],
-            gt_soft=self.gt_soft[np.ix_(ref, qry)],
+            gt_hard=select(self.gt_hard, ref, qry),
+            gt_soft=select(self.gt_soft, ref, qry),
             injected_target=None,
             injected_sources=(),
             injected_viewpoints=(),

@@ -9,7 +9,8 @@
   scikit-learn's ``radius_neighbors``). The UTM fields are read from the file's path inside the dataset folder
   (upstream splits the whole path, which breaks on a parent folder with ``@`` in its name). nvslib's choice for
   the tolerated matches, which upstream does not have: ``gt_soft = gt_hard`` unless ``soft_dist_threshold`` (metres,
-  larger) is given.
+  larger) is given. A folder of more than :data:`~nvslib.datasets.groundtruth.LARGE_PAIRS` (reference, query) pairs
+  keeps its ground truth as sparse positives (a SciPy CSR array: memory that grows with the matches).
 * **nvslib.yml**: a folder holding an ``nvslib.yml`` that names the reference and query folders (or globs), the
   ground truth (one of :data:`FOLDER_RULES`: ``frame-for-frame``, ``matrix`` (a ``.npy`` boolean matrix or a
   ``.npz`` with ``GThard`` and optionally ``GTsoft``), ``vprbench`` (VPR-Bench's ``ground_truth_new.npy``, read only
@@ -39,7 +40,7 @@ import yaml
 from ..errors import DatasetError
 from ..images import IMAGE_SUFFIXES, check_headers, natural_key
 from .dataset import Dataset, Scene
-from .groundtruth import dilate_rows, vprbench_matches
+from .groundtruth import LARGE_PAIRS, dilate_rows, vprbench_matches
 
 POSITIVE_DIST_THRESHOLD = 25.0  # metres: VPR-methods-evaluation's default positive_dist_threshold
 SPEC_FILE = "nvslib.yml"
@@ -76,24 +77,33 @@ def utm_of(path: Path, root: Path) -> tuple[float, float]:
                            f"{SPEC_FILE})") from None
 
 
-def within(references: np.ndarray, queries: np.ndarray, radius: float) -> np.ndarray:
-    """``(n_reference, n_query)``: is the reference within ``radius`` metres of the query (boundary included).
+def within(references: np.ndarray, queries: np.ndarray, radius: float, sparse: bool = False):
+    """``(n_reference, n_query)``: is the reference within ``radius`` metres of the query (boundary included); a SciPy
+    sparse CSR array of the positives with ``sparse``, else a dense boolean matrix.
 
     The candidates come from a k-d tree over the references (radius neighbours, as VPR-methods-evaluation finds its
     positives), so memory grows with the matches, not with references x queries; each candidate is then kept by the
     distance ``sqrt(sum((r - q) ** 2)) <= radius``, the same arithmetic as the dense comparison, so the boundary is
     decided exactly as before."""
+    from scipy import sparse as scipy_sparse
     from scipy.spatial import cKDTree
 
     references, queries = np.asarray(references, dtype=float), np.asarray(queries, dtype=float)
-    out = np.zeros((len(references), len(queries)), dtype=bool)
-    if not len(references) or not len(queries):
-        return out
-    candidates = cKDTree(references).query_ball_point(queries, r=radius * (1 + 1e-9) + 1e-9)
-    for j, rows in enumerate(candidates):
-        rows = np.asarray(rows, dtype=np.intp)
-        if len(rows):
-            out[rows[np.sqrt(((references[rows] - queries[j]) ** 2).sum(axis=1)) <= radius], j] = True
+    shape = (len(references), len(queries))
+    rows, cols = [], []
+    if len(references) and len(queries):
+        candidates = cKDTree(references).query_ball_point(queries, r=radius * (1 + 1e-9) + 1e-9)
+        for j, found in enumerate(candidates):
+            found = np.asarray(found, dtype=np.intp)
+            kept = found[np.sqrt(((references[found] - queries[j]) ** 2).sum(axis=1)) <= radius] if len(found) else found
+            rows.append(kept)
+            cols.append(np.full(len(kept), j, dtype=np.intp))
+    rows = np.concatenate(rows) if rows else np.zeros(0, np.intp)
+    cols = np.concatenate(cols) if cols else np.zeros(0, np.intp)
+    if sparse:
+        return scipy_sparse.csr_array((np.ones(len(rows), bool), (rows, cols)), shape=shape)
+    out = np.zeros(shape, dtype=bool)
+    out[rows, cols] = True
     return out
 
 
@@ -113,8 +123,10 @@ def load_vpr_methods(path: Path, positive_dist_threshold: float = POSITIVE_DIST_
     references, queries = images_paths(root / "database"), images_paths(root / "queries")
     ref_utm = np.array([utm_of(p, root) for p in references])
     query_utm = np.array([utm_of(p, root) for p in queries])
-    hard = within(ref_utm, query_utm, positive_dist_threshold)
-    soft = hard if soft_dist_threshold is None else within(ref_utm, query_utm, max(soft_dist_threshold, positive_dist_threshold))
+    sparse = len(references) * len(queries) > LARGE_PAIRS  # benchmark scale: the positives alone
+    hard = within(ref_utm, query_utm, positive_dist_threshold, sparse)
+    soft = hard if soft_dist_threshold is None else within(ref_utm, query_utm, max(soft_dist_threshold, positive_dist_threshold),
+                                                          sparse)
     rule = f"references within {positive_dist_threshold:g} m of the query (UTM in the file names)"
     return Dataset(name or path.name, references, queries, hard, soft, origin=f"{path} ({rule})")
 

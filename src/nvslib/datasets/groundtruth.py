@@ -19,6 +19,8 @@ from scipy.signal import convolve2d
 from ..errors import DatasetError
 
 SOFT_TOLERANCE_ROWS = 8  # gt_soft = gt_hard convolved with ones(17, 1): +/- 8 rows
+LARGE_PAIRS = 4_000_000  # benchmark scale: a dataset of more (reference, query) pairs is scored in blocks
+# (nvslib.blocks, which takes this value) and a folder's ground truth is kept as sparse positives (the paper's largest: 0.2 M)
 
 
 @dataclass(frozen=True)
@@ -181,3 +183,106 @@ class PublishedFile:
         say_once(f"nvslib: {problem}; using {self.fallback_text} instead (not the paper's ground truth)")
         found = self.fallback(folder, n_reference, n_query)
         return GroundTruth(found.hard, found.soft, note)
+
+
+# ------------------------------------------------------------------ sparse positives (benchmark-scale folders)
+# A folder dataset of more than LARGE_PAIRS pairs keeps its ground truth as a SciPy sparse array (its
+# positives only: memory grows with the matches, not with references x queries); every other dataset's is a dense
+# boolean matrix. These are the few operations a dataset's ground truth takes, for either form.
+
+
+def is_sparse(gt) -> bool:
+    """True for a SciPy sparse ground truth."""
+    from scipy import sparse
+
+    return sparse.issparse(gt)
+
+
+def as_ground_truth(gt):
+    """``gt`` as a dense boolean matrix, or, given sparse and of more than :data:`LARGE_PAIRS` pairs, as
+    a boolean CSR array (a sparse one that is small becomes dense: the dense metrics read it)."""
+    from scipy import sparse
+
+    if not is_sparse(gt):
+        return np.asarray(gt).astype(bool)
+    return sparse.csr_array(gt, dtype=bool) if gt.shape[0] * gt.shape[1] > LARGE_PAIRS else gt.toarray().astype(bool)
+
+
+def union(hard, soft):
+    """``soft`` with every hard match tolerated too (a hard match always is)."""
+    if is_sparse(hard) or is_sparse(soft):
+        from scipy import sparse
+
+        return sparse.csr_array((sparse.csr_array(soft, dtype=bool) + sparse.csr_array(hard, dtype=bool)).astype(bool))
+    return soft | hard if np.any(hard & ~soft) else soft
+
+
+def dense_rows(gt, start: int, stop: int) -> np.ndarray:
+    """Rows ``start:stop`` (references) as a dense boolean block."""
+    return gt[start:stop].toarray() if is_sparse(gt) else gt[start:stop]
+
+
+def dense(gt) -> np.ndarray:
+    """The whole ground truth as a dense boolean matrix."""
+    return gt.toarray() if is_sparse(gt) else np.asarray(gt)
+
+
+def select(gt, references, queries):
+    """The ground truth of the given reference and query indices (a subset; dense when it is small)."""
+    if is_sparse(gt):
+        return as_ground_truth(gt[np.asarray(references, dtype=np.intp)][:, np.asarray(queries, dtype=np.intp)])
+    return gt[np.ix_(references, queries)]
+
+
+def has_positive(gt) -> bool:
+    """True when any reference matches any query."""
+    return bool(gt.nnz) if is_sparse(gt) else bool(np.any(gt))
+
+
+def matched_queries(gt) -> np.ndarray:
+    """Per query: does it have a positive?"""
+    if is_sparse(gt):
+        return np.bincount(positives(gt)[1], minlength=gt.shape[1]) > 0
+    return gt.any(axis=0)
+
+
+def hits(gt, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """``gt[rows, columns[None, :]]`` for ``rows`` of shape ``(k, len(columns))``: is each ranked reference a positive
+    of its query (a sparse ground truth looks its positives up by their row-major keys)."""
+    if not is_sparse(gt):
+        return gt[rows, columns[None, :]]
+    n_query = gt.shape[1]
+    pos_rows, pos_cols = positives(gt)
+    keys = pos_rows.astype(np.int64) * n_query + pos_cols  # sorted: row-major
+    asked = np.asarray(rows, np.int64) * n_query + np.asarray(columns, np.int64)[None, :]
+    at = np.minimum(np.searchsorted(keys, asked), max(len(keys) - 1, 0))
+    return (keys[at] == asked) if len(keys) else np.zeros(asked.shape, bool)
+
+
+def extended(gt, sources, axis: int):
+    """``gt`` with copies of its ``sources`` columns (``axis=1``: new queries) or rows (``axis=0``: new references)
+    appended: injected views take their source's ground truth."""
+    sources = np.asarray(sources, dtype=np.intp)
+    if is_sparse(gt):
+        from scipy import sparse
+
+        new = gt[:, sources] if axis == 1 else gt[sources]
+        return as_ground_truth((sparse.hstack if axis == 1 else sparse.vstack)([gt, new], format="csr"))
+    return np.concatenate([gt, gt[:, sources] if axis == 1 else gt[sources, :]], axis=axis)
+
+
+def positives(gt) -> tuple[np.ndarray, np.ndarray]:
+    """``(rows, columns)`` of every positive, row-major: the same for a dense and a sparse ground truth."""
+    if is_sparse(gt):
+        coo = gt.tocoo()
+        order = np.lexsort((coo.col, coo.row))
+        return coo.row[order].astype(np.intp), coo.col[order].astype(np.intp)
+    return np.nonzero(gt)
+
+
+def digest(gt) -> bytes:
+    """Bytes that identify a ground truth's positives and shape, whichever its form (cache keys)."""
+    if not is_sparse(gt):
+        return np.packbits(gt).tobytes()
+    rows, cols = positives(gt)
+    return np.asarray(gt.shape, np.int64).tobytes() + rows.astype(np.int64).tobytes() + cols.astype(np.int64).tobytes()
