@@ -5,4 +5,4 @@ Modules, one per stage: :mod:`nvslib.datasets`, :mod:`nvslib.synthesis`,
 :mod:`nvslib.tables`; :mod:`nvslib.cli` is the ``nvslib`` command.
 """
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
