@@ -38,7 +38,7 @@ from .work import Work, chapter_inputs, study
 ALTITUDES = (1.6, 3.0, 6.0, 12.0, 25.0)  # metres above the road: the ground camera's own height, then a drone's
 AUC_RESAMPLES = 100  # query resamples of each AUC's bootstrap interval (each a full PR curve; recall's take 9,999)
 HOLE_VIEWS = "(hole shares: the warps again, not written)"
-REVERSE = "reverse: aerial queries, ground database"  # the oracle's views against the ground references
+REVERSE = "reverse: aerial queries"  # the oracle's views against the ground references
 
 
 @dataclass(frozen=True)
@@ -290,12 +290,12 @@ def verdict_lines(results: pd.DataFrame, value: str = "recall@1") -> list[str]:
 
 
 def altitude_table(results: pd.DataFrame, value: str = "recall@1", caption: str = ""):
-    """``value`` with its 95% interval over queries, rows (altitude, arm), a column per descriptor, each arm's cell
-    coloured by the paper's rule against the ground image at the same altitude (green: better or equal within 0.009;
+    """``value`` in bold over its 95% interval over queries (HTML line break), rows (altitude, arm), a column per
+    descriptor, each arm's cell coloured by the paper's rule against the ground image at the same altitude (green: better or equal within 0.009;
     black: within 0.09; red: worse; bold black: the same)."""
     from .tables import CSS, change_class, descriptor_label
 
-    shown = results.assign(cell=[f"{m:.3f} [{lo:.3f}, {hi:.3f}]" for m, lo, hi in
+    shown = results.assign(cell=[f"<b>{m:.3f}</b><br>[{lo:.3f}, {hi:.3f}]" for m, lo, hi in
                                  zip(results[value], results[f"{value} low"], results[f"{value} high"])])
     text = shown.pivot_table(index=["altitude", "arm"], columns="descriptor", values="cell", aggfunc="first", sort=False)
     means = by_altitude(results, value)

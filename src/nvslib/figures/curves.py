@@ -244,6 +244,7 @@ def altitude_curves(results, value: str = "recall@1", title: str = ""):
                                 alpha=0.1)
         ax.set(title=descriptor_label(name), xlabel="altitude above the road (m)", xscale="log", ylim=(0, 1.02))
         ax.set_xticks(sorted(results.altitude.unique()), [f"{a:g}" for a in sorted(results.altitude.unique())])
+        ax.minorticks_off()  # the log axis's own minor labels would overlap the altitudes
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel(value)
     handles, labels = axes[0, 0].get_legend_handles_labels()
