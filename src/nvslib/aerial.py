@@ -123,23 +123,16 @@ def _make(task):
     return database_file(*args) if kind == "database" else args[0].query_file(*args[1:])
 
 
-def _under(cache_root: str, function, *args):
-    """``function(*args)`` under the cache of the process that started the study (a worker process of an earlier
-    start may hold another cache in its environment)."""
-    from .paths import using_cache
-
-    with using_cache(cache_root):
-        return function(*args)
-
-
 def make_files(town: Dataset, altitudes: Sequence[float], study_arms: Sequence[Arm], makers: Sequence,
                n_jobs: int = 1, progress: bool = False) -> tuple[dict, dict]:
     """Every aerial image and lifted query the study reads, missing ones made in ``n_jobs`` processes, or as tasks of
-    the dask cluster of ``$NVSLIB_SCHEDULER`` (each a task of its own: the same bits as one process); returns ``{altitude: files}`` and ``{(arm, altitude): files}``."""
+    the dask cluster of ``$NVSLIB_SCHEDULER`` (each a task of its own: the same bits as one process), each under this
+    process's cache (a worker process of an earlier start may hold another in its environment); returns
+    ``{altitude: files}`` and ``{(arm, altitude): files}``."""
     from joblib import Parallel, delayed
 
     from . import street
-    from .cluster import map_in_cache, scheduler_address
+    from .cluster import _in_cache, map_in_cache, scheduler_address
     from .paths import cache_dir
     from .progress import tqdm
 
@@ -151,7 +144,7 @@ def make_files(town: Dataset, altitudes: Sequence[float], study_arms: Sequence[A
         map_in_cache(_make, [(t,) for t in tasks], str(cache_dir()), "aerial views", progress)
     elif n_jobs != 1 and len(tasks) > 1:
         jobs = tqdm(tasks, desc="aerial views", unit="view", disable=not progress)
-        Parallel(n_jobs=n_jobs)(delayed(_under)(str(cache_dir()), _make, t) for t in jobs)
+        Parallel(n_jobs=n_jobs)(delayed(_in_cache)(str(cache_dir()), _make, t) for t in jobs)
     else:
         for t in tqdm(tasks, desc="aerial views", unit="view", disable=not progress):
             _make(t)
@@ -225,6 +218,7 @@ def ground_to_air(altitudes: Sequence[float], descriptors: Sequence[Descriptor],
     its own in a pool of ``n_jobs`` processes (the rows are the same, in the same order, whatever ``n_jobs``)."""
     from joblib import Parallel, delayed
 
+    from .cluster import _in_cache
     from .paths import cache_dir
     from .progress import tqdm
 
@@ -236,7 +230,7 @@ def ground_to_air(altitudes: Sequence[float], descriptors: Sequence[Descriptor],
     bound = [d.bind(town) for d in descriptors]  # DenseVLAD: the town's vocabulary at every altitude
     tasks = [(d, a) for d in bound for a in altitudes]
     runs = Parallel(n_jobs=n_jobs, return_as="generator")(
-        delayed(_under)(str(cache_dir()), _altitude_rows, town, d, a, databases[a], queries, study_arms) for d, a in tasks)
+        delayed(_in_cache)(str(cache_dir()), _altitude_rows, town, d, a, databases[a], queries, study_arms) for d, a in tasks)
     rows = [row for run in tqdm(runs, total=len(tasks), desc="altitudes", unit="task", disable=not progress) for row in run]
     holes = hole_shares(town, altitudes, study_arms, makers)
     return GroundToAir(town, altitudes, study_arms, databases, queries, pd.DataFrame(rows), holes)
