@@ -12,7 +12,7 @@ import pytest
 import yaml
 from conftest import REPO
 
-PUBLIC_MODULES = ("datasets", "descriptors", "synthesis", "experiment", "metrics", "augment", "studies", "work", "tables",
+PUBLIC_MODULES = ("datasets", "descriptors", "synthesis", "experiment", "metrics", "augment", "aerial", "studies", "work", "tables",
                   "figures", "diagnostics", "stats", "cluster", "plugins", "registry", "street")
 
 
