@@ -87,12 +87,11 @@ def scores(S: np.ndarray, dataset: Dataset) -> dict[str, float]:
 
 
 def streams(dataset: Dataset, descriptor: Descriptor) -> bool:
-    """True when ``dataset`` (its base, for an injected one) is of benchmark scale, more than
-    :data:`~nvslib.blocks.LARGE_PAIRS` pairs, and ``descriptor`` scores pairs on their own (no whole-matrix rescaling):
-    its evaluation and its grid rows are then scored and counted block by block (:func:`nvslib.blocks.summary_streamed`,
-    the same values), the matrix never held."""
-    base = dataset.base()
-    return base.n_reference * base.n_query > LARGE_PAIRS and not finalizes_whole_matrix(descriptor)
+    """True when ``dataset`` is of benchmark scale, more than :data:`~nvslib.blocks.LARGE_PAIRS` pairs, and
+    ``descriptor`` scores pairs on their own (no whole-matrix rescaling): its evaluation and, for a grid's base
+    dataset, every grid row are then scored and counted block by block (:func:`nvslib.blocks.summary_streamed`, the
+    same values), the matrix never held."""
+    return dataset.n_reference * dataset.n_query > LARGE_PAIRS and not finalizes_whole_matrix(descriptor)
 
 
 def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, progress: bool = True,
@@ -115,7 +114,7 @@ def evaluate(dataset: Dataset, descriptor: Descriptor, use_cache: bool = True, p
     large = dataset.n_reference * dataset.n_query > LARGE_PAIRS  # an injected dataset too: its blocks are its pairs
     from .cluster import default_backend
 
-    if large and use_cache and not finalizes_whole_matrix(descriptor):
+    if use_cache and streams(dataset, descriptor):
         # benchmark scale: block by block, the matrix never held (on the cluster's workers with backend "dask")
         values = summary_streamed(dataset, descriptor.bind(dataset), on_cluster=(backend or default_backend()) == "dask",
                                   progress=progress)

@@ -222,11 +222,6 @@ def dense_rows(gt, start: int, stop: int) -> np.ndarray:
     return gt[start:stop].toarray() if is_sparse(gt) else gt[start:stop]
 
 
-def dense(gt) -> np.ndarray:
-    """The whole ground truth as a dense boolean matrix."""
-    return gt.toarray() if is_sparse(gt) else np.asarray(gt)
-
-
 def select(gt, references, queries):
     """The ground truth of the given reference and query indices (a subset; dense when it is small)."""
     if is_sparse(gt):
